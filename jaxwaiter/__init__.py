@@ -1,0 +1,52 @@
+"""jaxwaiter: differentiable time-optimal motion of a robot carrying loose cups on a tray.
+
+Importing switches JAX to float64 (see ``jaxwaiter._config``); nothing is computed or compiled.
+"""
+
+from ._config import enable_x64 as _enable_x64
+
+_enable_x64()
+
+from .dynamics.contact import ContactMargins, contact_margins, contact_wrenches_tray  # noqa: E402
+from .dynamics.inverse_dynamics import (  # noqa: E402
+    inverse_dynamics,
+    inverse_dynamics_with_objects,
+    joint_friction,
+)
+from .dynamics.kinematics import (  # noqa: E402
+    ee_pose,
+    link_poses,
+    tray_jacobian,
+    tray_motion,
+    tray_point_motion,
+    tray_pose,
+)
+from .errors import JaxwaiterError, ModelError, ScenarioError  # noqa: E402
+from .model.cup import Cup, make_cup, stack_cups  # noqa: E402
+from .model.loader import load_robot  # noqa: E402
+from .model.robot import Robot  # noqa: E402
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "ContactMargins",
+    "Cup",
+    "JaxwaiterError",
+    "ModelError",
+    "Robot",
+    "ScenarioError",
+    "contact_margins",
+    "contact_wrenches_tray",
+    "ee_pose",
+    "inverse_dynamics",
+    "inverse_dynamics_with_objects",
+    "joint_friction",
+    "link_poses",
+    "load_robot",
+    "make_cup",
+    "stack_cups",
+    "tray_jacobian",
+    "tray_motion",
+    "tray_point_motion",
+    "tray_pose",
+]

@@ -1,0 +1,69 @@
+"""Contact wrenches of the cups in the tray frame and the four contact conditions.
+
+Margins are normalised and read ``<= 0`` where a condition holds: forces by m G_REF, moments
+by m G_REF r0. Square roots carry a small ``eps`` (relative to m G_REF) inside, which keeps
+the gradient defined at zero tangential force and makes the margin conservative by at most
+eps.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from .._config import G_REF
+from ..model.cup import Cup
+from ..model.robot import Robot
+from .inverse_dynamics import object_wrenches_world
+from .kinematics import tray_pose
+
+TWIST_FACTOR = 2.0 / 3.0
+"""Torsional friction of a uniformly loaded disc: |M_z| <= (2/3) mu0 r0 f_z."""
+
+
+class ContactMargins(NamedTuple):
+    """Normalised margins [..., k] of the four conditions; each holds where <= 0."""
+
+    lift: Any
+    """-f_z / (m g): non-lifting."""
+    slip: Any
+    """(|f_t| - mu0 f_z) / (m g): non-slipping."""
+    tip: Any
+    """(|(M_x, M_y)| - r0 f_z) / (m g r0): non-tipping."""
+    twist: Any
+    """(|M_z| - (2/3) mu0 r0 f_z) / (m g r0): non-twisting."""
+
+
+def contact_wrenches_tray(robot: Robot, cups: Cup, q, qd, qdd):
+    """[k, 6] (f_x, f_y, f_z, M_x, M_y, M_z): force and moment the tray exerts on each cup, at
+    its footprint centre P, in the tray frame E."""
+    force, moment = object_wrenches_world(robot, cups, q, qd, qdd)
+    r = tray_pose(robot, q).rot
+    return jnp.concatenate([force @ r, moment @ r], axis=-1)
+
+
+def _smooth_norm(x, eps):
+    return jnp.sqrt(jnp.sum(x * x, axis=-1) + eps * eps)
+
+
+def contact_margins(wrench_tray, cups: Cup, eps: float = 1e-6) -> ContactMargins:
+    """The four conditions (problem.md section 4) from wrenches [k, 6] in the tray frame."""
+    f_t, f_z = wrench_tray[..., 0:2], wrench_tray[..., 2]
+    m_t, m_z = wrench_tray[..., 3:5], wrench_tray[..., 5:6]
+    fs = cups.mass * G_REF
+    ms = fs * cups.footprint_radius
+    lift = -f_z / fs
+    slip = (_smooth_norm(f_t, eps * fs) - cups.mu0 * f_z) / fs
+    tip = (_smooth_norm(m_t, eps * ms) - cups.footprint_radius * f_z) / ms
+    twist = (_smooth_norm(m_z, eps * ms) - TWIST_FACTOR * cups.mu0 * cups.footprint_radius * f_z) / ms
+    return ContactMargins(lift, slip, tip, twist)
+
+
+def margins_at(robot: Robot, cups: Cup, q, qd, qdd, eps: float = 1e-6) -> ContactMargins:
+    """Contact margins of every cup at one state."""
+    return contact_margins(contact_wrenches_tray(robot, cups, q, qd, qdd), cups, eps)
+
+
+del jax

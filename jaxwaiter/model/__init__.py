@@ -1,0 +1,1 @@
+"""Models: the robot (``Robot``, ``load_robot``) and the carried objects (``Cup``)."""
