@@ -242,7 +242,6 @@ def load_robot(
         chain_bodies.append(b)
         b = int(model.body_parentid[b])
     chain_bodies.reverse()
-    chain_set = set(chain_bodies)
 
     joint_bodies: list[int] = []
     joint_ids: list[int] = []
@@ -287,12 +286,6 @@ def load_robot(
             a = int(model.body_parentid[a])
         owner[b] = jb_index.get(a, -1)
     # joints off the chain are locked at qpos0; their bodies lump into their owner
-    locked = [
-        _joint_name(model, j)
-        for j in range(model.njnt)
-        if j not in joint_ids and int(model.jnt_bodyid[j]) not in chain_set
-    ]
-    del locked  # recorded implicitly: they contribute inertia only
     free_off_chain = [
         _joint_name(model, j)
         for j in range(model.njnt)
@@ -306,7 +299,6 @@ def load_robot(
     anchor = np.zeros((n, 3))
     axes, types = [], []
     for i, (b, j) in enumerate(zip(joint_bodies, joint_ids)):
-        parent_link = i - 1
         parent_body = joint_bodies[i - 1] if i > 0 else -1
         p, r = rel(parent_body, b)
         axis = np.array(model.jnt_axis[j], dtype=float)
@@ -327,7 +319,6 @@ def load_robot(
         link_pos[i], link_rot[i], anchor[i] = p, r, a
         axes.append(tuple(float(v) for v in axis))
         types.append(jtype)
-        del parent_link
 
     # lumped inertia of each link, about its centre of mass, in its frame
     mass = np.zeros(n)

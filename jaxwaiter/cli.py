@@ -1,0 +1,120 @@
+"""The ``jaxwaiter`` command line.
+
+    jaxwaiter check SCENARIO          validate and print a summary (robot, limits, cups, static margins)
+    jaxwaiter show SCENARIO --json    print the fully resolved scenario as JSON
+
+SCENARIO is a built-in name (``paper``) or a TOML file. Errors in the input exit with status 2
+and a message that names the field, the value and what would be valid.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import numpy as np
+
+
+def _fmt(v: float) -> str:
+    return "inf" if not np.isfinite(v) else f"{v:.4g}"
+
+
+def summary(scenario) -> str:
+    """A readable multi-line summary of a scenario."""
+    from .dynamics.kinematics import ee_pose, tray_pose
+    from .dynamics.spatial import matrix_to_cardan
+    from .scenario.scenario import static_margins
+
+    r = scenario.robot
+    lim = r.limits()
+    lines = [
+        f"scenario  {scenario.name}   ({scenario.source})",
+        f"robot     {r.name}   file {r.source}",
+        f"          {r.n_joints} joints, EE link {r.ee_link!r}, tray offset xyz {np.round(np.asarray(r.tray_pos), 4).tolist()}",
+        f"ocp       N = {scenario.N}, k = {float(scenario.k):g}",
+        "",
+        f"{'joint':<10}{'q_min':>9}{'q_max':>9}{'qd_max':>9}{'qdd_max':>9}{'qddd_max':>10}{'tau_max':>9}"
+        f"{'visc':>8}{'coul':>8}{'arm':>8}{'q0':>9}{'qe':>9}",
+    ]
+    for j, name in enumerate(r.joint_names):
+        lines.append(
+            f"{name:<10}"
+            + "".join(f"{_fmt(lim[k][j]):>9}" for k in ("q_min", "q_max", "qd_max", "qdd_max"))
+            + f"{_fmt(lim['qddd_max'][j]):>10}{_fmt(lim['tau_max'][j]):>9}"
+            + f"{_fmt(float(r.damping[j])):>8}{_fmt(float(r.coulomb[j])):>8}{_fmt(float(r.armature[j])):>8}"
+            + f"{float(scenario.q0[j]):>9.4f}{float(scenario.qe[j]):>9.4f}"
+        )
+    lines.append("")
+    for label, q in (("start", scenario.q0), ("goal", scenario.qe)):
+        fl, tr = ee_pose(r, q), tray_pose(r, q)
+        lines.append(
+            f"{label:<6} EE {np.round(np.asarray(fl.pos), 4).tolist()} m   tray {np.round(np.asarray(tr.pos), 4).tolist()} m"
+            f"   tray Cardan {np.round(np.asarray(matrix_to_cardan(tr.rot)), 4).tolist()} rad"
+        )
+    lines.append("")
+    if scenario.n_cups:
+        lines.append(
+            f"{'cup':<8}{'x':>8}{'y':>8}{'mass':>7}{'h_c':>7}{'r0':>7}{'mu0':>6}   static margins at start | goal (<= 0 holds)"
+        )
+        m0, me = static_margins(scenario, scenario.q0), static_margins(scenario, scenario.qe)
+        c = scenario.cups
+        for i, nm in enumerate(scenario.cup_names):
+            marg = "  ".join(f"{k} {m0[k][i]:+.3f}|{me[k][i]:+.3f}" for k in ("lift", "slip", "tip", "twist"))
+            lines.append(
+                f"{nm:<8}{float(c.position[i, 0]):>8.3f}{float(c.position[i, 1]):>8.3f}{float(c.mass[i]):>7.3f}"
+                f"{float(c.com_height[i]):>7.3f}{float(c.footprint_radius[i]):>7.3f}{float(c.mu0[i]):>6.2f}   {marg}"
+            )
+    else:
+        lines.append("no cups")
+    if scenario.assumptions:
+        lines.append("")
+        lines.append("assumed (not published):")
+        lines.extend(f"  {k}: {v}" for k, v in scenario.assumptions)
+    return "\n".join(lines)
+
+
+def _cmd_check(args) -> int:
+    from .scenario.scenario import load_scenario
+
+    scen = load_scenario(args.scenario)
+    print(summary(scen))
+    print("\nOK: scenario is valid; every cup rests at start and goal.")
+    return 0
+
+
+def _cmd_show(args) -> int:
+    from .scenario.scenario import load_scenario, scenario_json
+
+    scen = load_scenario(args.scenario)
+    print(scenario_json(scen) if args.json else summary(scen))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``jaxwaiter`` command."""
+    p = argparse.ArgumentParser(prog="jaxwaiter", description="Time-optimal waiter motion in JAX.")
+    sub = p.add_subparsers(dest="command", required=True)
+    c = sub.add_parser("check", help="validate a scenario and print a summary")
+    c.add_argument("scenario", help="built-in name (paper) or scenario TOML file")
+    c.set_defaults(func=_cmd_check)
+    s = sub.add_parser("show", help="print the fully resolved scenario")
+    s.add_argument("scenario", help="built-in name (paper) or scenario TOML file")
+    s.add_argument("--json", action="store_true", help="JSON with every number the optimisation uses")
+    s.set_defaults(func=_cmd_show)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the console script."""
+    from .errors import JaxwaiterError
+
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except JaxwaiterError as exc:
+        print(f"jaxwaiter: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Scenarios: file format, validation, built-in tasks, inverse kinematics of start and goal."""

@@ -1,0 +1,421 @@
+"""Scenarios: everything a user states about one waiter-motion task.
+
+File format (TOML; every length in m, angle in rad, mass in kg). Relative paths are relative
+to the scenario file. Unknown keys are errors.
+
+    name = "paper"                      # optional
+    description = "..."                 # optional
+
+    [robot]
+    file = "rx160"                      # built-in robot name, or an MJCF / URDF path
+    ee_link = "tray"                    # body the tray is mounted on
+    tray_offset = { xyz = [0, 0, 0], rpy = [0, 0, 0] }   # tray frame E in the EE link frame
+    coulomb_eps = 0.01                  # rad/s, smoothing of sign(qd) in Coulomb friction
+    gravity = [0, 0, -9.81]             # m/s^2, world frame
+
+    [robot.limits]                      # optional: override the robot file, one value per joint
+    q_min = [...]  q_max = [...]  qd_max = [...]  qdd_max = [...]  qddd_max = [...]  tau_max = [...]
+
+    [tray]
+    extent = [x_min, x_max, y_min, y_max]   # usable tray surface in frame E (cups must fit)
+
+    [[cups]]                            # one table per cup
+    name = "cup1"
+    position = [x, y]                   # footprint centre P in frame E
+    mass = 0.12
+    footprint_radius = 0.025            # r0
+    mu0 = 0.5                           # static friction coefficient
+    height = 0.06                       # solid-cylinder defaults for com_height and inertia
+    com_height = 0.03                   # optional, default height / 2
+    inertia = [ixx, iyy, izz]           # optional, [3] or [3][3] about the COM, frame-E axes
+
+    [start]                             # either joint values ...
+    q = [...]
+    [goal]                              # ... or a tray pose, solved by inverse kinematics
+    position = [x, y, z]                # origin of frame E in the world
+    cardan = [a, b, c]                  # R = Rx(a) Ry(b) Rz(c)
+    q_guess = [...]                     # optional IK start (default: the start's q, or zeros)
+
+    [ocp]
+    N = 150                             # shooting intervals
+    k = 1e-6                            # weight of the jerk term in J = t_e + k sum h u^T u
+
+    [assumptions]                       # optional: field -> one-line reason, printed by check
+    "cups.mu0" = "not published; ..."
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tomllib
+from importlib import resources
+from typing import Any
+
+import jax.numpy as jnp
+import numpy as np
+
+from .._pytree import pytree_dataclass, static_field
+from ..errors import ScenarioError, field_error
+from ..model.cup import Cup, cylinder_inertia, make_cup, stack_cups
+from ..model.loader import load_robot, resolve_robot_path
+from ..model.robot import LIMIT_FIELDS, Robot
+
+BUILTIN_SCENARIOS = ("paper",)
+"""Names of the scenarios shipped with the package."""
+
+_TOP_KEYS = {"name", "description", "robot", "tray", "cups", "start", "goal", "ocp", "assumptions"}
+_ROBOT_KEYS = {"file", "ee_link", "tray_offset", "coulomb_eps", "gravity", "limits"}
+_CUP_KEYS = {"name", "position", "mass", "footprint_radius", "mu0", "height", "com_height", "inertia"}
+_POSE_KEYS = {"q", "position", "cardan", "q_guess"}
+_OCP_KEYS = {"N", "k"}
+_TRAY_KEYS = {"extent"}
+
+
+@pytree_dataclass
+class Scenario:
+    """A waiter-motion task: robot, cups, start and goal, discretisation.
+
+    Numbers are leaves (traced under jit / vmap / grad); the structure (joint count, cup
+    count, N, names) is static."""
+
+    robot: Robot
+    """The arm with its limits and the tray frame."""
+    cups: Cup
+    """The k cups, stacked (fields with a leading axis k)."""
+    q0: Any
+    """[n] start joint values (rad)."""
+    qe: Any
+    """[n] goal joint values (rad)."""
+    k: Any
+    """[] weight of the jerk term in the objective."""
+    tray_extent: Any
+    """[4] usable tray surface (x_min, x_max, y_min, y_max) in frame E (m)."""
+    N: int = static_field(default=150)
+    """Number of shooting intervals."""
+    cup_names: tuple = static_field(default=())
+    """Name of each cup."""
+    name: str = static_field(default="scenario")
+    """Scenario name."""
+    source: str = static_field(default="")
+    """Path of the scenario file."""
+    assumptions: tuple = static_field(default=())
+    """(field, reason) pairs for every assumed number."""
+
+    @property
+    def n_cups(self) -> int:
+        """Number of cups k."""
+        return len(self.cup_names)
+
+
+def builtin_scenario_path(name: str) -> str:
+    """Path of a scenario shipped with the package."""
+    return str(resources.files("jaxwaiter") / "data" / "scenarios" / f"{name}.toml")
+
+
+def _check_keys(table: dict, valid: set, where: str) -> None:
+    for key in table:
+        if key not in valid:
+            raise field_error(f"{where}{key}", table[key], f"an unknown key; valid keys here: {sorted(valid)}")
+
+
+def _vector(value: Any, field: str, shape: tuple) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise field_error(field, value, f"numbers of shape {shape}") from None
+    if arr.shape != shape:
+        raise field_error(field, value, f"an array of shape {shape}, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)) and not field.startswith("robot.limits"):
+        raise field_error(field, value, "finite numbers")
+    return arr
+
+
+def _positive(value: Any, field: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise field_error(field, value, "a positive number")
+    if not np.isfinite(value) or value <= 0:
+        raise field_error(field, value, "a positive number (> 0)")
+    return float(value)
+
+
+def _resolve_pose(robot: Robot, table: dict, field: str, q_default) -> np.ndarray:
+    from ..dynamics.spatial import cardan_to_matrix
+    from .ik import inverse_kinematics
+
+    _check_keys(table, _POSE_KEYS, f"{field}.")
+    n = robot.n_joints
+    if "q" in table:
+        if "position" in table or "cardan" in table:
+            raise field_error(field, table, "either q, or position and cardan, not both")
+        return _vector(table["q"], f"{field}.q", (n,))
+    if "position" not in table or "cardan" not in table:
+        raise field_error(field, table, "a table with q [n], or with position [3] and cardan [3]")
+    pos = _vector(table["position"], f"{field}.position", (3,))
+    cardan = _vector(table["cardan"], f"{field}.cardan", (3,))
+    guess = _vector(table["q_guess"], f"{field}.q_guess", (n,)) if "q_guess" in table else np.asarray(q_default)
+    res = inverse_kinematics(robot, jnp.asarray(pos), cardan_to_matrix(jnp.asarray(cardan)), jnp.asarray(guess))
+    if float(res.position_error) > 1e-8 or float(res.rotation_error) > 1e-8:
+        raise field_error(
+            f"{field}.position/cardan",
+            (pos.tolist(), cardan.tolist()),
+            f"a tray pose the robot reaches inside its joint limits; inverse kinematics from q_guess "
+            f"{np.round(guess, 4).tolist()} stopped {float(res.position_error):.3g} m and "
+            f"{float(res.rotation_error):.3g} rad away (give another q_guess or joint values q)",
+        )
+    return np.asarray(res.q)
+
+
+def _build_cups(raw: list, field: str = "cups") -> tuple[list[Cup], list[str]]:
+    cups, names = [], []
+    if not isinstance(raw, list):
+        raise field_error(field, raw, "an array of tables [[cups]]")
+    for i, c in enumerate(raw):
+        where = f"cups[{i}]"
+        if not isinstance(c, dict):
+            raise field_error(where, c, "a table")
+        _check_keys(c, _CUP_KEYS, where + ".")
+        for req in ("position", "mass", "footprint_radius", "mu0"):
+            if req not in c:
+                raise field_error(f"{where}.{req}", None, "a required field of every cup")
+        name = str(c.get("name", f"cup{i + 1}"))
+        if name in names:
+            raise field_error(f"{where}.name", name, "a name not used by another cup")
+        pos = _vector(c["position"], f"{where}.position", (2,))
+        mass = _positive(c["mass"], f"{where}.mass")
+        r0 = _positive(c["footprint_radius"], f"{where}.footprint_radius")
+        mu0 = _positive(c["mu0"], f"{where}.mu0")
+        height = _positive(c["height"], f"{where}.height") if "height" in c else None
+        com_h = _positive(c["com_height"], f"{where}.com_height") if "com_height" in c else None
+        if height is None and (com_h is None or "inertia" not in c):
+            raise field_error(f"{where}.height", None, "a positive height, or both com_height and inertia")
+        if height is not None and com_h is not None and com_h > height:
+            raise field_error(f"{where}.com_height", com_h, f"a height inside the cup (<= height {height})")
+        inertia = None
+        if "inertia" in c:
+            arr = np.asarray(c["inertia"], dtype=float)
+            if arr.shape == (3,):
+                arr = np.diag(arr)
+            if arr.shape != (3, 3):
+                raise field_error(f"{where}.inertia", c["inertia"], "[ixx, iyy, izz] or a 3x3 matrix")
+            if not np.allclose(arr, arr.T) or np.min(np.linalg.eigvalsh(arr)) < 0:
+                raise field_error(f"{where}.inertia", c["inertia"], "a symmetric positive semidefinite matrix")
+            inertia = arr
+        else:
+            inertia = cylinder_inertia(mass, r0, height)
+        cups.append(make_cup(pos, mass, r0, mu0, height=height, com_height=com_h, inertia=inertia))
+        names.append(name)
+    return cups, names
+
+
+def scenario_from_dict(data: dict, base_dir: str = ".", source: str = "", check_static: bool = True) -> Scenario:
+    """Build and validate a ``Scenario`` from a parsed scenario table (see the module doc)."""
+    _check_keys(data, _TOP_KEYS, "")
+    rob = data.get("robot")
+    if not isinstance(rob, dict) or "file" not in rob:
+        raise field_error("robot.file", None, "a built-in robot name or an MJCF/URDF path")
+    _check_keys(rob, _ROBOT_KEYS, "robot.")
+    rfile = rob["file"]
+    if not os.path.isabs(rfile) and not os.path.exists(rfile):
+        candidate = os.path.join(base_dir, rfile)
+        if os.path.exists(candidate):
+            rfile = candidate
+    if not isinstance(rob.get("coulomb_eps", 0.01), (int, float)):
+        raise field_error("robot.coulomb_eps", rob["coulomb_eps"], "a positive number (rad/s)")
+    robot = load_robot(
+        resolve_robot_path(rfile),
+        ee_link=rob.get("ee_link"),
+        tray_offset=rob.get("tray_offset"),
+        coulomb_eps=_positive(rob.get("coulomb_eps", 0.01), "robot.coulomb_eps"),
+        gravity=_vector(rob.get("gravity", [0.0, 0.0, -9.81]), "robot.gravity", (3,)),
+    )
+    n = robot.n_joints
+    limits = rob.get("limits", {})
+    if not isinstance(limits, dict):
+        raise field_error("robot.limits", limits, "a table of per-joint limit arrays")
+    _check_keys(limits, set(LIMIT_FIELDS), "robot.limits.")
+    robot = robot.with_limits(**{k: _vector(v, f"robot.limits.{k}", (n,)) for k, v in limits.items()})
+    lim = robot.limits()
+    for key in ("qd_max", "qdd_max", "qddd_max", "tau_max"):
+        bad = np.where(~(lim[key] > 0))[0]
+        if bad.size:
+            j = int(bad[0])
+            raise field_error(f"limits.{key}[{j}] ({robot.joint_names[j]})", float(lim[key][j]), "a positive limit")
+    if np.any(lim["q_min"] >= lim["q_max"]):
+        j = int(np.where(lim["q_min"] >= lim["q_max"])[0][0])
+        raise field_error(f"limits.q_min[{j}]", float(lim["q_min"][j]), f"below q_max[{j}] = {lim['q_max'][j]}")
+
+    tray = data.get("tray", {})
+    _check_keys(tray, _TRAY_KEYS, "tray.")
+    extent = _vector(tray["extent"], "tray.extent", (4,)) if "extent" in tray else np.array([-1e9, 1e9, -1e9, 1e9])
+    if extent[0] >= extent[1] or extent[2] >= extent[3]:
+        raise field_error("tray.extent", extent.tolist(), "[x_min, x_max, y_min, y_max] with x_min < x_max, y_min < y_max")
+
+    cups, names = _build_cups(data.get("cups", []))
+    for i, (c, nm) in enumerate(zip(cups, names)):
+        x, y = np.asarray(c.position)
+        r0 = float(c.footprint_radius)
+        if x - r0 < extent[0] or x + r0 > extent[1] or y - r0 < extent[2] or y + r0 > extent[3]:
+            raise field_error(
+                f"cups[{i}].position ({nm})",
+                [float(x), float(y)],
+                f"a footprint (radius {r0} m) inside the tray extent {extent.tolist()} (x_min, x_max, y_min, y_max)",
+            )
+    for i in range(len(cups)):
+        for j in range(i + 1, len(cups)):
+            dist = float(np.linalg.norm(np.asarray(cups[i].position) - np.asarray(cups[j].position)))
+            rsum = float(cups[i].footprint_radius + cups[j].footprint_radius)
+            if dist < rsum:
+                raise field_error(
+                    f"cups[{j}].position ({names[j]})",
+                    np.asarray(cups[j].position).tolist(),
+                    f"a footprint not overlapping {names[i]} (centre distance {dist:.4f} m < {rsum:.4f} m)",
+                )
+
+    if "start" not in data or "goal" not in data:
+        raise field_error("start" if "start" not in data else "goal", None, "a table with q, or position and cardan")
+    q0 = _resolve_pose(robot, data["start"], "start", np.zeros(n))
+    qe = _resolve_pose(robot, data["goal"], "goal", q0)
+    for field, q in (("start.q", q0), ("goal.q", qe)):
+        out = np.where((q < lim["q_min"]) | (q > lim["q_max"]))[0]
+        if out.size:
+            j = int(out[0])
+            raise field_error(
+                f"{field}[{j}] ({robot.joint_names[j]})",
+                float(q[j]),
+                f"a value inside the joint limits [{lim['q_min'][j]:.6g}, {lim['q_max'][j]:.6g}] rad",
+            )
+
+    ocp = data.get("ocp", {})
+    _check_keys(ocp, _OCP_KEYS, "ocp.")
+    N = ocp.get("N", 150)
+    if isinstance(N, bool) or not isinstance(N, int) or N < 2:
+        raise field_error("ocp.N", N, "an integer >= 2 (the paper uses 150)")
+    k = ocp.get("k", 1e-6)
+    if isinstance(k, bool) or not isinstance(k, (int, float)) or k < 0:
+        raise field_error("ocp.k", k, "a number >= 0 (the paper uses 1e-6; 0 is pure time-optimal)")
+
+    assumptions = data.get("assumptions", {})
+    if not isinstance(assumptions, dict):
+        raise field_error("assumptions", assumptions, "a table of field = reason strings")
+
+    scen = Scenario(
+        robot=robot,
+        cups=stack_cups(cups),
+        q0=jnp.asarray(q0),
+        qe=jnp.asarray(qe),
+        k=jnp.asarray(float(k)),
+        tray_extent=jnp.asarray(extent),
+        N=N,
+        cup_names=tuple(names),
+        name=str(data.get("name", os.path.splitext(os.path.basename(source))[0] if source else "scenario")),
+        source=source,
+        assumptions=tuple((str(a), str(b)) for a, b in assumptions.items()),
+    )
+    if check_static and scen.n_cups:
+        check_static_margins(scen)
+    return scen
+
+
+def static_margins(scenario: Scenario, q) -> dict[str, np.ndarray]:
+    """The four contact margins [k] of every cup at rest at joint values q."""
+    from ..dynamics.contact import margins_at
+
+    z = jnp.zeros(scenario.robot.n_joints)
+    m = margins_at(scenario.robot, scenario.cups, jnp.asarray(q), z, z)
+    return {key: np.asarray(v) for key, v in m._asdict().items()}
+
+
+def check_static_margins(scenario: Scenario) -> None:
+    """Raise if a cup already lifts, slips, tips or twists at rest at the start or goal."""
+    for where, q in (("start", scenario.q0), ("goal", scenario.qe)):
+        margins = static_margins(scenario, q)
+        for cond, vals in margins.items():
+            for i, v in enumerate(vals):
+                if v > 0:
+                    raise field_error(
+                        f"{where} (cup {scenario.cup_names[i]})",
+                        np.asarray(q).round(6).tolist(),
+                        f"a configuration where every cup rests; the {cond} margin at rest is "
+                        f"{v:+.4f} > 0 (tilt the tray less, or raise mu0 / footprint_radius)",
+                    )
+
+
+def load_scenario(path_or_name: str, *, check_static: bool = True) -> Scenario:
+    """Load a scenario: a built-in name (``'paper'``) or a TOML file path."""
+    if path_or_name in BUILTIN_SCENARIOS:
+        path = builtin_scenario_path(path_or_name)
+    else:
+        path = path_or_name
+        if not os.path.isfile(path):
+            raise field_error("scenario", path, f"a scenario TOML file or a built-in name {BUILTIN_SCENARIOS}")
+    try:
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"scenario file {path!r} is not valid TOML: {exc}") from exc
+    return scenario_from_dict(data, base_dir=os.path.dirname(os.path.abspath(path)), source=os.path.abspath(path), check_static=check_static)
+
+
+def scenario_to_dict(scenario: Scenario) -> dict:
+    """Every number the optimisation uses, as plain JSON-ready data (inf written as null)."""
+
+    def clean(x):
+        a = np.asarray(x, dtype=float)
+        return [None if not np.isfinite(v) else float(v) for v in a.ravel()] if a.ndim else (float(a) if np.isfinite(a) else None)
+
+    def shaped(x):
+        a = np.asarray(x, dtype=float)
+        flat = clean(a)
+        return np.array(flat, dtype=object).reshape(a.shape).tolist() if a.ndim else flat
+
+    r = scenario.robot
+    robot = {
+        "name": r.name,
+        "file": r.source,
+        "ee_link": r.ee_link,
+        "joint_names": list(r.joint_names),
+        "link_names": list(r.link_names),
+        "joint_types": list(r.joint_types),
+        "joint_axes": [list(a) for a in r.joint_axes],
+        "parents": list(r.parents),
+    }
+    for f in (
+        "link_pos link_rot joint_anchor mass com inertia ee_pos ee_rot tray_pos tray_rot "
+        "q_min q_max qd_max qdd_max qddd_max tau_max damping coulomb armature coulomb_eps gravity"
+    ).split():
+        robot[f] = shaped(getattr(r, f))
+    cups = []
+    for i, nm in enumerate(scenario.cup_names):
+        c = {"name": nm}
+        for f in ("position", "mass", "com_height", "inertia", "footprint_radius", "mu0"):
+            c[f] = shaped(getattr(scenario.cups, f)[i])
+        cups.append(c)
+    return {
+        "name": scenario.name,
+        "source": scenario.source,
+        "robot": robot,
+        "tray": {"extent": shaped(scenario.tray_extent)},
+        "cups": cups,
+        "start": {"q": shaped(scenario.q0)},
+        "goal": {"q": shaped(scenario.qe)},
+        "ocp": {"N": scenario.N, "k": float(scenario.k)},
+        "assumptions": dict(scenario.assumptions),
+    }
+
+
+def scenario_json(scenario: Scenario) -> str:
+    """``scenario_to_dict`` as indented JSON."""
+    return json.dumps(scenario_to_dict(scenario), indent=2)
+
+
+__all__ = [
+    "Scenario",
+    "load_scenario",
+    "scenario_from_dict",
+    "scenario_to_dict",
+    "scenario_json",
+    "static_margins",
+    "check_static_margins",
+    "BUILTIN_SCENARIOS",
+]
