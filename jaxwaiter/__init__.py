@@ -25,6 +25,7 @@ from .errors import JaxwaiterError, ModelError, ScenarioError  # noqa: E402
 from .model.cup import Cup, make_cup, stack_cups  # noqa: E402
 from .model.loader import load_robot  # noqa: E402
 from .model.robot import Robot  # noqa: E402
+from .scenario.scenario import Scenario, load_scenario  # noqa: E402
 
 __version__ = "0.1.0"
 
@@ -34,6 +35,7 @@ __all__ = [
     "JaxwaiterError",
     "ModelError",
     "Robot",
+    "Scenario",
     "ScenarioError",
     "contact_margins",
     "contact_wrenches_tray",
@@ -43,6 +45,7 @@ __all__ = [
     "joint_friction",
     "link_poses",
     "load_robot",
+    "load_scenario",
     "make_cup",
     "stack_cups",
     "tray_jacobian",

@@ -27,7 +27,7 @@ import numpy as np
 from ..errors import ModelError, field_error
 from .robot import HINGE, SLIDE, Robot
 
-BUILTIN_ROBOTS = ("rx160",)
+BUILTIN_ROBOTS = ("rx160", "ur5e", "panda")
 """Names of the robot files shipped with the package."""
 
 _CUSTOM_LIMITS = {
@@ -42,7 +42,8 @@ def builtin_robot_path(name: str) -> str:
     """Path of a robot file shipped with the package (``'rx160'``)."""
     if name not in BUILTIN_ROBOTS:
         raise field_error("robot", name, f"a built-in robot {BUILTIN_ROBOTS} or a file path", ModelError)
-    return str(resources.files("jaxwaiter") / "data" / "robots" / f"{name}.xml")
+    ext = "xml" if name == "rx160" else "urdf"
+    return str(resources.files("jaxwaiter") / "data" / "robots" / f"{name}.{ext}")
 
 
 def resolve_robot_path(path: str) -> str:
@@ -117,6 +118,24 @@ def _prepare_urdf(text: str, root: ET.Element) -> tuple[str, dict[str, dict[str,
     mj = ET.SubElement(root, "mujoco")
     ET.SubElement(mj, "compiler", fusestatic="false", discardvisual="true", inertiafromgeom="false")
     return ET.tostring(root, encoding="unicode"), urdf_limits
+
+
+def model_spec(path: str) -> Any:
+    """A ``mujoco.MjSpec`` of the robot file, prepared as ``load_robot`` compiles it (a URDF
+    without geometry), for building simulation scenes around the same model."""
+    import mujoco
+
+    path = resolve_robot_path(path)
+    text = _read_text(path)
+    root = _root_tag(text, path)
+    if root.tag == "robot":
+        xml, _ = _prepare_urdf(text, root)
+        spec = mujoco.MjSpec.from_string(xml)
+        spec.modelfiledir = os.path.dirname(path)
+        return spec
+    if root.tag == "mujoco":
+        return mujoco.MjSpec.from_file(path)
+    raise ModelError(f"robot file {path!r} has root element <{root.tag}>: expected <mujoco> or <robot>")
 
 
 def compile_model(path: str) -> tuple[Any, dict[str, dict[str, float]], str]:

@@ -1,0 +1,35 @@
+"""Strict test configuration: float64, no implicit rank promotion."""
+
+import os
+
+os.environ.setdefault("JAX_PLATFORMS", "cpu")
+
+import jax  # noqa: E402
+
+jax.config.update("jax_enable_x64", True)
+jax.config.update("jax_numpy_rank_promotion", "raise")
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+import jaxwaiter  # noqa: E402,F401
+
+ROBOTS = [("rx160", "tray"), ("ur5e", "tray"), ("panda", "tray")]
+
+
+@pytest.fixture(params=ROBOTS, ids=[r[0] for r in ROBOTS])
+def robot_case(request):
+    """(name, ee_link, Robot) for every built-in arm, with a non-trivial tray offset."""
+    name, ee = request.param
+    robot = jaxwaiter.load_robot(name, ee_link=ee, tray_offset=([0.01, -0.02, 0.015], [0.05, -0.1, 0.3]))
+    return name, ee, robot
+
+
+def random_state(rng, robot, scale=1.0):
+    """A random non-trivial (q, qd, qdd) inside the joint ranges."""
+    lo = np.where(np.isfinite(robot.q_min), robot.q_min, -3.0)
+    hi = np.where(np.isfinite(robot.q_max), robot.q_max, 3.0)
+    q = rng.uniform(np.maximum(lo, -3.0), np.minimum(hi, 3.0))
+    qd = scale * rng.uniform(-2.0, 2.0, robot.n_joints)
+    qdd = scale * rng.uniform(-6.0, 6.0, robot.n_joints)
+    return q, qd, qdd

@@ -1,0 +1,125 @@
+"""Cup contact wrenches against closed forms, and the four conditions' gradients."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxwaiter as jw
+from jaxwaiter.dynamics.contact import margins_at
+
+G = 9.81
+GANTRY = """<robot name="gantry">
+  <link name="base"/>
+  <link name="cx"><inertial><mass value="5"/><inertia ixx="0.1" iyy="0.1" izz="0.1" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="cy"><inertial><mass value="4"/><inertia ixx="0.1" iyy="0.1" izz="0.1" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="cz"><inertial><mass value="3"/><inertia ixx="0.1" iyy="0.1" izz="0.1" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="spin"><inertial><mass value="2"/><inertia ixx="0.05" iyy="0.05" izz="0.05" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="plate"/>
+  <joint name="x" type="prismatic"><parent link="base"/><child link="cx"/><axis xyz="1 0 0"/><limit lower="-2" upper="2" effort="1000" velocity="3"/></joint>
+  <joint name="y" type="prismatic"><parent link="cx"/><child link="cy"/><axis xyz="0 1 0"/><limit lower="-2" upper="2" effort="1000" velocity="3"/></joint>
+  <joint name="z" type="prismatic"><parent link="cy"/><child link="cz"/><origin xyz="0 0 1"/><axis xyz="0 0 1"/><limit lower="-2" upper="2" effort="1000" velocity="3"/></joint>
+  <joint name="theta" type="revolute"><parent link="cz"/><child link="spin"/><axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="100" velocity="3"/></joint>
+  <joint name="plate_fixed" type="fixed"><parent link="spin"/><child link="plate"/><origin xyz="0 0 0.05"/></joint>
+</robot>
+"""
+
+
+@pytest.fixture(scope="module")
+def gantry(tmp_path_factory):
+    path = tmp_path_factory.mktemp("gantry") / "gantry.urdf"
+    path.write_text(GANTRY)
+    return jw.load_robot(str(path), ee_link="plate")
+
+
+def _cup(position=(0.0, 0.0), mass=0.3, r0=0.03, mu0=0.6, height=0.1):
+    return jw.stack_cups([jw.make_cup(list(position), mass, r0, mu0, height=height)])
+
+
+def test_cup_at_rest_on_level_tray(gantry):
+    cups = _cup()
+    z = jnp.zeros(4)
+    w = np.asarray(jw.contact_wrenches_tray(gantry, cups, z, z, z))[0]
+    np.testing.assert_allclose(w, [0, 0, 0.3 * G, 0, 0, 0], atol=1e-12)
+    m = margins_at(gantry, cups, z, z, z)
+    np.testing.assert_allclose([m.lift[0], m.slip[0], m.tip[0], m.twist[0]], [-1.0, -0.6, -1.0, -0.4], atol=1e-5)
+
+
+def test_paper_start_is_level_so_cups_feel_only_gravity():
+    scen = jw.load_scenario("paper")
+    z = jnp.zeros(6)
+    w = np.asarray(jw.contact_wrenches_tray(scen.robot, scen.cups, scen.q0, z, z))
+    m = np.asarray(scen.cups.mass)
+    np.testing.assert_allclose(w[:, 2], m * G, rtol=1e-12)
+    np.testing.assert_allclose(w[:, [0, 1, 3, 4, 5]], 0.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("theta", [0.0, 0.7, -2.1])
+def test_linear_acceleration_gives_f_equals_m_a_and_tipping_moment(gantry, theta):
+    mass, height = 0.3, 0.1
+    cups = _cup(position=(0.04, -0.02), mass=mass, height=height)
+    a = np.array([2.5, -1.2, 0.8])
+    q = jnp.asarray([0.3, -0.2, 0.1, theta])
+    qd = jnp.asarray([0.5, 0.4, -0.3, 0.0])  # pure translation: velocity plays no role
+    qdd = jnp.asarray([*a, 0.0])
+    w = np.asarray(jw.contact_wrenches_tray(gantry, cups, q, qd, qdd))[0]
+    rz = np.array([[np.cos(theta), -np.sin(theta), 0], [np.sin(theta), np.cos(theta), 0], [0, 0, 1]])
+    f_world = mass * (a + np.array([0, 0, G]))
+    np.testing.assert_allclose(w[:3], rz.T @ f_world, atol=1e-12)
+    h_c = height / 2
+    m_world = np.cross([0, 0, h_c], f_world)
+    np.testing.assert_allclose(w[3:], rz.T @ m_world, atol=1e-12)
+    # tipping moment magnitude m |a_t| h_c, no twist
+    np.testing.assert_allclose(np.hypot(w[3], w[4]), mass * np.hypot(a[0], a[1]) * h_c, rtol=1e-12)
+    assert abs(w[5]) < 1e-14
+
+
+def test_rotation_about_vertical_axis_centripetal_and_tangential(gantry):
+    mass, R, height = 0.25, 0.35, 0.08
+    cups = _cup(position=(R, 0.0), mass=mass, height=height, r0=0.03)
+    omega, alpha, theta = 1.7, 3.0, 0.4
+    q = jnp.asarray([0.0, 0.0, 0.0, theta])
+    w = np.asarray(jw.contact_wrenches_tray(gantry, cups, q, jnp.asarray([0, 0, 0, omega]), jnp.zeros(4)))[0]
+    # tray frame: the cup sits on the tray x axis, the axis of rotation through the origin
+    np.testing.assert_allclose(w[:3], [-mass * omega**2 * R, 0.0, mass * G], atol=1e-12)
+    np.testing.assert_allclose(np.hypot(w[0], w[1]), mass * omega**2 * R, rtol=1e-12)
+    np.testing.assert_allclose(w[5], 0.0, atol=1e-14)
+    # angular acceleration: tangential m alpha R and twisting moment I_zz alpha
+    w2 = np.asarray(jw.contact_wrenches_tray(gantry, cups, q, jnp.zeros(4), jnp.asarray([0, 0, 0, alpha])))[0]
+    izz = mass * 0.03**2 / 2
+    np.testing.assert_allclose(w2[:3], [0.0, mass * alpha * R, mass * G], atol=1e-12)
+    np.testing.assert_allclose(w2[5], izz * alpha, rtol=1e-12)
+
+
+def test_margin_gradients_match_central_differences():
+    scen = jw.load_scenario("paper")
+    rng = np.random.default_rng(21)
+    q = np.asarray(scen.q0) + rng.uniform(-0.3, 0.3, 6)
+    qd, qdd = rng.uniform(-1.5, 1.5, 6), rng.uniform(-4, 4, 6)
+    x0 = np.concatenate([q, qd, qdd])
+
+    def margins(x):
+        m = margins_at(scen.robot, scen.cups, x[:6], x[6:12], x[12:])
+        return jnp.concatenate([m.lift, m.slip, m.tip, m.twist])
+
+    jac = np.asarray(jax.jacfwd(margins)(jnp.asarray(x0)))
+    h = 1e-6
+    fd = np.stack(
+        [(np.asarray(margins(jnp.asarray(x0 + h * e))) - np.asarray(margins(jnp.asarray(x0 - h * e)))) / (2 * h) for e in np.eye(18)],
+        axis=1,
+    )
+    np.testing.assert_allclose(jac, fd, rtol=1e-6, atol=1e-7)
+
+
+def test_gradient_defined_where_tangential_force_is_zero(gantry):
+    cups = _cup()
+    z = jnp.zeros(4)
+
+    def slip(qdd):
+        return margins_at(gantry, cups, z, z, qdd).slip[0] + margins_at(gantry, cups, z, z, qdd).twist[0]
+
+    g = np.asarray(jax.grad(slip)(z))
+    assert np.all(np.isfinite(g))
+    # by symmetry the derivative of |f_t| at f_t = 0 is zero; only f_z's dependence on a_z remains
+    np.testing.assert_allclose(g[:2], 0.0, atol=1e-12)
+    assert g[2] < 0  # accelerating up presses the cup on: the margins improve
