@@ -1,0 +1,190 @@
+"""The optimal control problem of the waiter motion (problem.md sections 2-4).
+
+Time is normalised: tau = t / t_e in [0, 1], N intervals of length 1/N. With primes for
+tau-derivatives the state is y = (q, q', q'') = (q, t_e qd, t_e^2 qdd) and the control is
+v = q''' = t_e^3 u (piecewise constant). In these variables the triple integrator is linear and
+independent of t_e, so the free final time only enters the constraints and the objective;
+t_e is carried as a constant extra state, s = (y, t_e), which keeps the problem stage-wise.
+
+Shapes (fixed for the whole module; n joints, k cups):
+  s  [N+1, 3n+1]  node states (q, q', q'', t_e)
+  v  [N, n]       jerk in normalised time per interval
+  node constraints    [N+1, 8n+4k]   (q_max, q_min, qd+, qd-, qdd+, qdd-, tau+, tau-, lift, slip, tip, twist)
+  interval constraints [N, 2n]       (jerk +, jerk -)
+  terminal residual   [3n]           y_N - (qe, 0, 0), normalised
+All constraints are normalised and hold where <= 0 (limits: value / limit - 1; cups: the
+margins of dynamics/contact.py).
+
+Objective: J = t_e + k sum_k h u_k^T u_k = t_e + (k / N) sum_k |v_k|^2 / t_e^5.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from .dynamics.contact import contact_margins
+from .dynamics.inverse_dynamics import joint_friction, rigid_body_torques
+from .dynamics.kinematics import _tray_in_last_link, link_motion
+from .dynamics.inverse_dynamics import _link_spatial_inertias
+from .dynamics.spatial import cross_force, point_acceleration
+from .scenario.scenario import Scenario
+
+NODE_GROUPS = ("q_max", "q_min", "qd_pos", "qd_neg", "qdd_pos", "qdd_neg", "tau_pos", "tau_neg")
+CUP_GROUPS = ("lift", "slip", "tip", "twist")
+
+
+def _inv(limit):
+    """1 / limit, 0 where the limit is infinite."""
+    return jnp.where(jnp.isfinite(limit), 1.0 / jnp.where(jnp.isfinite(limit), limit, 1.0), 0.0)
+
+
+def integrator_matrices(n: int, N: int, dtype=jnp.float64):
+    """(A [3n+1, 3n+1], B [3n+1, n]): exact step of the normalised triple integrator, t_e constant."""
+    d = 1.0 / N
+    eye = jnp.eye(n, dtype=dtype)
+    z = jnp.zeros((n, n), dtype=dtype)
+    a = jnp.block([[eye, d * eye, d * d / 2 * eye], [z, eye, d * eye], [z, z, eye]])
+    a = jnp.pad(a, ((0, 1), (0, 1)))
+    a = a.at[-1, -1].set(1.0)
+    b = jnp.concatenate([d**3 / 6 * eye, d * d / 2 * eye, d * eye, jnp.zeros((1, n), dtype=dtype)])
+    return a, b
+
+
+def interpolate(s, v, theta, N: int):
+    """State at fraction theta in [0, 1] of an interval that starts at s with control v
+    (exact polynomial)."""
+    n = v.shape[-1]
+    d = theta / N
+    q, qp, qpp, te = s[:n], s[n : 2 * n], s[2 * n : 3 * n], s[3 * n :]
+    return jnp.concatenate(
+        [q + d * qp + d * d / 2 * qpp + d**3 / 6 * v, qp + d * qpp + d * d / 2 * v, qpp + d * v, te]
+    )
+
+
+class Physical(NamedTuple):
+    """Joint trajectory quantities in physical time at one node."""
+
+    q: Any
+    qd: Any
+    qdd: Any
+    t_e: Any
+
+
+def physical(s, n: int) -> Physical:
+    """(q, qd, qdd, t_e) from a normalised node state s [3n+1]."""
+    te = s[3 * n]
+    return Physical(s[:n], s[n : 2 * n] / te, s[2 * n : 3 * n] / (te * te), te)
+
+
+def torques_and_wrenches(scenario: Scenario, q, qd, qdd):
+    """Motor torques [n] (cups rigidly attached) and cup wrenches [k, 6] in the tray frame,
+    sharing one Newton-Euler forward pass."""
+    robot, cups = scenario.robot, scenario.cups
+    g6 = jnp.concatenate([jnp.zeros(3), -robot.gravity])
+    lm = link_motion(robot, q, qd, qdd, base_acc=g6)
+    inert = _link_spatial_inertias(robot, lm.poses, cups if scenario.n_cups else None)
+    forces = [inert[i] @ lm.acc[i] + cross_force(lm.vel[i], inert[i] @ lm.vel[i]) for i in range(robot.n_joints)]
+    tau = [None] * robot.n_joints
+    for i in reversed(range(robot.n_joints)):
+        tau[i] = lm.axes[i] @ forces[i]
+        par = robot.parents[i]
+        if par >= 0:
+            forces[par] = forces[par] + forces[i]
+    tau = jnp.stack(tau) + robot.armature * qdd + joint_friction(robot, qd)
+    if not scenario.n_cups:
+        return tau, jnp.zeros((0, 6), dtype=tau.dtype)
+    # cups: the link motion above includes gravity as a base acceleration, so the cup's
+    # point acceleration already is a_c - g
+    r_loc, p_loc = _tray_in_last_link(robot)
+    r6, p6 = lm.poses.rot[-1], lm.poses.pos[-1]
+    rt, pt = r6 @ r_loc, p6 + r6 @ p_loc
+    v, a = lm.vel[-1], lm.acc[-1]
+    omega, alpha = v[:3], a[:3]
+
+    def one(cup):
+        d = rt @ jnp.concatenate([jnp.zeros(2), cup.com_height[None]])
+        c = pt + rt @ cup.com_tray
+        force = cup.mass * point_acceleration(v, a, c)
+        i_w = rt @ cup.inertia @ rt.T
+        moment = i_w @ alpha + jnp.cross(omega, i_w @ omega) + jnp.cross(d, force)
+        return jnp.concatenate([rt.T @ force, rt.T @ moment])
+
+    return tau, jax.vmap(one)(cups)
+
+
+def node_constraints(scenario: Scenario, s):
+    """[8n + 4k] normalised node constraints at node state s [3n+1] (see module doc)."""
+    robot = scenario.robot
+    n = robot.n_joints
+    ph = physical(s, n)
+    tau, wrench = torques_and_wrenches(scenario, ph.q, ph.qd, ph.qdd)
+    rng = jnp.where(jnp.isfinite(robot.q_max - robot.q_min), robot.q_max - robot.q_min, 1.0)
+    q_hi = jnp.where(jnp.isfinite(robot.q_max), (ph.q - robot.q_max) / rng, -1.0)
+    q_lo = jnp.where(jnp.isfinite(robot.q_min), (robot.q_min - ph.q) / rng, -1.0)
+    sd = ph.qd * _inv(robot.qd_max)
+    sa = ph.qdd * _inv(robot.qdd_max)
+    st = tau * _inv(robot.tau_max)
+    parts = [q_hi, q_lo, sd - 1.0, -sd - 1.0, sa - 1.0, -sa - 1.0, st - 1.0, -st - 1.0]
+    if scenario.n_cups:
+        m = contact_margins(wrench, scenario.cups)
+        parts += [m.lift, m.slip, m.tip, m.twist]
+    return jnp.concatenate(parts)
+
+
+def interval_constraints(scenario: Scenario, s, v):
+    """[2n] normalised jerk constraints of an interval: u = v / t_e^3."""
+    n = scenario.robot.n_joints
+    te = s[3 * n]
+    su = v / te**3 * _inv(scenario.robot.qddd_max)
+    return jnp.concatenate([su - 1.0, -su - 1.0])
+
+
+def goal_state(scenario: Scenario):
+    """[3n] (qe, 0, 0)."""
+    n = scenario.robot.n_joints
+    return jnp.concatenate([scenario.qe, jnp.zeros(2 * n, dtype=scenario.qe.dtype)])
+
+
+def start_state(scenario: Scenario):
+    """[3n] (q0, 0, 0)."""
+    n = scenario.robot.n_joints
+    return jnp.concatenate([scenario.q0, jnp.zeros(2 * n, dtype=scenario.q0.dtype)])
+
+
+def terminal_scale(scenario: Scenario, t_e):
+    """[3n] scale of the terminal residual: rad, t_e qd_max, t_e^2 qdd_max (finite fallbacks)."""
+    robot = scenario.robot
+    qd = jnp.where(jnp.isfinite(robot.qd_max), robot.qd_max, 10.0)
+    qdd = jnp.where(jnp.isfinite(robot.qdd_max), robot.qdd_max, 100.0)
+    return jnp.concatenate([jnp.ones_like(qd), t_e * qd, t_e * t_e * qdd])
+
+
+def terminal_residual(scenario: Scenario, s_N):
+    """[3n] normalised y_N - (qe, 0, 0): an equality constraint."""
+    n = scenario.robot.n_joints
+    return (s_N[: 3 * n] - goal_state(scenario)) / terminal_scale(scenario, s_N[3 * n])
+
+
+def smoothing_residual(scenario: Scenario, s, v):
+    """[n] residual r with |r|^2 = (k / N) |v|^2 / t_e^5: the jerk term of one interval."""
+    n = scenario.robot.n_joints
+    te = s[3 * n]
+    return jnp.sqrt(scenario.k / scenario.N) * v / te**2.5
+
+
+def objective(scenario: Scenario, S, V):
+    """J = t_e + (k / N) sum |v|^2 / t_e^5 for node states S [N+1, 3n+1] and controls V [N, n]."""
+    n = scenario.robot.n_joints
+    r = jax.vmap(lambda s, v: smoothing_residual(scenario, s, v))(S[:-1], V)
+    return S[0, 3 * n] + jnp.sum(r * r)
+
+
+def constraint_names(scenario: Scenario) -> list[str]:
+    """Names of the node constraint rows (group:joint or group:cup)."""
+    r = scenario.robot
+    names = [f"{g}:{j}" for g in NODE_GROUPS for j in r.joint_names]
+    names += [f"{g}:{c}" for g in CUP_GROUPS for c in scenario.cup_names]
+    return names

@@ -1,0 +1,326 @@
+"""Augmented-Lagrangian multiple-shooting solver with a Riccati-structured Newton inner loop.
+
+Outer loop: multiplier and penalty updates (Hestenes-Powell-Rockafellar). Inner loop: Newton
+steps on the augmented Lagrangian (merit) with the exact stage-wise Hessian from autodiff
+(per node / interval, so the block structure is kept), regularised Levenberg-Marquardt style,
+solved by a Riccati recursion over the N stages with t_e carried as a constant state, and a
+parallel backtracking line search. Everything runs inside one ``jax.jit``; numbers are traced,
+the structure (n, k, N) and the options are static.
+
+Shapes as in ``jaxwaiter.problem``: S [N+1, ns] (ns = 3n+1), V [N, n].
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from ..problem import (
+    integrator_matrices,
+    interval_constraints,
+    node_constraints,
+    objective,
+    smoothing_residual,
+    start_state,
+    terminal_residual,
+)
+from ..scenario.scenario import Scenario
+from .init import rollout
+from .options import SolverOptions
+from .riccati import QuadraticModel, solve_step
+from .status import Status
+
+
+class Multipliers(NamedTuple):
+    """Lagrange multipliers: ``node`` [N+1, m] (>= 0), ``interval`` [N, 2n] (>= 0),
+    ``terminal`` [3n] (free sign)."""
+
+    node: Any
+    interval: Any
+    terminal: Any
+
+
+class Constraints(NamedTuple):
+    """Constraint values (<= 0 inequalities, == 0 terminal) at an iterate."""
+
+    node: Any
+    interval: Any
+    terminal: Any
+
+
+class SolverState(NamedTuple):
+    """The iterate and bookkeeping of the outer loop."""
+
+    s: Any
+    v: Any
+    lam: Multipliers
+    rho: Any
+    reg: Any
+    outer: Any
+    inner_total: Any
+    violation: Any
+    kkt: Any
+    status: Any
+    done: Any
+    stall: Any
+
+
+def _ineq_psi(c, lam, rho):
+    return (jnp.square(jnp.maximum(0.0, lam + rho * c)) - lam * lam) / (2.0 * rho)
+
+
+def constraints(scen: Scenario, s, v) -> Constraints:
+    """All constraint values of the iterate (S, V)."""
+    cn = jax.vmap(lambda x: node_constraints(scen, x))(s)
+    ci = jax.vmap(lambda x, u: interval_constraints(scen, x, u))(s[:-1], v)
+    return Constraints(cn, ci, terminal_residual(scen, s[-1]))
+
+
+def violation(c: Constraints):
+    """Largest normalised violation: max(inequality, 0) and |equality|."""
+    return jnp.maximum(
+        jnp.maximum(jnp.max(jnp.maximum(c.node, 0.0)), jnp.max(jnp.maximum(c.interval, 0.0))),
+        jnp.max(jnp.abs(c.terminal)),
+    )
+
+
+def defects(scen: Scenario, s, v):
+    """[N, ns] shooting defects A s_k + B v_k - s_{k+1}."""
+    n = scen.robot.n_joints
+    a, b = integrator_matrices(n, scen.N, dtype=s.dtype)
+    return s[:-1] @ a.T + v @ b.T - s[1:]
+
+
+def merit(scen: Scenario, s, v, lam: Multipliers, rho):
+    """Augmented Lagrangian (without the defect penalty)."""
+    c = constraints(scen, s, v)
+    val = objective(scen, s, v)
+    val = val + jnp.sum(_ineq_psi(c.node, lam.node, rho)) + jnp.sum(_ineq_psi(c.interval, lam.interval, rho))
+    val = val + jnp.sum(lam.terminal * c.terminal) + 0.5 * rho * jnp.sum(c.terminal * c.terminal)
+    return val
+
+
+def lagrangian(scen: Scenario, s, v, lam: Multipliers):
+    """Lagrangian J + lam^T c (dynamics eliminated by the caller)."""
+    c = constraints(scen, s, v)
+    return (
+        objective(scen, s, v)
+        + jnp.sum(lam.node * c.node)
+        + jnp.sum(lam.interval * c.interval)
+        + jnp.sum(lam.terminal * c.terminal)
+    )
+
+
+def _grad_hess(f):
+    """x, aux -> (Hessian, gradient) of f(x, aux) from one forward-over-reverse pass."""
+
+    def g(x, aux):
+        gr = jax.grad(f)(x, aux)
+        return gr, gr
+
+    return jax.jacfwd(g, has_aux=True)
+
+
+def _psd(h, floor: float = 0.0):
+    """Project symmetric matrices [..., m, m] onto the PSD cone (negative eigenvalues -> floor):
+    a convexification per node that keeps the positive curvature of the exact Hessian."""
+    h = 0.5 * (h + jnp.swapaxes(h, -1, -2))
+    w, q = jnp.linalg.eigh(h)
+    return (q * jnp.maximum(w, floor)[..., None, :]) @ jnp.swapaxes(q, -1, -2)
+
+
+def _gauss_newton_ineq(cfun, x, lam, rho):
+    """(Hessian, gradient) of sum psi(c(x)) with the constraints' curvature dropped."""
+    c = cfun(x)
+    jac = jax.jacfwd(cfun)(x)
+    mult = jnp.maximum(0.0, lam + rho * c)
+    active = (mult > 0.0).astype(x.dtype)
+    return rho * (jac.T * active[None, :]) @ jac, jac.T @ mult
+
+
+def quadratic_model(scen: Scenario, s, v, lam: Multipliers, rho, hessian: str = "gauss_newton") -> QuadraticModel:
+    """Exact stage-wise gradient and Hessian of the merit (autodiff per node and interval)."""
+    n = scen.robot.n_joints
+    ns = 3 * n + 1
+
+    def node_merit(x, ln):
+        return jnp.sum(_ineq_psi(node_constraints(scen, x), ln, rho))
+
+    def interval_merit(xu, li):
+        x, u = xu[:ns], xu[ns:]
+        r = smoothing_residual(scen, x, u)
+        return jnp.sum(r * r) + jnp.sum(_ineq_psi(interval_constraints(scen, x, u), li, rho))
+
+    def terminal_merit(x):
+        c = terminal_residual(scen, x)
+        return jnp.sum(lam.terminal * c) + 0.5 * rho * jnp.sum(c * c)
+
+    xu = jnp.concatenate([s[:-1], v], axis=1)
+    if hessian == "exact_psd":
+        h_node, g_node = jax.vmap(_grad_hess(node_merit))(s, lam.node)
+        h_int, g_int = jax.vmap(_grad_hess(interval_merit))(xu, lam.interval)
+        h_term, g_term = _grad_hess(lambda x, _: terminal_merit(x))(s[-1], None)
+        h_node, h_int, h_term = _psd(h_node), _psd(h_int), _psd(h_term)
+    else:
+        h_node, g_node = jax.vmap(lambda x, l: _gauss_newton_ineq(lambda y: node_constraints(scen, y), x, l, rho))(s, lam.node)
+
+        def int_res(y):
+            return smoothing_residual(scen, y[:ns], y[ns:])
+
+        def int_gn(y, l):
+            h1, g1 = _gauss_newton_ineq(lambda z: interval_constraints(scen, z[:ns], z[ns:]), y, l, rho)
+            r, jr = int_res(y), jax.jacfwd(int_res)(y)
+            return h1 + 2.0 * jr.T @ jr, g1 + 2.0 * jr.T @ r
+
+        h_int, g_int = jax.vmap(int_gn)(xu, lam.interval)
+        ct, jt = terminal_residual(scen, s[-1]), jax.jacfwd(lambda y: terminal_residual(scen, y))(s[-1])
+        h_term, g_term = rho * jt.T @ jt, jt.T @ (lam.terminal + rho * ct)
+
+    h_ss = h_node.at[:-1].add(h_int[:, :ns, :ns]).at[-1].add(h_term)
+    g_s = g_node.at[:-1].add(g_int[:, :ns]).at[-1].add(g_term)
+    g_s = g_s.at[0, 3 * n].add(1.0)  # the objective's t_e
+    return QuadraticModel(h_ss, h_int[:, :ns, ns:], h_int[:, ns:, ns:], g_s, g_int[:, ns:])
+
+
+def kkt_residual(scen: Scenario, s, v, lam: Multipliers):
+    """Scaled stationarity of the Lagrangian with the dynamics eliminated (autodiff through
+    the exact roll-out), and complementarity max |lam_i c_i|. Returns (stationarity, comp)."""
+    n, N = scen.robot.n_joints, scen.N
+    y0 = start_state(scen)
+    te = s[0, 3 * n]
+
+    def lag(z):
+        vv, t = z
+        ss = rollout(y0, t, vv, N)
+        return lagrangian(scen, ss, vv, lam)
+
+    gv, gt = jax.grad(lag)((v, te))
+    u_ref = jnp.where(jnp.isfinite(scen.robot.qddd_max), scen.robot.qddd_max, 1e3)
+    v_scale = te**3 * u_ref
+    stat = jnp.maximum(jnp.max(jnp.abs(gv * v_scale[None, :])), jnp.abs(gt * te)) / jnp.maximum(1.0, te)
+    c = constraints(scen, s, v)
+    comp = jnp.maximum(jnp.max(jnp.abs(lam.node * c.node)), jnp.max(jnp.abs(lam.interval * c.interval)))
+    return stat, comp
+
+
+def _inner(scen: Scenario, s, v, lam, rho, reg, tol, opts: SolverOptions):
+    """Newton iterations on the merit at fixed multipliers and penalty."""
+    n = scen.robot.n_joints
+    a, b = integrator_matrices(n, scen.N, dtype=s.dtype)
+    alphas = 0.5 ** jnp.arange(opts.n_alpha, dtype=s.dtype)
+    y0 = start_state(scen)
+    nu = 1e3  # weight of the defect norm in the line-search merit
+
+    def total_merit(s_, v_):
+        val = merit(scen, s_, v_, lam, rho) + nu * jnp.sum(jnp.abs(defects(scen, s_, v_)))
+        bad = jnp.min(s_[:, 3 * n]) < opts.t_min
+        return jnp.where(bad | ~jnp.isfinite(val), jnp.inf, val)
+
+    def body(carry):
+        s_, v_, reg_, it, _, _ = carry
+        model = quadratic_model(scen, s_, v_, lam, rho, opts.hessian)
+        d = defects(scen, s_, v_)
+        te_ = s_[0, 3 * n]
+        u_ref = jnp.where(jnp.isfinite(scen.robot.qddd_max), scen.robot.qddd_max, 1e3)
+        reg_v = reg_ / jnp.square(te_**3 * u_ref)
+        step = solve_step(model, a, b, d, y0 - s_[0, : 3 * n], 3 * n, reg_v, jnp.reshape(reg_ / te_**2, (1,)))
+        finite = jnp.all(jnp.isfinite(step.ds)) & jnp.all(jnp.isfinite(step.dv))
+        ds = jnp.where(finite, step.ds, 0.0)
+        dv = jnp.where(finite, step.dv, 0.0)
+        m0 = total_merit(s_, v_)
+        _, slope = jax.jvp(lambda x, u: merit(scen, x, u, lam, rho), (s_, v_), (ds, dv))
+        slope = slope - nu * jnp.sum(jnp.abs(d))
+        # trust region on t_e: one step changes it by at most 30 %
+        te = s_[0, 3 * n]
+        a_max = jnp.minimum(1.0, 0.3 * te / jnp.maximum(jnp.abs(ds[0, 3 * n]), 1e-300))
+        al_try = a_max * alphas
+        trial = jax.vmap(lambda al: total_merit(s_ + al * ds, v_ + al * dv))(al_try)
+        ok = (trial <= m0 + opts.armijo * al_try * slope) & jnp.isfinite(trial) & finite & (slope < 0)
+        idx = jnp.argmax(ok)
+        accept = jnp.any(ok)
+        al = jnp.where(accept, al_try[idx], 0.0)
+        s_new, v_new = s_ + al * ds, v_ + al * dv
+        full = accept & (al >= 0.999 * a_max)
+        reg_new = jnp.where(full, reg_ / 3.0, jnp.where(accept & (al >= 0.2 * a_max), reg_, reg_ * 10.0))
+        reg_new = jnp.clip(reg_new, 1e-10, 1e12)
+        decrement = -slope
+        if opts.verbose >= 2:
+            jax.debug.callback(lambda *a: print("    inner", *[f"{float(x):.3e}" for x in a], flush=True), it, m0, al, a_max, decrement, s_[0, 3 * n], ds[0, 3 * n], trial[0]-m0, slope*al_try[0])
+        conv = (accept & (decrement <= tol * jnp.maximum(1.0, jnp.abs(m0)))) | (reg_new >= 1e12)
+        return s_new, v_new, reg_new, it + 1, conv, decrement
+
+    def cond(carry):
+        return (carry[3] < opts.max_inner) & ~carry[4]
+
+    init = (s, v, reg, jnp.zeros((), jnp.int32), jnp.zeros((), bool), jnp.asarray(jnp.inf, s.dtype))
+    s, v, reg, it, _, _ = jax.lax.while_loop(cond, body, init)
+    return s, v, reg, it
+
+
+def _print_progress(outer, inner, te, viol, stat, comp, rho, reg):
+    print(f"  outer {int(outer):3d}  inner {int(inner):4d}  t_e {float(te):.6f} s  violation {float(viol):.2e}  "
+          f"kkt {float(max(stat, comp)):.2e} (stationarity {float(stat):.1e}, complementarity {float(comp):.1e})  "
+          f"rho {float(rho):.0e}  reg {float(reg):.0e}", flush=True)
+
+
+def run(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOptions) -> SolverState:
+    """The outer augmented-Lagrangian loop from the iterate (s0, v0)."""
+    n = scen.robot.n_joints
+    c0 = constraints(scen, s0, v0)
+    state = SolverState(
+        s=s0,
+        v=v0,
+        lam=lam0,
+        rho=jnp.asarray(rho0, s0.dtype),
+        reg=jnp.asarray(opts.reg_init, s0.dtype),
+        outer=jnp.zeros((), jnp.int32),
+        inner_total=jnp.zeros((), jnp.int32),
+        violation=violation(c0),
+        kkt=jnp.asarray(jnp.inf, s0.dtype),
+        status=jnp.asarray(int(Status.MAX_ITERATIONS), jnp.int32),
+        done=jnp.zeros((), bool),
+        stall=jnp.zeros((), jnp.int32),
+    )
+
+    def body(st: SolverState) -> SolverState:
+        tol_in = jnp.maximum(opts.tol_inner * jnp.minimum(1.0, st.violation), 0.01 * opts.tol_kkt)
+        s, v, reg, it = _inner(scen, st.s, st.v, st.lam, st.rho, st.reg, tol_in, opts)
+        c = constraints(scen, s, v)
+        viol = violation(c)
+        lam = Multipliers(
+            jnp.maximum(0.0, st.lam.node + st.rho * c.node),
+            jnp.maximum(0.0, st.lam.interval + st.rho * c.interval),
+            st.lam.terminal + st.rho * c.terminal,
+        )
+        stat, comp = kkt_residual(scen, s, v, lam)
+        kkt = jnp.maximum(stat, comp)
+        finite = jnp.all(jnp.isfinite(s)) & jnp.all(jnp.isfinite(v)) & jnp.isfinite(viol) & jnp.isfinite(kkt)
+        converged = finite & (viol <= opts.tol_feas) & (kkt <= opts.tol_kkt)
+        grow = viol > 0.25 * st.violation
+        rho = jnp.where(grow & (viol > opts.tol_feas), jnp.minimum(st.rho * opts.rho_factor, opts.rho_max), st.rho)
+        at_cap = st.rho >= opts.rho_max
+        stall = jnp.where(at_cap & (viol > 0.5 * st.violation) & (viol > opts.tol_feas), st.stall + 1, 0)
+        infeasible = stall >= 3
+        status = jnp.where(
+            ~finite,
+            int(Status.NAN),
+            jnp.where(converged, int(Status.CONVERGED), jnp.where(infeasible, int(Status.INFEASIBLE), int(Status.MAX_ITERATIONS))),
+        )
+        if opts.verbose:
+            jax.debug.callback(_print_progress, st.outer + 1, st.inner_total + it, s[0, 3 * n], viol, stat, comp, st.rho, reg)
+        new = SolverState(
+            s=s, v=v, lam=lam, rho=rho, reg=reg, outer=st.outer + 1,
+            inner_total=st.inner_total + it, violation=viol, kkt=kkt, status=status.astype(jnp.int32),
+            done=converged | infeasible | ~finite, stall=stall,
+        )
+        # on NaN keep the last finite iterate
+        return jax.tree_util.tree_map(
+            lambda a_, b_: jnp.where(finite, a_, b_), new, st._replace(status=status.astype(jnp.int32), done=jnp.ones((), bool))
+        )
+
+    def cond(st):
+        return (st.outer < opts.max_outer) & ~st.done
+
+    return jax.lax.while_loop(cond, body, state)

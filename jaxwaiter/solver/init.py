@@ -1,0 +1,100 @@
+"""Default initial guess: a rest-to-rest quintic profile, projected onto the exact terminal
+conditions of the discrete integrator, then slowed down until every constraint holds with a
+margin (problem.md: start from a feasible slow motion and let the solver shorten it)."""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from ..problem import goal_state, integrator_matrices, interval_constraints, node_constraints, start_state
+from ..scenario.scenario import Scenario
+
+
+class InitialGuess(NamedTuple):
+    """Consistent node states ``s`` [N+1, 3n+1], controls ``v`` [N, n], and ``feasible``: a
+    final time was found at which every constraint holds with the margin."""
+
+    s: Any
+    v: Any
+    feasible: Any
+    max_constraint: Any
+
+
+def rollout(y0, t_e, v, N: int):
+    """Node states [N+1, 3n+1] from the start y0 [3n], final time t_e and controls v [N, n]."""
+    n = v.shape[1]
+    a, b = integrator_matrices(n, N, dtype=v.dtype)
+    s0 = jnp.concatenate([y0, jnp.reshape(t_e, (1,))])
+
+    def step(s, vk):
+        s1 = a @ s + b @ vk
+        return s1, s1
+
+    _, ss = jax.lax.scan(step, s0, v)
+    return jnp.concatenate([s0[None], ss], axis=0)
+
+
+def quintic_controls(scenario: Scenario):
+    """Controls v [N, n] of the discrete profile closest to the quintic that reaches the goal
+    exactly (rest to rest)."""
+    n, N = scenario.robot.n_joints, scenario.N
+    tau = (jnp.arange(N) + 0.5) / N
+    p3 = 60.0 - 360.0 * tau + 360.0 * tau**2
+    dq = scenario.qe - scenario.q0
+    v = p3[:, None] * dq[None, :]
+    y0, yg = start_state(scenario), goal_state(scenario)
+
+    def end(vv):
+        return rollout(y0, jnp.ones(()), vv, N)[-1, : 3 * n]
+
+    # per joint, the end state is linear in that joint's controls: project onto G v = r
+    g_map = jax.jacfwd(lambda w: rollout(jnp.zeros(3), jnp.ones(()), w[:, None], N)[-1, :3])(jnp.zeros(N))
+    resid = (yg - end(v)).reshape(3, n)  # rows: q, q', q''
+    corr = g_map.T @ jnp.linalg.solve(g_map @ g_map.T, resid)  # [N, n]
+    return v + corr
+
+
+def max_constraint(scenario: Scenario, s, v):
+    """Largest normalised constraint value over all nodes and intervals."""
+    cn = jax.vmap(lambda x: node_constraints(scenario, x))(s)
+    ci = jax.vmap(lambda x, u: interval_constraints(scenario, x, u))(s[:-1], v)
+    return jnp.maximum(jnp.max(cn), jnp.max(ci))
+
+
+def initial_guess(scenario: Scenario, margin: float = 0.1, n_grid: int = 48) -> InitialGuess:
+    """The quintic motion at the shortest final time (on a geometric grid from 0.05 s to 200 s,
+    refined by bisection) at which every constraint is <= -margin."""
+    v1 = quintic_controls(scenario)
+    y0 = start_state(scenario)
+
+    def worst(t_e):
+        v = v1  # y in normalised time does not depend on t_e
+        s = rollout(y0, t_e, v, scenario.N)
+        return max_constraint(scenario, s, v) + margin
+
+    grid = jnp.geomspace(0.05, 200.0, n_grid)
+    vals = jax.vmap(worst)(grid)
+    ok = vals <= 0.0
+    # the longest infeasible time before the feasible tail begins
+    idx_ok = jnp.where(ok, jnp.arange(n_grid), n_grid)
+    # first index from which all later are feasible
+    tail = jnp.flip(jnp.cumprod(jnp.flip(ok).astype(jnp.int32))).astype(bool)
+    first = jnp.argmax(tail)
+    feasible = jnp.any(tail)
+    hi = grid[first]
+    lo = jnp.where(first > 0, grid[jnp.maximum(first - 1, 0)], grid[0] * 0.5)
+
+    def bisect(_, lh):
+        lo_, hi_ = lh
+        mid = jnp.sqrt(lo_ * hi_)
+        good = worst(mid) <= 0.0
+        return jnp.where(good, lo_, mid), jnp.where(good, mid, hi_)
+
+    lo, hi = jax.lax.fori_loop(0, 12, bisect, (lo, hi))
+    t_e = jnp.where(feasible, hi, grid[-1])
+    s = rollout(y0, t_e, v1, scenario.N)
+    del idx_ok
+    return InitialGuess(s, v1, feasible, max_constraint(scenario, s, v1))

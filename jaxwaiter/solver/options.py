@@ -1,0 +1,45 @@
+"""Solver options: an immutable, hashable config (a static argument of the compiled solver)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+
+@dataclasses.dataclass(frozen=True)
+class SolverOptions:
+    """Options of the augmented-Lagrangian multiple-shooting solver (every field has a default)."""
+
+    max_outer: int = 40
+    """Most augmented-Lagrangian (multiplier / penalty) updates."""
+    max_inner: int = 40
+    """Most Gauss-Newton (Riccati) steps per outer iteration."""
+    tol_feas: float = 1e-6
+    """Largest normalised constraint violation accepted as converged."""
+    tol_kkt: float = 1e-6
+    """Largest scaled stationarity residual of the Lagrangian accepted as converged."""
+    tol_inner: float = 1e-3
+    """First inner tolerance on the scaled gradient; tightened with the violation."""
+    rho_init: float = 100.0
+    """Initial penalty parameter."""
+    rho_factor: float = 10.0
+    """Penalty growth when the violation did not fall enough."""
+    rho_max: float = 1e9
+    """Largest penalty; at this cap a stalled violation reads as infeasible."""
+    reg_init: float = 1.0
+    """Initial Levenberg-Marquardt damping, in units of the objective per (scaled variable)^2."""
+    armijo: float = 1e-4
+    """Sufficient-decrease constant of the line search."""
+    n_alpha: int = 12
+    """Step lengths tried in parallel: 1, 1/2, ..., 2^-(n_alpha-1)."""
+    t_min: float = 1e-3
+    """Smallest admissible final time (s)."""
+    init_margin: float = 0.1
+    """The default initial guess is the quintic profile slowed until every constraint <= -init_margin."""
+    fine_factor: int = 10
+    """Constraints are also checked on a grid this many times finer than the nodes."""
+    hessian: str = "gauss_newton"
+    """Inner Hessian: 'gauss_newton' (rho J^T J on the active set, PSD) or 'exact_psd' (exact
+    per-node Hessian of the merit, projected onto the PSD cone)."""
+    verbose: int = 0
+    """Progress printed from inside the compiled solver: 0 none, 1 every outer iteration
+    (t_e, violation, KKT), 2 also every inner step."""

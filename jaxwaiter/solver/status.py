@@ -1,0 +1,27 @@
+"""Result codes of a solve."""
+
+from __future__ import annotations
+
+import enum
+
+
+class Status(enum.IntEnum):
+    """Why a solve stopped."""
+
+    CONVERGED = 0
+    """Feasible within tol_feas and stationary within tol_kkt."""
+    MAX_ITERATIONS = 1
+    """Iteration limit reached before convergence; the best iterate is returned."""
+    INFEASIBLE = 2
+    """The constraints cannot be met (penalty at its cap with the violation stalled, or no
+    feasible initial motion exists, e.g. a cup that slips at rest)."""
+    NAN = 3
+    """A NaN or inf appeared; the last finite iterate is returned."""
+
+
+MESSAGES = {
+    Status.CONVERGED: "converged: constraints hold and the KKT residual is below tolerance",
+    Status.MAX_ITERATIONS: "iteration limit reached: not converged (see max_violation and kkt)",
+    Status.INFEASIBLE: "infeasible: the constraints cannot all be met",
+    Status.NAN: "NaN detected: the iteration produced non-finite values; last finite iterate returned",
+}
