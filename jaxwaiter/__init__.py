@@ -26,6 +26,10 @@ from .model.cup import Cup, make_cup, stack_cups  # noqa: E402
 from .model.loader import load_robot  # noqa: E402
 from .model.robot import Robot  # noqa: E402
 from .scenario.scenario import Scenario, load_scenario  # noqa: E402
+from .solver.options import SolverOptions  # noqa: E402
+from .solver.solution import Solution  # noqa: E402
+from .solver.solve import solve  # noqa: E402
+from .solver.status import Status  # noqa: E402
 
 __version__ = "0.1.0"
 
@@ -36,6 +40,9 @@ __all__ = [
     "ModelError",
     "Robot",
     "Scenario",
+    "Solution",
+    "SolverOptions",
+    "Status",
     "ScenarioError",
     "contact_margins",
     "contact_wrenches_tray",
@@ -46,6 +53,7 @@ __all__ = [
     "link_poses",
     "load_robot",
     "load_scenario",
+    "solve",
     "make_cup",
     "stack_cups",
     "tray_jacobian",

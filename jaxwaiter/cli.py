@@ -2,6 +2,7 @@
 
     jaxwaiter check SCENARIO          validate and print a summary (robot, limits, cups, static margins)
     jaxwaiter show SCENARIO --json    print the fully resolved scenario as JSON
+    jaxwaiter solve SCENARIO --out DIR   time-optimal solve: solution.json, feedforward.csv, figures
 
 SCENARIO is a built-in name (``paper``) or a TOML file. Errors in the input exit with status 2
 and a message that names the field, the value and what would be valid.
@@ -90,6 +91,43 @@ def _cmd_show(args) -> int:
     return 0
 
 
+def _cmd_solve(args) -> int:
+    import time
+
+    from ._pytree import replace
+    from .io import write_solution
+    from .plots import paper_figures
+    from .scenario.scenario import load_scenario
+    from .solver.options import SolverOptions
+    from .solver.solve import solve
+
+    scen = load_scenario(args.scenario)
+    if args.N is not None:
+        if args.N < 2:
+            print(f"jaxwaiter: error: --N = {args.N} is invalid: an integer >= 2", file=sys.stderr)
+            return 2
+        scen = replace(scen, N=args.N)
+    opts = SolverOptions(verbose=0 if args.quiet else 1, max_outer=args.max_outer)
+    print(f"solving {scen.name}: {scen.robot.n_joints} joints, {scen.n_cups} cups, N = {scen.N} (first call compiles)", flush=True)
+    t0 = time.perf_counter()
+    sol = solve(scen, options=opts)
+    wall = time.perf_counter() - t0
+    files = write_solution(scen, sol, args.out)
+    figs = [] if args.no_plots else paper_figures(scen, sol, args.out)
+    act = ", ".join(f"{k} {v:.0%}" for k, v in sol.active_fractions().items() if v > 0)
+    print(
+        f"\nstatus      {sol.message}\n"
+        f"t_e         {float(sol.t_e):.6f} s\n"
+        f"iterations  {int(sol.outer_iterations)} outer, {int(sol.inner_iterations)} Newton steps\n"
+        f"violation   {float(sol.max_violation):.2e} at the nodes, {float(sol.max_violation_fine):.2e} on the {10}x finer grid\n"
+        f"kkt         {float(sol.kkt):.2e}\n"
+        f"time        {float(sol.solve_time):.2f} s solve, {float(sol.compile_time):.1f} s compile, {wall:.1f} s in all\n"
+        f"active      {act or 'none'} of the nodes\n"
+        f"wrote       {files['json']}, {files['csv']}" + (f", {len(figs)} figures" if figs else "")
+    )
+    return 0 if int(sol.status) in (0, 4) else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``jaxwaiter`` command."""
     p = argparse.ArgumentParser(prog="jaxwaiter", description="Time-optimal waiter motion in JAX.")
@@ -101,6 +139,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("scenario", help="built-in name (paper) or scenario TOML file")
     s.add_argument("--json", action="store_true", help="JSON with every number the optimisation uses")
     s.set_defaults(func=_cmd_show)
+    v = sub.add_parser("solve", help="solve the time-optimal motion; write solution.json, feedforward.csv, figures")
+    v.add_argument("scenario", help="built-in name (paper) or scenario TOML file")
+    v.add_argument("--out", required=True, help="output directory")
+    v.add_argument("--N", type=int, default=None, help="override the number of intervals")
+    v.add_argument("--max-outer", type=int, default=40, help="augmented-Lagrangian iteration limit")
+    v.add_argument("--quiet", action="store_true", help="no progress lines")
+    v.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    v.set_defaults(func=_cmd_solve)
     return p
 
 

@@ -65,6 +65,7 @@ class SolverState(NamedTuple):
     status: Any
     done: Any
     stall: Any
+    still: Any
 
 
 def _ineq_psi(c, lam, rho):
@@ -282,6 +283,7 @@ def run(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOptions) ->
         status=jnp.asarray(int(Status.MAX_ITERATIONS), jnp.int32),
         done=jnp.zeros((), bool),
         stall=jnp.zeros((), jnp.int32),
+        still=jnp.zeros((), jnp.int32),
     )
 
     def body(st: SolverState) -> SolverState:
@@ -303,17 +305,28 @@ def run(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOptions) ->
         at_cap = st.rho >= opts.rho_max
         stall = jnp.where(at_cap & (viol > 0.5 * st.violation) & (viol > opts.tol_feas), st.stall + 1, 0)
         infeasible = stall >= 3
+        te_old, te_new = st.s[0, 3 * n], s[0, 3 * n]
+        still = jnp.where(
+            (jnp.abs(te_new - te_old) <= opts.stall_rtol * te_old) & (viol <= opts.tol_feas) & (kkt <= opts.acceptable_kkt),
+            st.still + 1,
+            0,
+        )
+        acceptable = (still >= 3) & ~converged
         status = jnp.where(
             ~finite,
             int(Status.NAN),
-            jnp.where(converged, int(Status.CONVERGED), jnp.where(infeasible, int(Status.INFEASIBLE), int(Status.MAX_ITERATIONS))),
+            jnp.where(
+                converged,
+                int(Status.CONVERGED),
+                jnp.where(infeasible, int(Status.INFEASIBLE), jnp.where(acceptable, int(Status.ACCEPTABLE), int(Status.MAX_ITERATIONS))),
+            ),
         )
         if opts.verbose:
             jax.debug.callback(_print_progress, st.outer + 1, st.inner_total + it, s[0, 3 * n], viol, stat, comp, st.rho, reg)
         new = SolverState(
             s=s, v=v, lam=lam, rho=rho, reg=reg, outer=st.outer + 1,
             inner_total=st.inner_total + it, violation=viol, kkt=kkt, status=status.astype(jnp.int32),
-            done=converged | infeasible | ~finite, stall=stall,
+            done=converged | infeasible | acceptable | ~finite, stall=stall, still=still,
         )
         # on NaN keep the last finite iterate
         return jax.tree_util.tree_map(

@@ -17,6 +17,11 @@ class SolverOptions:
     """Largest normalised constraint violation accepted as converged."""
     tol_kkt: float = 1e-6
     """Largest scaled stationarity residual of the Lagrangian accepted as converged."""
+    acceptable_kkt: float = 1.0
+    """A feasible iterate whose t_e stalled (relative change < stall_rtol for 3 outer
+    iterations) with KKT below this stops with status ACCEPTABLE."""
+    stall_rtol: float = 1e-9
+    """Relative change of t_e per outer iteration that counts as stalled."""
     tol_inner: float = 1e-3
     """First inner tolerance on the scaled gradient; tightened with the violation."""
     rho_init: float = 100.0

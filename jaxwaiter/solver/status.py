@@ -17,6 +17,9 @@ class Status(enum.IntEnum):
     feasible initial motion exists, e.g. a cup that slips at rest)."""
     NAN = 3
     """A NaN or inf appeared; the last finite iterate is returned."""
+    ACCEPTABLE = 4
+    """Feasible within tol_feas and the objective stalled, but the KKT residual stayed above
+    tol_kkt (below acceptable_kkt): a usable, not certified, optimum."""
 
 
 MESSAGES = {
@@ -24,4 +27,5 @@ MESSAGES = {
     Status.MAX_ITERATIONS: "iteration limit reached: not converged (see max_violation and kkt)",
     Status.INFEASIBLE: "infeasible: the constraints cannot all be met",
     Status.NAN: "NaN detected: the iteration produced non-finite values; last finite iterate returned",
+    Status.ACCEPTABLE: "acceptable: constraints hold and t_e stalled, but the KKT residual is above tol_kkt",
 }

@@ -1,0 +1,97 @@
+"""The ``Solution`` pytree: everything a solve returns."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from .._pytree import pytree_dataclass, static_field
+from .status import MESSAGES, Status
+
+
+@pytree_dataclass
+class Solution:
+    """Result of ``jaxwaiter.solve`` (n joints, k cups, N intervals, m node constraints)."""
+
+    status: Any
+    """[] int, a ``Status`` code: 0 converged, 1 max iterations, 2 infeasible, 3 NaN, 4 acceptable."""
+    t_e: Any
+    """[] final time (s)."""
+    time: Any
+    """[N+1] node times (s)."""
+    q: Any
+    """[N+1, n] joint positions (rad)."""
+    qd: Any
+    """[N+1, n] joint speeds (rad/s)."""
+    qdd: Any
+    """[N+1, n] joint accelerations (rad/s^2)."""
+    u: Any
+    """[N, n] joint jerks, constant on each interval (rad/s^3)."""
+    tau: Any
+    """[N+1, n] motor torques with friction, armature and cups (N m)."""
+    wrench: Any
+    """[N+1, k, 6] force and moment the tray exerts on each cup, tray frame E (N, N m)."""
+    node_margins: Any
+    """[N+1, m] normalised node constraints (<= 0 holds); rows named by ``constraint_names``."""
+    jerk_margins: Any
+    """[N, 2n] normalised jerk constraints (+, -)."""
+    terminal_residual: Any
+    """[3n] normalised goal residual (q, q', q'')."""
+    multipliers: Any
+    """``Multipliers`` (node [N+1, m], interval [N, 2n], terminal [3n])."""
+    objective: Any
+    """[] J = t_e + k sum h u^T u."""
+    max_violation: Any
+    """[] largest normalised violation at the nodes and of the goal."""
+    max_violation_fine: Any
+    """[] largest normalised violation on a grid fine_factor times finer (exact interpolation)."""
+    kkt: Any
+    """[] max(stationarity, complementarity)."""
+    stationarity: Any
+    """[] scaled gradient of the Lagrangian (dynamics eliminated), by autodiff."""
+    complementarity: Any
+    """[] max |lambda_i c_i|."""
+    outer_iterations: Any
+    """[] augmented-Lagrangian iterations."""
+    inner_iterations: Any
+    """[] Newton (Riccati) steps in all."""
+    rho: Any
+    """[] final penalty parameter."""
+    s: Any
+    """[N+1, 3n+1] raw normalised node states (for warm starts)."""
+    v: Any
+    """[N, n] raw normalised controls (for warm starts)."""
+    compile_time: Any = None
+    """Seconds spent compiling for this call (0 when the cached solver was reused)."""
+    solve_time: Any = None
+    """Seconds the compiled solve ran (host wall clock)."""
+    constraint_names: tuple = static_field(default=())
+    """Name of each node-constraint row (group:joint or group:cup)."""
+    joint_names: tuple = static_field(default=())
+    """Joint names."""
+    cup_names: tuple = static_field(default=())
+    """Cup names."""
+    reason: str = static_field(default="")
+    """Extra explanation of the status (e.g. why a problem is infeasible)."""
+
+    @property
+    def success(self) -> bool:
+        """True only for a converged solve (feasible and KKT-stationary)."""
+        return int(self.status) == int(Status.CONVERGED)
+
+    @property
+    def message(self) -> str:
+        """Readable status."""
+        st = Status(int(self.status))
+        return MESSAGES[st] + (f" ({self.reason})" if self.reason else "")
+
+    def active_fractions(self, tol: float = 1e-4) -> dict[str, float]:
+        """Fraction of nodes at which each constraint group is active (margin > -tol)."""
+        marg = np.asarray(self.node_margins)
+        groups: dict[str, list[int]] = {}
+        for i, name in enumerate(self.constraint_names):
+            groups.setdefault(name.split(":")[0], []).append(i)
+        out = {g: float(np.mean(np.any(marg[:, idx] > -tol, axis=1))) for g, idx in groups.items()}
+        out["jerk"] = float(np.mean(np.any(np.asarray(self.jerk_margins) > -tol, axis=1)))
+        return out

@@ -1,0 +1,185 @@
+"""``jaxwaiter.solve``: scenario -> time-optimal ``Solution``.
+
+Compiled solvers are cached by problem structure (the pytree structure of the scenario, the
+shapes, and the options); every number is a traced input, so a second scenario with the same
+structure reuses the compiled code. JAX's persistent compilation cache (directory
+``$JAXWAITER_CACHE_DIR``, default ``~/.cache/jaxwaiter/jax``) lets a second process skip the
+compile too.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..problem import constraint_names, interpolate, node_constraints, objective, physical, torques_and_wrenches
+from ..scenario.scenario import Scenario, load_scenario
+from .al import Multipliers, SolverState, constraints, run, violation
+from .init import initial_guess, rollout
+from .options import SolverOptions
+from .solution import Solution
+from .status import Status
+
+_COMPILED: dict[Any, Any] = {}
+_CACHE_SET = False
+
+
+def enable_persistent_cache(path: str | None = None) -> str:
+    """Point JAX's persistent compilation cache at ``path`` (default: $JAXWAITER_CACHE_DIR or
+    ~/.cache/jaxwaiter/jax). Returns the directory."""
+    global _CACHE_SET
+    path = path or os.environ.get("JAXWAITER_CACHE_DIR") or os.path.join(os.path.expanduser("~"), ".cache", "jaxwaiter", "jax")
+    if not _CACHE_SET:
+        os.makedirs(path, exist_ok=True)
+        jax.config.update("jax_compilation_cache_dir", path)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+        _CACHE_SET = True
+    return path
+
+
+def _initial(scen: Scenario, margin):
+    g = initial_guess(scen, margin=margin)
+    c = constraints(scen, g.s, g.v)
+    lam = Multipliers(jnp.zeros_like(c.node), jnp.zeros_like(c.interval), jnp.zeros_like(c.terminal))
+    return g, lam
+
+
+def _solve_core(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOptions) -> SolverState:
+    return run(scen, s0, v0, lam0, rho0, opts)
+
+
+def _postprocess(scen: Scenario, st: SolverState, fine_factor: int):
+    n, N = scen.robot.n_joints, scen.N
+    s, v = st.s, st.v
+    ph = jax.vmap(lambda x: physical(x, n))(s)
+    te = s[0, 3 * n]
+    tau, wrench = jax.vmap(lambda q, qd, qdd: torques_and_wrenches(scen, q, qd, qdd))(ph.q, ph.qd, ph.qdd)
+    c = constraints(scen, s, v)
+    thetas = (jnp.arange(1, fine_factor) / fine_factor).astype(s.dtype)
+    fine_s = jax.vmap(lambda x, u: jax.vmap(lambda th: interpolate(x, u, th, N))(thetas))(s[:-1], v)
+    fine_c = jax.vmap(jax.vmap(lambda x: node_constraints(scen, x)))(fine_s)
+    viol = violation(c)
+    fine_viol = jnp.maximum(viol, jnp.max(jnp.maximum(fine_c, 0.0)))
+    from .al import kkt_residual
+
+    stat, comp = kkt_residual(scen, s, v, st.lam)
+    return dict(
+        t_e=te,
+        time=jnp.linspace(0.0, 1.0, N + 1) * te,
+        q=ph.q,
+        qd=ph.qd,
+        qdd=ph.qdd,
+        u=v / te**3,
+        tau=tau,
+        wrench=wrench,
+        node_margins=c.node,
+        jerk_margins=c.interval,
+        terminal_residual=c.terminal,
+        objective=objective(scen, s, v),
+        max_violation=viol,
+        max_violation_fine=fine_viol,
+        stationarity=stat,
+        complementarity=comp,
+    )
+
+
+def _compiled(name: str, fn, static: tuple, *args):
+    """AOT-compile ``fn`` for the structure of ``args`` (cached); returns (executable, seconds)."""
+    leaves, tree = jax.tree_util.tree_flatten(args)
+    key = (name, tree, tuple((np.shape(x), np.result_type(x)) for x in leaves), static)
+    if key in _COMPILED:
+        return _COMPILED[key], 0.0
+    t0 = time.perf_counter()
+    exe = jax.jit(lambda *a: fn(*a, *static)).lower(*args).compile()
+    _COMPILED[key] = exe
+    return exe, time.perf_counter() - t0
+
+
+def solve(scenario_or_problem: Any, *, options: SolverOptions | None = None, init: Solution | None = None) -> Solution:
+    """Solve the time-optimal waiter-motion problem of a scenario.
+
+    Args:
+      scenario_or_problem: a ``Scenario`` (or a built-in name / TOML path).
+      options: ``SolverOptions`` (defaults if None).
+      init: a previous ``Solution`` of a problem with the same structure: warm start from its
+        iterate, multipliers and penalty.
+    Returns a ``Solution``; check ``solution.status`` / ``solution.message``.
+    """
+    enable_persistent_cache()
+    scen = scenario_or_problem
+    if isinstance(scen, str):
+        scen = load_scenario(scen)
+    if not isinstance(scen, Scenario):
+        raise TypeError(f"scenario_or_problem = {type(scen).__name__} is invalid: a Scenario, a built-in name or a TOML path")
+    opts = options or SolverOptions()
+    compile_time = 0.0
+    reason = ""
+    if init is None:
+        exe, ct = _compiled("init", _initial, (opts.init_margin,), scen)
+        compile_time += ct
+        guess, lam0 = exe(scen)
+        s0, v0, rho0 = guess.s, guess.v, jnp.asarray(opts.rho_init)
+        feasible = bool(guess.feasible)
+        if not feasible:
+            reason = (
+                f"no slow rest-to-rest motion meets the constraints: the largest normalised constraint stays at "
+                f"{float(guess.max_constraint):+.3g} for t_e up to 200 s (for example a cup that slips or tips at rest, "
+                f"or a torque limit below the static load)"
+            )
+    else:
+        if np.shape(init.s) != (scen.N + 1, 3 * scen.robot.n_joints + 1):
+            raise ValueError(f"init has state shape {np.shape(init.s)}; this scenario needs {(scen.N + 1, 3 * scen.robot.n_joints + 1)}")
+        # re-impose the start state and roll out: a consistent warm start
+        n = scen.robot.n_joints
+        y0 = jnp.concatenate([scen.q0, jnp.zeros(2 * n)])
+        s0 = rollout(y0, init.s[0, 3 * n], init.v, scen.N)
+        v0, lam0, rho0 = init.v, init.multipliers, jnp.asarray(init.rho)
+        feasible = True
+
+    if feasible:
+        exe, ct = _compiled("solve", _solve_core, (opts,), scen, s0, v0, lam0, rho0)
+        compile_time += ct
+        t0 = time.perf_counter()
+        st = exe(scen, s0, v0, lam0, rho0)
+        jax.block_until_ready(st)
+        solve_time = time.perf_counter() - t0
+    else:
+        st = SolverState(
+            s=s0, v=v0, lam=lam0, rho=rho0, reg=jnp.asarray(0.0), outer=jnp.asarray(0), inner_total=jnp.asarray(0),
+            violation=jnp.asarray(np.inf), kkt=jnp.asarray(np.inf), status=jnp.asarray(int(Status.INFEASIBLE)),
+            done=jnp.asarray(True), stall=jnp.asarray(0), still=jnp.asarray(0),
+        )
+        solve_time = 0.0
+
+    exe, ct = _compiled("post", _postprocess, (opts.fine_factor,), scen, st)
+    compile_time += ct
+    post = exe(scen, st)
+    status = int(st.status)
+    # never report success with violated constraints
+    if status == int(Status.CONVERGED) and float(post["max_violation"]) > opts.tol_feas:
+        status, reason = int(Status.MAX_ITERATIONS), "converged flag overridden: violation above tol_feas"
+    if status == int(Status.MAX_ITERATIONS) and float(post["max_violation"]) > opts.tol_feas:
+        reason = reason or f"largest violation {float(post['max_violation']):.2e} > tol_feas {opts.tol_feas:g}"
+    kkt = jnp.maximum(post["stationarity"], post["complementarity"])
+    return Solution(
+        status=jnp.asarray(status),
+        multipliers=st.lam,
+        kkt=kkt,
+        outer_iterations=st.outer,
+        inner_iterations=st.inner_total,
+        rho=st.rho,
+        s=st.s,
+        v=st.v,
+        compile_time=compile_time,
+        solve_time=solve_time,
+        constraint_names=tuple(constraint_names(scen)),
+        joint_names=scen.robot.joint_names,
+        cup_names=scen.cup_names,
+        reason=reason,
+        **post,
+    )
