@@ -212,10 +212,8 @@ def _inner(scen: Scenario, s, v, lam, rho, reg, tol, opts: SolverOptions):
     a, b = integrator_matrices(n, scen.N, dtype=s.dtype)
     alphas = 0.5 ** jnp.arange(opts.n_alpha, dtype=s.dtype)
     y0 = start_state(scen)
-    nu = 1e3  # weight of the defect norm in the line-search merit
-
     def total_merit(s_, v_):
-        val = merit(scen, s_, v_, lam, rho) + nu * jnp.sum(jnp.abs(defects(scen, s_, v_)))
+        val = merit(scen, s_, v_, lam, rho)
         bad = jnp.min(s_[:, 3 * n]) < opts.t_min
         return jnp.where(bad | ~jnp.isfinite(val), jnp.inf, val)
 
@@ -232,7 +230,6 @@ def _inner(scen: Scenario, s, v, lam, rho, reg, tol, opts: SolverOptions):
         dv = jnp.where(finite, step.dv, 0.0)
         m0 = total_merit(s_, v_)
         _, slope = jax.jvp(lambda x, u: merit(scen, x, u, lam, rho), (s_, v_), (ds, dv))
-        slope = slope - nu * jnp.sum(jnp.abs(d))
         # trust region on t_e: one step changes it by at most 30 %
         te = s_[0, 3 * n]
         a_max = jnp.minimum(1.0, 0.3 * te / jnp.maximum(jnp.abs(ds[0, 3 * n]), 1e-300))
@@ -242,7 +239,10 @@ def _inner(scen: Scenario, s, v, lam, rho, reg, tol, opts: SolverOptions):
         idx = jnp.argmax(ok)
         accept = jnp.any(ok)
         al = jnp.where(accept, al_try[idx], 0.0)
+        # the normalised dynamics are linear: the step closes the shooting defects; re-project
+        # onto them so that round-off does not accumulate over iterations
         s_new, v_new = s_ + al * ds, v_ + al * dv
+        s_new = rollout(y0, s_new[0, 3 * n], v_new, scen.N)
         full = accept & (al >= 0.999 * a_max)
         reg_new = jnp.where(full, reg_ / 3.0, jnp.where(accept & (al >= 0.2 * a_max), reg_, reg_ * 10.0))
         reg_new = jnp.clip(reg_new, 1e-10, 1e12)
