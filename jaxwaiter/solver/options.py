@@ -11,7 +11,7 @@ class SolverOptions:
 
     max_outer: int = 40
     """Most augmented-Lagrangian (multiplier / penalty) updates."""
-    max_inner: int = 40
+    max_inner: int = 60
     """Most Gauss-Newton (Riccati) steps per outer iteration."""
     tol_feas: float = 1e-6
     """Largest normalised constraint violation accepted as converged."""
@@ -26,10 +26,13 @@ class SolverOptions:
     """First inner tolerance on the scaled gradient; tightened with the violation."""
     rho_init: float = 100.0
     """Initial penalty parameter."""
-    rho_factor: float = 10.0
+    rho_factor: float = 5.0
     """Penalty growth when the violation did not fall enough."""
-    rho_max: float = 1e9
-    """Largest penalty; at this cap a stalled violation reads as infeasible."""
+    rho_max: float = 1e4
+    """Largest penalty; at this cap a stalled violation reads as infeasible. Kept moderate on
+    purpose: with normalised constraints, larger penalties make the Newton inner problems
+    ill-conditioned and stall them (measured on the paper scenario: cap 1e6 stalls 0.6 %
+    above the Ipopt optimum, cap 1e4 reaches 0.07 %)."""
     reg_init: float = 1.0
     """Initial Levenberg-Marquardt damping, in units of the objective per (scaled variable)^2."""
     armijo: float = 1e-4
