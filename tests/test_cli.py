@@ -30,3 +30,19 @@ def test_bad_scenario_exits_2_with_a_message(tmp_path):
     res = _run("check", str(p))
     assert res.returncode == 2
     assert "ee_link" in res.stderr and "nope" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_solve_writes_solution_feedforward_and_figures(tmp_path):
+    out = tmp_path / "paper"
+    res = _run("solve", "paper", "--N", "30", "--out", str(out))
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert "outer" in res.stdout and "t_e" in res.stdout  # progress lines
+    d = json.loads((out / "solution.json").read_text())
+    assert d["status"] in ("converged", "acceptable")
+    assert d["max_violation_nodes"] <= 1e-6
+    assert len(d["q"]) == 31 and len(d["q"][0]) == 6 and len(d["u"]) == 30
+    assert 0.5 < d["t_e"] < 3.0
+    rows = (out / "feedforward.csv").read_text().strip().splitlines()
+    assert rows[0].startswith("time,q_joint_1") and len(rows) == 32
+    for fig in ("fig3_joints.png", "fig4_jerk.png", "fig5_torques.png", "fig6_forces.png", "fig7_tip_twist.png"):
+        assert (out / fig).stat().st_size > 10_000

@@ -102,7 +102,7 @@ def test_a_cup_that_slips_at_rest_is_infeasible_with_a_reason(tmp_path):
     scen = scenario_from_dict(d, base_dir=str(tmp_path), check_static=False)
     sol = jw.solve(scen)
     assert int(sol.status) == jw.Status.INFEASIBLE and not sol.success
-    assert "rest" in sol.message
+    assert "rest" in sol.message and "slip" in sol.message
 
 
 def test_iteration_cap_reports_max_iterations_not_success(tmp_path):

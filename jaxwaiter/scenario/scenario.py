@@ -61,7 +61,7 @@ from ..model.cup import Cup, cylinder_inertia, make_cup, stack_cups
 from ..model.loader import load_robot, resolve_robot_path
 from ..model.robot import LIMIT_FIELDS, Robot
 
-BUILTIN_SCENARIOS = ("paper",)
+BUILTIN_SCENARIOS = ("paper", "ur5e", "panda")
 """Names of the scenarios shipped with the package."""
 
 _TOP_KEYS = {"name", "description", "robot", "tray", "cups", "start", "goal", "ocp", "assumptions"}

@@ -159,11 +159,12 @@ def quadratic_model(scen: Scenario, s, v, lam: Multipliers, rho, hessian: str = 
         return jnp.sum(lam.terminal * c) + 0.5 * rho * jnp.sum(c * c)
 
     xu = jnp.concatenate([s[:-1], v], axis=1)
-    if hessian == "exact_psd":
+    if hessian in ("exact_psd", "exact"):
         h_node, g_node = jax.vmap(_grad_hess(node_merit))(s, lam.node)
         h_int, g_int = jax.vmap(_grad_hess(interval_merit))(xu, lam.interval)
         h_term, g_term = _grad_hess(lambda x, _: terminal_merit(x))(s[-1], None)
-        h_node, h_int, h_term = _psd(h_node), _psd(h_int), _psd(h_term)
+        if hessian == "exact_psd":
+            h_node, h_int, h_term = _psd(h_node), _psd(h_int), _psd(h_term)
     else:
         h_node, g_node = jax.vmap(lambda x, l: _gauss_newton_ineq(lambda y: node_constraints(scen, y), x, l, rho))(s, lam.node)
 

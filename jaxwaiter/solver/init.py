@@ -21,6 +21,8 @@ class InitialGuess(NamedTuple):
     v: Any
     feasible: Any
     max_constraint: Any
+    worst_row: Any
+    """Index of the node-constraint row that is largest at the returned guess (-1: a jerk row)."""
 
 
 def rollout(y0, t_e, v, N: int):
@@ -57,11 +59,17 @@ def quintic_controls(scenario: Scenario):
     return v + corr
 
 
-def max_constraint(scenario: Scenario, s, v):
-    """Largest normalised constraint value over all nodes and intervals."""
+def max_constraint(scenario: Scenario, s, v, margin=0.0):
+    """Largest normalised constraint value over all nodes and intervals, plus ``margin`` for
+    all but the joint-position rows (a start or goal may lie close to a joint limit; the
+    quintic path stays between them). Returns (value, worst node row or -1 for jerk)."""
+    n = scenario.robot.n_joints
     cn = jax.vmap(lambda x: node_constraints(scenario, x))(s)
     ci = jax.vmap(lambda x, u: interval_constraints(scenario, x, u))(s[:-1], v)
-    return jnp.maximum(jnp.max(cn), jnp.max(ci))
+    shift = jnp.where(jnp.arange(cn.shape[1]) < 2 * n, 0.0, margin)
+    rows = jnp.max(cn + shift[None, :], axis=0)
+    worst_node, worst_int = jnp.max(rows), jnp.max(ci) + margin
+    return jnp.maximum(worst_node, worst_int), jnp.where(worst_node >= worst_int, jnp.argmax(rows), -1)
 
 
 def initial_guess(scenario: Scenario, margin: float = 0.1, n_grid: int = 48) -> InitialGuess:
@@ -73,7 +81,7 @@ def initial_guess(scenario: Scenario, margin: float = 0.1, n_grid: int = 48) -> 
     def worst(t_e):
         v = v1  # y in normalised time does not depend on t_e
         s = rollout(y0, t_e, v, scenario.N)
-        return max_constraint(scenario, s, v) + margin
+        return max_constraint(scenario, s, v, margin)[0]
 
     grid = jnp.geomspace(0.05, 200.0, n_grid)
     vals = jax.vmap(worst)(grid)
@@ -97,4 +105,5 @@ def initial_guess(scenario: Scenario, margin: float = 0.1, n_grid: int = 48) -> 
     t_e = jnp.where(feasible, hi, grid[-1])
     s = rollout(y0, t_e, v1, scenario.N)
     del idx_ok
-    return InitialGuess(s, v1, feasible, max_constraint(scenario, s, v1))
+    worst, row = max_constraint(scenario, s, v1)
+    return InitialGuess(s, v1, feasible, worst, row)

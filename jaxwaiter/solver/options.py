@@ -20,7 +20,7 @@ class SolverOptions:
     acceptable_kkt: float = 1.0
     """A feasible iterate whose t_e stalled (relative change < stall_rtol for 3 outer
     iterations) with KKT below this stops with status ACCEPTABLE."""
-    stall_rtol: float = 1e-9
+    stall_rtol: float = 1e-7
     """Relative change of t_e per outer iteration that counts as stalled."""
     tol_inner: float = 1e-3
     """First inner tolerance on the scaled gradient; tightened with the violation."""
@@ -46,8 +46,9 @@ class SolverOptions:
     fine_factor: int = 10
     """Constraints are also checked on a grid this many times finer than the nodes."""
     hessian: str = "gauss_newton"
-    """Inner Hessian: 'gauss_newton' (rho J^T J on the active set, PSD) or 'exact_psd' (exact
-    per-node Hessian of the merit, projected onto the PSD cone)."""
+    """Inner Hessian: 'gauss_newton' (rho J^T J on the active set, PSD), 'exact_psd' (exact
+    per-node Hessian of the merit, projected onto the PSD cone) or 'exact' (exact, indefinite
+    parts handled by the Levenberg-Marquardt damping)."""
     verbose: int = 0
     """Progress printed from inside the compiled solver: 0 none, 1 every outer iteration
     (t_e, violation, KKT), 2 also every inner step."""

@@ -126,10 +126,12 @@ def solve(scenario_or_problem: Any, *, options: SolverOptions | None = None, ini
         s0, v0, rho0 = guess.s, guess.v, jnp.asarray(opts.rho_init)
         feasible = bool(guess.feasible)
         if not feasible:
+            row = int(guess.worst_row)
+            which = constraint_names(scen)[row] if row >= 0 else "jerk"
             reason = (
-                f"no slow rest-to-rest motion meets the constraints: the largest normalised constraint stays at "
-                f"{float(guess.max_constraint):+.3g} for t_e up to 200 s (for example a cup that slips or tips at rest, "
-                f"or a torque limit below the static load)"
+                f"no slow rest-to-rest motion meets the constraints: the largest normalised constraint ({which}) "
+                f"stays at {float(guess.max_constraint):+.3g} > -{opts.init_margin} even at t_e = 200 s; "
+                f"a cup that slips or tips at rest, or a torque limit below the static load, does this"
             )
     else:
         if np.shape(init.s) != (scen.N + 1, 3 * scen.robot.n_joints + 1):
