@@ -26,10 +26,9 @@ import jax
 import jax.numpy as jnp
 
 from .dynamics.contact import contact_margins
-from .dynamics.inverse_dynamics import joint_friction, rigid_body_torques
+from .dynamics.inverse_dynamics import _link_spatial_inertias, backward_pass, joint_friction
 from .dynamics.kinematics import _tray_in_last_link, link_motion
-from .dynamics.inverse_dynamics import _link_spatial_inertias
-from .dynamics.spatial import cross_force, point_acceleration
+from .dynamics.spatial import point_acceleration
 from .scenario.scenario import Scenario
 
 NODE_GROUPS = ("q_max", "q_min", "qd_pos", "qd_neg", "qdd_pos", "qdd_neg", "tau_pos", "tau_neg")
@@ -86,14 +85,7 @@ def torques_and_wrenches(scenario: Scenario, q, qd, qdd):
     g6 = jnp.concatenate([jnp.zeros(3), -robot.gravity])
     lm = link_motion(robot, q, qd, qdd, base_acc=g6)
     inert = _link_spatial_inertias(robot, lm.poses, cups if scenario.n_cups else None)
-    forces = [inert[i] @ lm.acc[i] + cross_force(lm.vel[i], inert[i] @ lm.vel[i]) for i in range(robot.n_joints)]
-    tau = [None] * robot.n_joints
-    for i in reversed(range(robot.n_joints)):
-        tau[i] = lm.axes[i] @ forces[i]
-        par = robot.parents[i]
-        if par >= 0:
-            forces[par] = forces[par] + forces[i]
-    tau = jnp.stack(tau) + robot.armature * qdd + joint_friction(robot, qd)
+    tau = backward_pass(robot, lm, inert) + robot.armature * qdd + joint_friction(robot, qd)
     if not scenario.n_cups:
         return tau, jnp.zeros((0, 6), dtype=tau.dtype)
     # cups: the link motion above includes gravity as a base acceleration, so the cup's

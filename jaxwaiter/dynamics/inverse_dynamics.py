@@ -43,7 +43,12 @@ def rigid_body_torques(robot: Robot, q, qd, qdd, cups: Cup | None = None):
     ``cups`` are added as inertia of the last link (rigidly attached)."""
     g6 = jnp.concatenate([jnp.zeros(3), -robot.gravity])
     lm = link_motion(robot, q, qd, qdd, base_acc=g6)
-    inert = _link_spatial_inertias(robot, lm.poses, cups)
+    return backward_pass(robot, lm, _link_spatial_inertias(robot, lm.poses, cups))
+
+
+def backward_pass(robot: Robot, lm, inert):
+    """Newton-Euler backward pass: joint torques [n] from the links' motion ``lm`` (with
+    gravity as base acceleration) and spatial inertias ``inert`` [n, 6, 6]."""
     forces = [inert[i] @ lm.acc[i] + cross_force(lm.vel[i], inert[i] @ lm.vel[i]) for i in range(robot.n_joints)]
     tau = [None] * robot.n_joints
     for i in reversed(range(robot.n_joints)):
