@@ -304,7 +304,7 @@ def run(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOptions) ->
         grow = viol > 0.25 * st.violation
         rho = jnp.where(grow & (viol > opts.tol_feas), jnp.minimum(st.rho * opts.rho_factor, opts.rho_max), st.rho)
         at_cap = st.rho >= opts.rho_max
-        stall = jnp.where(at_cap & (viol > 0.5 * st.violation) & (viol > opts.tol_feas), st.stall + 1, 0)
+        stall = jnp.where(at_cap & (viol > 0.5 * st.violation) & (viol > opts.infeasible_violation), st.stall + 1, 0)
         infeasible = stall >= 3
         te_old, te_new = st.s[0, 3 * n], s[0, 3 * n]
         still = jnp.where(

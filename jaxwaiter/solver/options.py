@@ -33,6 +33,8 @@ class SolverOptions:
     purpose: with normalised constraints, larger penalties make the Newton inner problems
     ill-conditioned and stall them (measured on the paper scenario: cap 1e6 stalls 0.6 %
     above the Ipopt optimum, cap 1e4 reaches 0.07 %)."""
+    infeasible_violation: float = 1e-3
+    """A violation above this that stalls for 3 outer iterations at rho_max reads as infeasible."""
     reg_init: float = 1.0
     """Initial Levenberg-Marquardt damping, in units of the objective per (scaled variable)^2."""
     armijo: float = 1e-4
@@ -45,7 +47,7 @@ class SolverOptions:
     """The default initial guess is the quintic profile slowed until every constraint <= -init_margin."""
     fine_factor: int = 10
     """Constraints are also checked on a grid this many times finer than the nodes."""
-    hessian: str = "gauss_newton"
+    hessian: str = "exact"
     """Inner Hessian: 'gauss_newton' (rho J^T J on the active set, PSD), 'exact_psd' (exact
     per-node Hessian of the merit, projected onto the PSD cone) or 'exact' (exact, indefinite
     parts handled by the Levenberg-Marquardt damping)."""
