@@ -107,8 +107,11 @@ def _cmd_solve(args) -> int:
             print(f"jaxwaiter: error: --N = {args.N} is invalid: an integer >= 2", file=sys.stderr)
             return 2
         scen = replace(scen, N=args.N)
+    if args.path_following:
+        scen = replace(scen, path_following=True)
     opts = SolverOptions(verbose=0 if args.quiet else 1, max_outer=args.max_outer)
-    print(f"solving {scen.name}: {scen.robot.n_joints} joints, {scen.n_cups} cups, N = {scen.N} (first call compiles)", flush=True)
+    mode = "path following on the joint-space line q0 -> qe" if scen.path_following else "point to point"
+    print(f"solving {scen.name} ({mode}): {scen.robot.n_joints} joints, {scen.n_cups} cups, N = {scen.N} (first call compiles)", flush=True)
     t0 = time.perf_counter()
     sol = solve(scen, options=opts)
     wall = time.perf_counter() - t0
@@ -144,6 +147,7 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--out", required=True, help="output directory")
     v.add_argument("--N", type=int, default=None, help="override the number of intervals")
     v.add_argument("--max-outer", type=int, default=40, help="augmented-Lagrangian iteration limit")
+    v.add_argument("--path-following", action="store_true", help="time-optimal along the straight joint-space line (the paper's baseline)")
     v.add_argument("--quiet", action="store_true", help="no progress lines")
     v.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     v.set_defaults(func=_cmd_solve)

@@ -41,6 +41,7 @@ def solution_to_dict(scenario, sol) -> dict:
         "cup_names": list(sol.cup_names),
         "constraint_names": list(sol.constraint_names),
         "N": int(scenario.N),
+        "path_following": bool(scenario.path_following),
     }
     for f in ("time", "q", "qd", "qdd", "u", "tau", "wrench", "node_margins", "jerk_margins", "terminal_residual", "s", "v"):
         d[f] = _clean(getattr(sol, f))

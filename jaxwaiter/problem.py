@@ -40,6 +40,31 @@ def _inv(limit):
     return jnp.where(jnp.isfinite(limit), 1.0 / jnp.where(jnp.isfinite(limit), limit, 1.0), 0.0)
 
 
+def n_dof(scenario: Scenario) -> int:
+    """Degrees of freedom of the OCP: n joints (point to point) or 1 (path following, where
+    the joints move on the straight line q = q0 + sigma (qe - q0) and sigma is the state)."""
+    return 1 if scenario.path_following else scenario.robot.n_joints
+
+
+def control_scale(scenario: Scenario):
+    """[m] typical jerk of each OCP degree of freedom (for damping and scaled residuals)."""
+    u = jnp.where(jnp.isfinite(scenario.robot.qddd_max), scenario.robot.qddd_max, 1e3)
+    if not scenario.path_following:
+        return u
+    dq = jnp.abs(scenario.qe - scenario.q0)
+    return jnp.reshape(jnp.min(u / jnp.maximum(dq, 1e-9)), (1,))
+
+
+def joint_physical(scenario: Scenario, s) -> "Physical":
+    """Joint-space (q, qd, qdd, t_e) of a node state (either formulation)."""
+    m = n_dof(scenario)
+    ph = physical(s, m)
+    if not scenario.path_following:
+        return ph
+    dq = scenario.qe - scenario.q0
+    return Physical(scenario.q0 + ph.q[0] * dq, ph.qd[0] * dq, ph.qdd[0] * dq, ph.t_e)
+
+
 def integrator_matrices(n: int, N: int, dtype=jnp.float64):
     """(A [3n+1, 3n+1], B [3n+1, n]): exact step of the normalised triple integrator, t_e constant."""
     d = 1.0 / N
@@ -110,8 +135,7 @@ def torques_and_wrenches(scenario: Scenario, q, qd, qdd):
 def node_constraints(scenario: Scenario, s):
     """[8n + 4k] normalised node constraints at node state s [3n+1] (see module doc)."""
     robot = scenario.robot
-    n = robot.n_joints
-    ph = physical(s, n)
+    ph = joint_physical(scenario, s)
     tau, wrench = torques_and_wrenches(scenario, ph.q, ph.qd, ph.qdd)
     rng = jnp.where(jnp.isfinite(robot.q_max - robot.q_min), robot.q_max - robot.q_min, 1.0)
     q_hi = jnp.where(jnp.isfinite(robot.q_max), (ph.q - robot.q_max) / rng, -1.0)
@@ -128,27 +152,33 @@ def node_constraints(scenario: Scenario, s):
 
 def interval_constraints(scenario: Scenario, s, v):
     """[2n] normalised jerk constraints of an interval: u = v / t_e^3."""
-    n = scenario.robot.n_joints
-    te = s[3 * n]
-    su = v / te**3 * _inv(scenario.robot.qddd_max)
+    m = n_dof(scenario)
+    te = s[3 * m]
+    u = v if not scenario.path_following else v[0] * (scenario.qe - scenario.q0)
+    su = u / te**3 * _inv(scenario.robot.qddd_max)
     return jnp.concatenate([su - 1.0, -su - 1.0])
 
 
 def goal_state(scenario: Scenario):
-    """[3n] (qe, 0, 0)."""
-    n = scenario.robot.n_joints
-    return jnp.concatenate([scenario.qe, jnp.zeros(2 * n, dtype=scenario.qe.dtype)])
+    """[3m] (qe, 0, 0), or (1, 0, 0) for path following."""
+    m = n_dof(scenario)
+    end = jnp.ones(1, dtype=scenario.qe.dtype) if scenario.path_following else scenario.qe
+    return jnp.concatenate([end, jnp.zeros(2 * m, dtype=scenario.qe.dtype)])
 
 
 def start_state(scenario: Scenario):
-    """[3n] (q0, 0, 0)."""
-    n = scenario.robot.n_joints
-    return jnp.concatenate([scenario.q0, jnp.zeros(2 * n, dtype=scenario.q0.dtype)])
+    """[3m] (q0, 0, 0), or (0, 0, 0) for path following."""
+    m = n_dof(scenario)
+    start = jnp.zeros(1, dtype=scenario.q0.dtype) if scenario.path_following else scenario.q0
+    return jnp.concatenate([start, jnp.zeros(2 * m, dtype=scenario.q0.dtype)])
 
 
 def terminal_scale(scenario: Scenario, t_e):
     """[3n] scale of the terminal residual: rad, t_e qd_max, t_e^2 qdd_max (finite fallbacks)."""
     robot = scenario.robot
+    if scenario.path_following:
+        one = jnp.ones(1, dtype=robot.qd_max.dtype)
+        return jnp.concatenate([one, t_e * one, t_e * t_e * one])
     qd = jnp.where(jnp.isfinite(robot.qd_max), robot.qd_max, 10.0)
     qdd = jnp.where(jnp.isfinite(robot.qdd_max), robot.qdd_max, 100.0)
     return jnp.concatenate([jnp.ones_like(qd), t_e * qd, t_e * t_e * qdd])
@@ -156,22 +186,23 @@ def terminal_scale(scenario: Scenario, t_e):
 
 def terminal_residual(scenario: Scenario, s_N):
     """[3n] normalised y_N - (qe, 0, 0): an equality constraint."""
-    n = scenario.robot.n_joints
-    return (s_N[: 3 * n] - goal_state(scenario)) / terminal_scale(scenario, s_N[3 * n])
+    m = n_dof(scenario)
+    return (s_N[: 3 * m] - goal_state(scenario)) / terminal_scale(scenario, s_N[3 * m])
 
 
 def smoothing_residual(scenario: Scenario, s, v):
     """[n] residual r with |r|^2 = (k / N) |v|^2 / t_e^5: the jerk term of one interval."""
-    n = scenario.robot.n_joints
-    te = s[3 * n]
-    return jnp.sqrt(scenario.k / scenario.N) * v / te**2.5
+    m = n_dof(scenario)
+    te = s[3 * m]
+    u = v if not scenario.path_following else v[0] * (scenario.qe - scenario.q0)
+    return jnp.sqrt(scenario.k / scenario.N) * u / te**2.5
 
 
 def objective(scenario: Scenario, S, V):
     """J = t_e + (k / N) sum |v|^2 / t_e^5 for node states S [N+1, 3n+1] and controls V [N, n]."""
-    n = scenario.robot.n_joints
+    m = n_dof(scenario)
     r = jax.vmap(lambda s, v: smoothing_residual(scenario, s, v))(S[:-1], V)
-    return S[0, 3 * n] + jnp.sum(r * r)
+    return S[0, 3 * m] + jnp.sum(r * r)
 
 
 def constraint_names(scenario: Scenario) -> list[str]:

@@ -147,3 +147,38 @@ def test_warm_start_and_no_recompilation_for_new_numbers(tmp_path):
     warm = jw.solve(scen2, init=second)
     assert int(warm.inner_iterations) < int(second.inner_iterations)
     assert abs(float(warm.t_e) - float(second.t_e)) <= 1e-4 * float(second.t_e)
+
+
+def test_path_following_equals_point_to_point_for_one_joint(tmp_path):
+    """With one joint the straight line is the only path: both formulations agree."""
+    from jaxwaiter._pytree import replace
+
+    cup = {"position": [0.0, 0.0], "mass": 0.2, "footprint_radius": 0.03, "mu0": 0.4, "height": 0.05}
+    scen = _spinner(tmp_path, radius=0.2, vel=50.0, jerk=5000.0, cups=[cup], q_goal=1.5, N=24)
+    ptp = jw.solve(scen)
+    pf = jw.solve(replace(scen, path_following=True))
+    assert pf.status in (jw.Status.CONVERGED, jw.Status.ACCEPTABLE), pf.message
+    assert np.shape(pf.s) == (25, 4) and np.shape(pf.q) == (25, 1)
+    assert abs(float(pf.t_e) - float(ptp.t_e)) <= 1e-3 * float(ptp.t_e)
+    np.testing.assert_allclose(pf.q[-1], [1.5], atol=1e-6)
+
+
+def test_paper_point_to_point_beats_path_following_and_both_are_feasible():
+    """The paper's comparison at reduced size (N = 30): the PtP optimum is no slower than the
+    time-optimal motion along the straight joint-space line, and friction is active."""
+    from jaxwaiter._pytree import replace
+
+    scen = replace(jw.load_scenario("paper"), N=30)
+    ptp = jw.solve(scen)
+    pf = jw.solve(replace(scen, path_following=True))
+    for sol in (ptp, pf):
+        assert sol.status in (jw.Status.CONVERGED, jw.Status.ACCEPTABLE), sol.message
+        assert float(sol.max_violation) <= 1e-6
+        np.testing.assert_allclose(sol.q[0], scen.q0, atol=1e-9)
+        np.testing.assert_allclose(sol.q[-1], scen.qe, atol=1e-5)
+    assert float(ptp.t_e) <= float(pf.t_e) * (1 + 1e-6)
+    assert pf.active_fractions(tol=1e-3)["slip"] > 0.5
+    # path following keeps the joints on the line: q - q0 is parallel to qe - q0
+    dq = np.asarray(scen.qe - scen.q0)
+    rel = (np.asarray(pf.q) - np.asarray(scen.q0)) / dq[0]
+    np.testing.assert_allclose(rel[:, 1:], 0.0, atol=1e-12)

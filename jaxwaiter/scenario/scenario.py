@@ -101,6 +101,9 @@ class Scenario:
     """Path of the scenario file."""
     assumptions: tuple = static_field(default=())
     """(field, reason) pairs for every assumed number."""
+    path_following: bool = static_field(default=False)
+    """Solve along the straight joint-space line q0 -> qe (time-optimal path following, the
+    paper's baseline) instead of point to point."""
 
     @property
     def n_cups(self) -> int:

@@ -18,6 +18,8 @@ import jax
 import jax.numpy as jnp
 
 from ..problem import (
+    control_scale,
+    n_dof,
     integrator_matrices,
     interval_constraints,
     node_constraints,
@@ -89,7 +91,7 @@ def violation(c: Constraints):
 
 def defects(scen: Scenario, s, v):
     """[N, ns] shooting defects A s_k + B v_k - s_{k+1}."""
-    n = scen.robot.n_joints
+    n = n_dof(scen)
     a, b = integrator_matrices(n, scen.N, dtype=s.dtype)
     return s[:-1] @ a.T + v @ b.T - s[1:]
 
@@ -143,7 +145,7 @@ def _gauss_newton_ineq(cfun, x, lam, rho):
 
 def quadratic_model(scen: Scenario, s, v, lam: Multipliers, rho, hessian: str = "gauss_newton") -> QuadraticModel:
     """Exact stage-wise gradient and Hessian of the merit (autodiff per node and interval)."""
-    n = scen.robot.n_joints
+    n = n_dof(scen)
     ns = 3 * n + 1
 
     def node_merit(x, ln):
@@ -189,7 +191,7 @@ def quadratic_model(scen: Scenario, s, v, lam: Multipliers, rho, hessian: str = 
 def kkt_residual(scen: Scenario, s, v, lam: Multipliers):
     """Scaled stationarity of the Lagrangian with the dynamics eliminated (autodiff through
     the exact roll-out), and complementarity max |lam_i c_i|. Returns (stationarity, comp)."""
-    n, N = scen.robot.n_joints, scen.N
+    n, N = n_dof(scen), scen.N
     y0 = start_state(scen)
     te = s[0, 3 * n]
 
@@ -199,8 +201,7 @@ def kkt_residual(scen: Scenario, s, v, lam: Multipliers):
         return lagrangian(scen, ss, vv, lam)
 
     gv, gt = jax.grad(lag)((v, te))
-    u_ref = jnp.where(jnp.isfinite(scen.robot.qddd_max), scen.robot.qddd_max, 1e3)
-    v_scale = te**3 * u_ref
+    v_scale = te**3 * control_scale(scen)
     stat = jnp.maximum(jnp.max(jnp.abs(gv * v_scale[None, :])), jnp.abs(gt * te)) / jnp.maximum(1.0, te)
     c = constraints(scen, s, v)
     comp = jnp.maximum(jnp.max(jnp.abs(lam.node * c.node)), jnp.max(jnp.abs(lam.interval * c.interval)))
@@ -209,7 +210,7 @@ def kkt_residual(scen: Scenario, s, v, lam: Multipliers):
 
 def _inner(scen: Scenario, s, v, lam, rho, reg, tol, opts: SolverOptions):
     """Newton iterations on the merit at fixed multipliers and penalty."""
-    n = scen.robot.n_joints
+    n = n_dof(scen)
     a, b = integrator_matrices(n, scen.N, dtype=s.dtype)
     alphas = 0.5 ** jnp.arange(opts.n_alpha, dtype=s.dtype)
     y0 = start_state(scen)
@@ -223,8 +224,7 @@ def _inner(scen: Scenario, s, v, lam, rho, reg, tol, opts: SolverOptions):
         model = quadratic_model(scen, s_, v_, lam, rho, opts.hessian)
         d = defects(scen, s_, v_)
         te_ = s_[0, 3 * n]
-        u_ref = jnp.where(jnp.isfinite(scen.robot.qddd_max), scen.robot.qddd_max, 1e3)
-        reg_v = reg_ / jnp.square(te_**3 * u_ref)
+        reg_v = reg_ / jnp.square(te_**3 * control_scale(scen))
         step = solve_step(model, a, b, d, y0 - s_[0, : 3 * n], 3 * n, reg_v, jnp.reshape(reg_ / te_**2, (1,)))
         finite = jnp.all(jnp.isfinite(step.ds)) & jnp.all(jnp.isfinite(step.dv))
         ds = jnp.where(finite, step.ds, 0.0)
@@ -269,7 +269,7 @@ def _print_progress(outer, inner, te, viol, stat, comp, rho, reg):
 
 def run(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOptions) -> SolverState:
     """The outer augmented-Lagrangian loop from the iterate (s0, v0)."""
-    n = scen.robot.n_joints
+    n = n_dof(scen)
     c0 = constraints(scen, s0, v0)
     state = SolverState(
         s=s0,

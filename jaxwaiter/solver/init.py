@@ -9,7 +9,7 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from ..problem import goal_state, integrator_matrices, interval_constraints, node_constraints, start_state
+from ..problem import goal_state, integrator_matrices, interval_constraints, n_dof, node_constraints, start_state
 from ..scenario.scenario import Scenario
 
 
@@ -42,10 +42,10 @@ def rollout(y0, t_e, v, N: int):
 def quintic_controls(scenario: Scenario):
     """Controls v [N, n] of the discrete profile closest to the quintic that reaches the goal
     exactly (rest to rest)."""
-    n, N = scenario.robot.n_joints, scenario.N
+    n, N = n_dof(scenario), scenario.N
     tau = (jnp.arange(N) + 0.5) / N
     p3 = 60.0 - 360.0 * tau + 360.0 * tau**2
-    dq = scenario.qe - scenario.q0
+    dq = (goal_state(scenario) - start_state(scenario))[:n]
     v = p3[:, None] * dq[None, :]
     y0, yg = start_state(scenario), goal_state(scenario)
 

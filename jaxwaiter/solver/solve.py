@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..problem import constraint_names, interpolate, node_constraints, objective, physical, torques_and_wrenches
+from ..problem import constraint_names, interpolate, joint_physical, n_dof, node_constraints, objective, start_state, torques_and_wrenches
 from ..scenario.scenario import Scenario, load_scenario
 from .al import Multipliers, SolverState, constraints, run, violation
 from .init import initial_guess, rollout
@@ -54,9 +54,9 @@ def _solve_core(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOpt
 
 
 def _postprocess(scen: Scenario, st: SolverState, fine_factor: int):
-    n, N = scen.robot.n_joints, scen.N
+    n, N = n_dof(scen), scen.N
     s, v = st.s, st.v
-    ph = jax.vmap(lambda x: physical(x, n))(s)
+    ph = jax.vmap(lambda x: joint_physical(scen, x))(s)
     te = s[0, 3 * n]
     tau, wrench = jax.vmap(lambda q, qd, qdd: torques_and_wrenches(scen, q, qd, qdd))(ph.q, ph.qd, ph.qdd)
     c = constraints(scen, s, v)
@@ -74,7 +74,7 @@ def _postprocess(scen: Scenario, st: SolverState, fine_factor: int):
         q=ph.q,
         qd=ph.qd,
         qdd=ph.qdd,
-        u=v / te**3,
+        u=(v if not scen.path_following else v[:, :1] * (scen.qe - scen.q0)[None, :]) / te**3,
         tau=tau,
         wrench=wrench,
         node_margins=c.node,
@@ -134,11 +134,11 @@ def solve(scenario_or_problem: Any, *, options: SolverOptions | None = None, ini
                 f"a cup that slips or tips at rest, or a torque limit below the static load, does this"
             )
     else:
-        if np.shape(init.s) != (scen.N + 1, 3 * scen.robot.n_joints + 1):
-            raise ValueError(f"init has state shape {np.shape(init.s)}; this scenario needs {(scen.N + 1, 3 * scen.robot.n_joints + 1)}")
+        n = n_dof(scen)
+        if np.shape(init.s) != (scen.N + 1, 3 * n + 1):
+            raise ValueError(f"init has state shape {np.shape(init.s)}; this scenario needs {(scen.N + 1, 3 * n + 1)}")
         # re-impose the start state and roll out: a consistent warm start
-        n = scen.robot.n_joints
-        y0 = jnp.concatenate([scen.q0, jnp.zeros(2 * n)])
+        y0 = start_state(scen)
         s0 = rollout(y0, init.s[0, 3 * n], init.v, scen.N)
         v0, lam0, rho0 = init.v, init.multipliers, jnp.asarray(init.rho)
         feasible = True
