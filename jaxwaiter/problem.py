@@ -26,9 +26,8 @@ import jax
 import jax.numpy as jnp
 
 from .dynamics.contact import contact_margins
-from .dynamics.inverse_dynamics import _link_spatial_inertias, backward_pass, joint_friction
-from .dynamics.kinematics import _tray_in_last_link, link_motion
-from .dynamics.spatial import point_acceleration
+from .dynamics.inverse_dynamics import _link_spatial_inertias, backward_pass, cup_wrenches_from_motion, joint_friction
+from .dynamics.kinematics import link_motion
 from .scenario.scenario import Scenario
 
 NODE_GROUPS = ("q_max", "q_min", "qd_pos", "qd_neg", "qdd_pos", "qdd_neg", "tau_pos", "tau_neg")
@@ -113,23 +112,8 @@ def torques_and_wrenches(scenario: Scenario, q, qd, qdd):
     tau = backward_pass(robot, lm, inert) + robot.armature * qdd + joint_friction(robot, qd)
     if not scenario.n_cups:
         return tau, jnp.zeros((0, 6), dtype=tau.dtype)
-    # cups: the link motion above includes gravity as a base acceleration, so the cup's
-    # point acceleration already is a_c - g
-    r_loc, p_loc = _tray_in_last_link(robot)
-    r6, p6 = lm.poses.rot[-1], lm.poses.pos[-1]
-    rt, pt = r6 @ r_loc, p6 + r6 @ p_loc
-    v, a = lm.vel[-1], lm.acc[-1]
-    omega, alpha = v[:3], a[:3]
-
-    def one(cup):
-        d = rt @ jnp.concatenate([jnp.zeros(2), cup.com_height[None]])
-        c = pt + rt @ cup.com_tray
-        force = cup.mass * point_acceleration(v, a, c)
-        i_w = rt @ cup.inertia @ rt.T
-        moment = i_w @ alpha + jnp.cross(omega, i_w @ omega) + jnp.cross(d, force)
-        return jnp.concatenate([rt.T @ force, rt.T @ moment])
-
-    return tau, jax.vmap(one)(cups)
+    force, moment, rt = cup_wrenches_from_motion(robot, lm, cups)
+    return tau, jnp.concatenate([force @ rt, moment @ rt], axis=-1)
 
 
 def node_constraints(scenario: Scenario, s):

@@ -8,8 +8,8 @@ import jax.numpy as jnp
 
 from ..model.cup import Cup
 from ..model.robot import Robot
-from .kinematics import _tray_in_last_link, link_motion, tray_motion, tray_jacobian
-from .spatial import cross_force, spatial_inertia
+from .kinematics import _tray_in_last_link, link_motion, tray_jacobian
+from .spatial import cross_force, point_acceleration, spatial_inertia
 
 
 def _link_spatial_inertias(robot: Robot, poses, cups: Cup | None = None):
@@ -64,23 +64,34 @@ def inverse_dynamics(robot: Robot, q, qd, qdd):
     return rigid_body_torques(robot, q, qd, qdd) + robot.armature * qdd + joint_friction(robot, qd)
 
 
+def cup_wrenches_from_motion(robot: Robot, lm, cups: Cup):
+    """Force F [k, 3] and moment M_P [k, 3] the tray exerts on each cup, at its footprint
+    centre P, in WORLD axes, from the links' motion ``lm`` computed WITH gravity as the base
+    acceleration (so a point's acceleration is already a - g): paper eq. 2 with the cup
+    moving rigidly with the tray. Also returns the tray rotation (world <- E)."""
+    r_loc, p_loc = _tray_in_last_link(robot)
+    r6, p6 = lm.poses.rot[-1], lm.poses.pos[-1]
+    rt, pt = r6 @ r_loc, p6 + r6 @ p_loc
+    v, a = lm.vel[-1], lm.acc[-1]
+    omega, alpha = v[:3], a[:3]
+
+    def one(cup):
+        d = rt @ jnp.concatenate([jnp.zeros(2), cup.com_height[None]])  # c - P
+        force = cup.mass * point_acceleration(v, a, pt + rt @ cup.com_tray)
+        i_w = rt @ cup.inertia @ rt.T
+        moment = i_w @ alpha + jnp.cross(omega, i_w @ omega) + jnp.cross(d, force)
+        return force, moment
+
+    force, moment = jax.vmap(one)(cups)
+    return force, moment, rt
+
+
 def object_wrenches_world(robot: Robot, cups: Cup, q, qd, qdd):
     """Force F [k, 3] and moment M_P [k, 3] the tray exerts on each cup, at its footprint
     centre P, in WORLD axes (paper eq. 2 with the cup moving rigidly with the tray)."""
-    fm = tray_motion(robot, q, qd, qdd)
-
-    def one(cup):
-        r_p = fm.pos + fm.rot @ jnp.concatenate([cup.position, jnp.zeros(1)])
-        d = fm.rot @ jnp.concatenate([jnp.zeros(2), cup.com_height[None]])  # c - P
-        a_c = fm.acc + jnp.cross(fm.alpha, d + (r_p - fm.pos)) + jnp.cross(
-            fm.omega, jnp.cross(fm.omega, d + (r_p - fm.pos))
-        )
-        force = cup.mass * (a_c - robot.gravity)
-        i_w = fm.rot @ cup.inertia @ fm.rot.T
-        moment = i_w @ fm.alpha + jnp.cross(fm.omega, i_w @ fm.omega) + jnp.cross(d, force)
-        return force, moment
-
-    return jax.vmap(one)(cups)
+    g6 = jnp.concatenate([jnp.zeros(3), -robot.gravity])
+    force, moment, _ = cup_wrenches_from_motion(robot, link_motion(robot, q, qd, qdd, base_acc=g6), cups)
+    return force, moment
 
 
 def inverse_dynamics_with_objects(robot: Robot, cups: Cup, q, qd, qdd, route: str = "jacobian"):

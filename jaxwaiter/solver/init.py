@@ -86,8 +86,6 @@ def initial_guess(scenario: Scenario, margin: float = 0.1, n_grid: int = 48) -> 
     grid = jnp.geomspace(0.05, 200.0, n_grid)
     vals = jax.vmap(worst)(grid)
     ok = vals <= 0.0
-    # the longest infeasible time before the feasible tail begins
-    idx_ok = jnp.where(ok, jnp.arange(n_grid), n_grid)
     # first index from which all later are feasible
     tail = jnp.flip(jnp.cumprod(jnp.flip(ok).astype(jnp.int32))).astype(bool)
     first = jnp.argmax(tail)
@@ -104,6 +102,5 @@ def initial_guess(scenario: Scenario, margin: float = 0.1, n_grid: int = 48) -> 
     lo, hi = jax.lax.fori_loop(0, 12, bisect, (lo, hi))
     t_e = jnp.where(feasible, hi, grid[-1])
     s = rollout(y0, t_e, v1, scenario.N)
-    del idx_ok
     worst, row = max_constraint(scenario, s, v1)
     return InitialGuess(s, v1, feasible, worst, row)
