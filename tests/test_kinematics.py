@@ -27,6 +27,13 @@ def _mj_data(model, robot, q, qd=None):
     return d
 
 
+def _mj_point_jacobian(model, d, point, body, dofs):
+    """MuJoCo's (jacp, jacr) of a world point on ``body``, restricted to the chain dofs."""
+    jacp, jacr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
+    mujoco.mj_jac(model, d, jacp, jacr, point, body)
+    return jacp[:, dofs], jacr[:, dofs]
+
+
 def _mj_tray_point(model, d, robot, r_E):
     ee = model.body(robot.ee_link).id
     R_ee, p_ee = d.xmat[ee].reshape(3, 3), d.xpos[ee]
@@ -65,11 +72,10 @@ def test_tray_point_jacobian_matches_mj_jac(robot_case):
         r_E = rng.uniform(-0.2, 0.2, 3)
         d = _mj_data(model, robot, q)
         _, point, body = _mj_tray_point(model, d, robot, r_E)
-        jacp, jacr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
-        mujoco.mj_jac(model, d, jacp, jacr, point, body)
+        jacp, jacr = _mj_point_jacobian(model, d, point, body, dofs)
         jac = jac_fn(robot, jnp.asarray(q), jnp.asarray(r_E))
-        np.testing.assert_allclose(jac.pos, jacp[:, dofs], atol=1e-10)
-        np.testing.assert_allclose(jac.rot, jacr[:, dofs], atol=1e-10)
+        np.testing.assert_allclose(jac.pos, jacp, atol=1e-10)
+        np.testing.assert_allclose(jac.rot, jacr, atol=1e-10)
 
 
 def test_link_com_jacobian_matches_mj_jacbodycom(robot_case):
@@ -84,11 +90,10 @@ def test_link_com_jacobian_matches_mj_jacbodycom(robot_case):
     b = model.body(robot.link_names[j]).id
     r_link = np.array([0.03, -0.02, 0.05])
     point = d.xpos[b] + d.xmat[b].reshape(3, 3) @ r_link
-    jacp, jacr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
-    mujoco.mj_jac(model, d, jacp, jacr, point, b)
+    jacp, jacr = _mj_point_jacobian(model, d, point, b, dofs)
     jac = link_point_jacobian(robot, jnp.asarray(q), j, jnp.asarray(r_link))
-    np.testing.assert_allclose(jac.pos, jacp[:, dofs], atol=1e-10)
-    np.testing.assert_allclose(jac.rot, jacr[:, dofs], atol=1e-10)
+    np.testing.assert_allclose(jac.pos, jacp, atol=1e-10)
+    np.testing.assert_allclose(jac.rot, jacr, atol=1e-10)
 
 
 def test_tray_point_velocity_and_acceleration_by_central_differences(robot_case):
@@ -102,9 +107,8 @@ def test_tray_point_velocity_and_acceleration_by_central_differences(robot_case)
     def mj_velocity(q, qd, r_E):
         d = _mj_data(model, robot, q)
         _, point, body = _mj_tray_point(model, d, robot, r_E)
-        jacp, jacr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
-        mujoco.mj_jac(model, d, jacp, jacr, point, body)
-        return jacp[:, dofs] @ qd, jacr[:, dofs] @ qd
+        jacp, jacr = _mj_point_jacobian(model, d, point, body, dofs)
+        return jacp @ qd, jacr @ qd
 
     for _ in range(4):
         q, qd, qdd = random_state(rng, robot)

@@ -10,14 +10,13 @@ from __future__ import annotations
 
 from typing import Any, NamedTuple
 
-import jax
 import jax.numpy as jnp
 
 from .._config import G_REF
 from ..model.cup import Cup
 from ..model.robot import Robot
-from .inverse_dynamics import object_wrenches_world
-from .kinematics import tray_pose
+from .inverse_dynamics import cup_wrenches_from_motion
+from .kinematics import link_motion
 
 TWIST_FACTOR = 2.0 / 3.0
 """Torsional friction of a uniformly loaded disc: |M_z| <= (2/3) mu0 r0 f_z."""
@@ -39,8 +38,8 @@ class ContactMargins(NamedTuple):
 def contact_wrenches_tray(robot: Robot, cups: Cup, q, qd, qdd):
     """[k, 6] (f_x, f_y, f_z, M_x, M_y, M_z): force and moment the tray exerts on each cup, at
     its footprint centre P, in the tray frame E."""
-    force, moment = object_wrenches_world(robot, cups, q, qd, qdd)
-    r = tray_pose(robot, q).rot
+    g6 = jnp.concatenate([jnp.zeros(3), -robot.gravity])
+    force, moment, r = cup_wrenches_from_motion(robot, link_motion(robot, q, qd, qdd, base_acc=g6), cups)
     return jnp.concatenate([force @ r, moment @ r], axis=-1)
 
 
@@ -65,5 +64,3 @@ def margins_at(robot: Robot, cups: Cup, q, qd, qdd, eps: float = 1e-6) -> Contac
     """Contact margins of every cup at one state."""
     return contact_margins(contact_wrenches_tray(robot, cups, q, qd, qdd), cups, eps)
 
-
-del jax

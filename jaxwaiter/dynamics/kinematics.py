@@ -5,7 +5,6 @@ from __future__ import annotations
 
 from typing import Any, NamedTuple
 
-import jax
 import jax.numpy as jnp
 
 from ..model.robot import HINGE, Robot
@@ -187,13 +186,6 @@ def tray_jacobian(robot: Robot, q, r_E=None) -> Jacobian:
     return link_point_jacobian(robot, q, robot.n_joints - 1, p_loc + r_loc @ r_E)
 
 
-def tray_acceleration_bias(robot: Robot, q, qd, r_E=None):
-    """Jd qd of the tray point r_E: its acceleration at qdd = 0 (world), [3] linear, [3] angular."""
-    pm = tray_point_motion(robot, q, qd, jnp.zeros_like(qd), jnp.zeros(3) if r_E is None else r_E)
-    fm = tray_motion(robot, q, qd, jnp.zeros_like(qd))
-    return pm.acc, fm.alpha
-
-
 __all__ = [
     "Poses",
     "Pose",
@@ -210,7 +202,5 @@ __all__ = [
     "tray_point_motion",
     "link_point_jacobian",
     "tray_jacobian",
-    "tray_acceleration_bias",
 ]
 
-del jax

@@ -16,7 +16,6 @@ its ``damping``, rotor inertia its ``armature``.
 from __future__ import annotations
 
 import os
-import re
 import xml.etree.ElementTree as ET
 from importlib import resources
 from typing import Any, Sequence

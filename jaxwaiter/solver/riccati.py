@@ -35,7 +35,6 @@ def solve_step(model: QuadraticModel, a, b, defects, ds0_fixed, n_fixed: int, re
     """Backward Riccati sweep, then forward roll-out of the step. ``reg_v`` [nv] is added to
     the diagonal of every Q_vv and ``reg_free`` [ns - n_fixed] to the free part of the initial
     value function (Levenberg-Marquardt damping in the caller's scaling)."""
-    nv = b.shape[1]
     ns = a.shape[0]
 
     def backward(carry, xs):
