@@ -8,7 +8,11 @@ import os
 
 import numpy as np
 
+from .errors import field_error
+from .scenario.scenario import load_scenario, scenario_to_dict
 from .solver.status import Status
+
+_ARRAYS = ("time", "q", "qd", "qdd", "u", "tau", "wrench", "node_margins", "jerk_margins", "terminal_residual", "s", "v")
 
 
 def _clean(x):
@@ -34,6 +38,7 @@ def solution_to_dict(scenario, sol) -> dict:
         "max_violation_nodes": float(sol.max_violation),
         "max_violation_fine_grid": float(sol.max_violation_fine),
         "kkt": float(sol.kkt),
+        "rho": float(sol.rho),
         "stationarity": float(sol.stationarity),
         "complementarity": float(sol.complementarity),
         "active_fractions": sol.active_fractions(),
@@ -42,8 +47,10 @@ def solution_to_dict(scenario, sol) -> dict:
         "constraint_names": list(sol.constraint_names),
         "N": int(scenario.N),
         "path_following": bool(scenario.path_following),
+        "scenario_source": scenario.source,
+        "scenario_resolved": scenario_to_dict(scenario),
     }
-    for f in ("time", "q", "qd", "qdd", "u", "tau", "wrench", "node_margins", "jerk_margins", "terminal_residual", "s", "v"):
+    for f in _ARRAYS:
         d[f] = _clean(getattr(sol, f))
     d["multipliers"] = {k: _clean(v) for k, v in sol.multipliers._asdict().items()}
     return d
@@ -64,3 +71,63 @@ def write_solution(scenario, sol, out_dir: str) -> dict[str, str]:
         for row in arr:
             w.writerow([f"{x:.10g}" for x in row])
     return {"json": jpath, "csv": cpath}
+
+
+def read_solution(path: str):
+    """Read a solution.json written by ``write_solution``: returns ``(scenario, solution)``.
+
+    ``path`` is the file or the directory holding it. The scenario is re-loaded from the file
+    it was solved from (``scenario_source``) with the same N and mode, and checked against the
+    numbers stored with the solution, so a scenario file edited since the solve is reported
+    instead of silently paired with a trajectory it does not belong to.
+    """
+    import jax.numpy as jnp
+
+    from ._pytree import replace
+    from .solver.al import Multipliers
+    from .solver.solution import Solution
+
+    if os.path.isdir(path):
+        path = os.path.join(path, "solution.json")
+    if not os.path.isfile(path):
+        raise field_error("solution", path, "a solution.json written by `jaxwaiter solve` (or its directory)")
+    with open(path) as fh:
+        d = json.load(fh)
+    missing = [k for k in ("scenario_source", "scenario_resolved", "q", "s", "v", "multipliers") if k not in d]
+    if missing:
+        raise field_error("solution", path, f"a solution.json with the fields {missing} (written by jaxwaiter >= 0.1; re-run the solve)")
+    src = d["scenario_source"]
+    scen = load_scenario(src, check_static=False)
+    scen = replace(scen, N=int(d["N"]), path_following=bool(d["path_following"]))
+    now = scenario_to_dict(scen)
+    for key in ("cups", "start", "goal", "ocp"):
+        if now[key] != d["scenario_resolved"][key]:
+            raise field_error(
+                "scenario_source", src,
+                f"the scenario the solution was computed for; its [{key}] differs from the one stored in {path} (re-run the solve)",
+            )
+
+    def arr(x):
+        return jnp.asarray(np.asarray(x, dtype=float))
+
+    sol = Solution(
+        status=jnp.asarray(int(d["status_code"])),
+        t_e=jnp.asarray(float(d["t_e"])),
+        **{f: arr(d[f]) for f in _ARRAYS},
+        multipliers=Multipliers(**{k: arr(v) for k, v in d["multipliers"].items()}),
+        objective=jnp.asarray(float(d["objective"])),
+        max_violation=jnp.asarray(float(d["max_violation_nodes"])),
+        max_violation_fine=jnp.asarray(float(d["max_violation_fine_grid"])),
+        kkt=jnp.asarray(float(d["kkt"])),
+        stationarity=jnp.asarray(float(d["stationarity"])),
+        complementarity=jnp.asarray(float(d["complementarity"])),
+        outer_iterations=jnp.asarray(int(d["outer_iterations"])),
+        inner_iterations=jnp.asarray(int(d["inner_iterations"])),
+        rho=jnp.asarray(float(d.get("rho", np.nan))),
+        compile_time=float(d["compile_time_s"]),
+        solve_time=float(d["solve_time_s"]),
+        constraint_names=tuple(d["constraint_names"]),
+        joint_names=tuple(d["joint_names"]),
+        cup_names=tuple(d["cup_names"]),
+    )
+    return scen, sol

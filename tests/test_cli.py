@@ -4,6 +4,9 @@ import json
 import subprocess
 import sys
 
+import jax
+import numpy as np
+
 
 def _run(*args):
     return subprocess.run([sys.executable, "-m", "jaxwaiter.cli", *args], capture_output=True, text=True, timeout=300)
@@ -46,3 +49,13 @@ def test_solve_writes_solution_feedforward_and_figures(tmp_path):
     assert rows[0].startswith("time,q_joint_1") and len(rows) == 32
     for fig in ("fig3_joints.png", "fig4_jerk.png", "fig5_torques.png", "fig6_forces.png", "fig7_tip_twist.png"):
         assert (out / fig).stat().st_size > 10_000
+    # the file reads back into the scenario it was solved for and an equal solution
+    from jaxwaiter.io import read_solution
+    from jaxwaiter.problem import node_constraints
+
+    scen, sol = read_solution(str(out))
+    assert scen.N == 30 and scen.cup_names == tuple(d["cup_names"])
+    np.testing.assert_allclose(np.asarray(sol.q), np.asarray(d["q"]), rtol=0, atol=0)
+    # the stored margins are those of the stored state in the re-loaded scenario
+    marg = np.asarray(jax.vmap(lambda x: node_constraints(scen, x))(sol.s))
+    np.testing.assert_allclose(marg, np.asarray(sol.node_margins), atol=1e-9)
