@@ -30,6 +30,10 @@ from .solver.options import SolverOptions  # noqa: E402
 from .solver.solution import Solution  # noqa: E402
 from .solver.solve import solve  # noqa: E402
 from .solver.status import Status  # noqa: E402
+from .solver.functional import solve_jax  # noqa: E402
+from .studies.design import LayoutOptions, design_layout  # noqa: E402
+from .studies.params import with_params  # noqa: E402
+from .studies.sweep import sweep  # noqa: E402
 
 __version__ = "0.1.0"
 
@@ -54,6 +58,11 @@ __all__ = [
     "load_robot",
     "load_scenario",
     "solve",
+    "solve_jax",
+    "sweep",
+    "design_layout",
+    "LayoutOptions",
+    "with_params",
     "make_cup",
     "stack_cups",
     "tray_jacobian",

@@ -3,6 +3,7 @@
     jaxwaiter check SCENARIO          validate and print a summary (robot, limits, cups, static margins)
     jaxwaiter show SCENARIO --json    print the fully resolved scenario as JSON
     jaxwaiter solve SCENARIO --out DIR   time-optimal solve: solution.json, feedforward.csv, figures
+    jaxwaiter sweep SCENARIO --mu0 0.2:1.0:32 --out DIR   one optimum per case (vmap, resumable)
 
 SCENARIO is a built-in name (``paper``) or a TOML file. Errors in the input exit with status 2
 and a message that names the field, the value and what would be valid.
@@ -131,6 +132,67 @@ def _cmd_solve(args) -> int:
     return 0 if int(sol.status) in (0, 4) else 1
 
 
+def _cmd_sweep(args) -> int:
+    import json
+    import os
+
+    from ._pytree import replace
+    from .scenario.scenario import load_scenario
+    from .solver.options import SolverOptions
+    from .studies.plots import PAPER_T_E, crossing, plot_position_heatmap, plot_te_vs
+    from .studies.sweep import parse_range, sweep
+
+    scen = load_scenario(args.scenario)
+    if args.N is not None:
+        if args.N < 2:
+            print(f"jaxwaiter: error: --N = {args.N} is invalid: an integer >= 2", file=sys.stderr)
+            return 2
+        scen = replace(scen, N=args.N)
+    axes = {}
+    if args.mu0:
+        axes["mu0"] = parse_range(args.mu0, "--mu0")
+    for item in args.param or []:
+        name, sep, rng = item.partition("=")
+        if not sep:
+            print(f"jaxwaiter: error: --param {item!r} is invalid: NAME=START:STOP:COUNT, e.g. x.cup1=0.0:0.2:5", file=sys.stderr)
+            return 2
+        axes[name] = parse_range(rng, f"--param {name}")
+    if not axes:
+        print("jaxwaiter: error: no sweep axis: give --mu0 START:STOP:COUNT and/or --param NAME=START:STOP:COUNT", file=sys.stderr)
+        return 2
+    n_cases = 1
+    for v in axes.values():
+        n_cases = n_cases * len(v) if not args.zip else len(v)
+    print(f"sweep {scen.name}: {n_cases} cases over {', '.join(axes)} (N = {scen.N}, chunks of {args.chunk_size}); "
+          f"rows -> {os.path.join(args.out, 'rows.jsonl')}", flush=True)
+    res = sweep(scen, axes, product=not args.zip, out=args.out, chunk_size=args.chunk_size,
+                options=SolverOptions(max_outer=args.max_outer), progress=not args.quiet)
+    table = res.table()
+    print(table)
+    with open(os.path.join(args.out, "table.txt"), "w") as fh:
+        fh.write(table + "\n")
+    figs, summary = [], {"n_cases": res.n_cases, "n_ok": int(res.ok.sum()), "seconds": res.seconds}
+    if args.plots:
+        names = list(axes)
+        if len(names) == 1:
+            figs.append(plot_te_vs(res, names[0], os.path.join(args.out, f"t_e_vs_{names[0]}.png"),
+                                   level=PAPER_T_E if names[0].startswith("mu0") else None))
+        for cup in scen.cup_names:
+            if f"x.{cup}" in axes and f"y.{cup}" in axes and not args.zip:
+                others = {c: np.asarray(scen.cups.position[i]) for i, c in enumerate(scen.cup_names) if c != cup}
+                figs.append(plot_position_heatmap(res, cup, os.path.join(args.out, f"t_e_over_position_{cup}.png"),
+                                                  tray_extent=scen.tray_extent, others=others))
+    if "mu0" in axes and len(axes) == 1:
+        summary["mu0_at_paper_t_e"] = crossing(res.params["mu0"], res.t_e, PAPER_T_E)
+        summary["paper_t_e"] = PAPER_T_E
+    with open(os.path.join(args.out, "summary.json"), "w") as fh:
+        json.dump(summary, fh, indent=1)
+    print(f"\n{summary['n_ok']}/{res.n_cases} cases solved in {res.seconds:.1f} s"
+          + (f"; t_e = {PAPER_T_E} s (the paper's) at mu0 = {summary['mu0_at_paper_t_e']:.3f}" if summary.get("mu0_at_paper_t_e") else "")
+          + (f"; wrote {len(figs)} figures" if figs else ""))
+    return 0 if summary["n_ok"] == res.n_cases else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``jaxwaiter`` command."""
     p = argparse.ArgumentParser(prog="jaxwaiter", description="Time-optimal waiter motion in JAX.")
@@ -151,6 +213,18 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--quiet", action="store_true", help="no progress lines")
     v.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     v.set_defaults(func=_cmd_solve)
+    w = sub.add_parser("sweep", help="one optimum per case of a parameter grid (vmap, chunked, resumable)")
+    w.add_argument("scenario", help="built-in name (paper) or scenario TOML file")
+    w.add_argument("--out", required=True, help="output directory (rows.jsonl, sweep.json, table.txt, figures); a rerun resumes")
+    w.add_argument("--mu0", default=None, help="friction of every cup: START:STOP:COUNT or a,b,c")
+    w.add_argument("--param", action="append", help="NAME=START:STOP:COUNT, e.g. x.cup1=0.0:0.25:6 (names: jaxwaiter.studies.params)")
+    w.add_argument("--zip", action="store_true", help="pair the axes element by element instead of the Cartesian product")
+    w.add_argument("--N", type=int, default=None, help="override the number of intervals")
+    w.add_argument("--chunk-size", type=int, default=64, help="cases per compiled batch (written to disk after each)")
+    w.add_argument("--max-outer", type=int, default=40, help="augmented-Lagrangian iteration limit")
+    w.add_argument("--no-plots", dest="plots", action="store_false", help="skip the PNG figures")
+    w.add_argument("--quiet", action="store_true", help="no progress bar")
+    w.set_defaults(func=_cmd_sweep)
     return p
 
 

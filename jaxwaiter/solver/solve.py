@@ -53,7 +53,9 @@ def _solve_core(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOpt
     return run(scen, s0, v0, lam0, rho0, opts)
 
 
-def _postprocess(scen: Scenario, st: SolverState, fine_factor: int):
+def postprocess(scen: Scenario, st: SolverState, fine_factor: int) -> dict:
+    """Physical trajectory, torques, wrenches, margins, fine-grid violation and KKT residual of a
+    solver state (pure JAX; shared by ``solve`` and ``functional.solve_jax``)."""
     n, N = n_dof(scen), scen.N
     s, v = st.s, st.v
     ph = jax.vmap(lambda x: joint_physical(scen, x))(s)
@@ -88,6 +90,10 @@ def _postprocess(scen: Scenario, st: SolverState, fine_factor: int):
     )
 
 
+def _is_traced(tree) -> bool:
+    return any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(tree))
+
+
 def _compiled(name: str, fn, static: tuple, *args):
     """AOT-compile ``fn`` for the structure of ``args`` (cached); returns (executable, seconds)."""
     leaves, tree = jax.tree_util.tree_flatten(args)
@@ -109,9 +115,19 @@ def solve(scenario_or_problem: Any, *, options: SolverOptions | None = None, ini
       init: a previous ``Solution`` of a problem with the same structure: warm start from its
         iterate, multipliers and penalty.
     Returns a ``Solution``; check ``solution.status`` / ``solution.message``.
+
+    Called with traced numbers (inside ``jax.jit``, ``jax.vmap``, ``jax.grad``), it runs the
+    pure path ``functional.solve_jax``, so ``jax.grad(lambda mu: solve(with_params(scen,
+    mu0=mu)).t_e)(0.5)`` differentiates the optimal time through the optimality conditions
+    (``sensitivity.py``).
     """
     enable_persistent_cache()
     scen = scenario_or_problem
+    if isinstance(scen, Scenario) and _is_traced(scen):
+        # inside jit / vmap / grad: the pure, differentiable path (no host steps)
+        from .functional import solve_jax
+
+        return solve_jax(scen, options, init)
     if isinstance(scen, str):
         scen = load_scenario(scen)
     if not isinstance(scen, Scenario):
@@ -158,7 +174,7 @@ def solve(scenario_or_problem: Any, *, options: SolverOptions | None = None, ini
         )
         solve_time = 0.0
 
-    exe, ct = _compiled("post", _postprocess, (opts.fine_factor,), scen, st)
+    exe, ct = _compiled("post", postprocess, (opts.fine_factor,), scen, st)
     compile_time += ct
     post = exe(scen, st)
     status = int(st.status)

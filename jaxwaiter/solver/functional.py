@@ -1,0 +1,105 @@
+"""The solver as one pure JAX function: ``solve_jax(scenario, options) -> Solution``.
+
+``jaxwaiter.solve`` is a host wrapper (ahead-of-time compile cache, timings, readable
+reasons). This module is the same computation without any host step, so it composes with
+``jax.jit``, ``jax.vmap`` (sweeps), sharding, ``jax.grad`` / ``jax.jacrev`` / ``jax.jvp``
+(sensitivities of the optimum, see ``sensitivity.py``). ``solve`` calls it when it is given
+traced numbers.
+
+Statuses are decided inside the function: INFEASIBLE where the default initial guess finds
+no slow motion that meets the constraints (a cup that slips at rest, say), NAN where the
+iterate stopped being finite (the last finite iterate is kept), and CONVERGED is downgraded to
+MAX_ITERATIONS whenever the violation at the nodes exceeds ``tol_feas``. ``Solution.reason``
+is empty here (it is a static string); ``solve`` fills it in.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from ..problem import constraint_names, n_dof, start_state
+from ..scenario.scenario import Scenario
+from .al import Multipliers, SolverState, constraints
+from .init import initial_guess, rollout
+from .options import SolverOptions
+from .sensitivity import optimum
+from .solution import Solution
+from .status import Status
+
+
+class WarmStart(NamedTuple):
+    """A starting point of the outer loop: node states ``s`` [N+1, 3m+1], controls ``v`` [N, m],
+    multipliers and penalty ``rho`` []."""
+
+    s: Any
+    v: Any
+    lam: Multipliers
+    rho: Any
+
+
+def default_start(scen: Scenario, opts: SolverOptions) -> tuple[WarmStart, Any]:
+    """The quintic initial guess (``init.initial_guess``) with zero multipliers; also returns
+    ``feasible`` [] bool (False: no slow motion meets the constraints)."""
+    g = initial_guess(scen, margin=opts.init_margin)
+    c = constraints(scen, g.s, g.v)
+    lam = Multipliers(jnp.zeros_like(c.node), jnp.zeros_like(c.interval), jnp.zeros_like(c.terminal))
+    return WarmStart(g.s, g.v, lam, jnp.asarray(opts.rho_init, g.s.dtype)), g.feasible
+
+
+def warm_start_from(scen: Scenario, sol: Solution) -> WarmStart:
+    """Warm start from a previous solution of a problem with the same structure: its controls,
+    final time, multipliers and penalty, rolled out from this scenario's start."""
+    n = n_dof(scen)
+    s = rollout(start_state(scen), sol.s[0, 3 * n], sol.v, scen.N)
+    return WarmStart(s, sol.v, sol.multipliers, jnp.asarray(sol.rho, s.dtype))
+
+
+def solve_jax(scen: Scenario, options: SolverOptions | None = None, init: Solution | WarmStart | None = None) -> Solution:
+    """Solve one scenario, entirely in JAX (jit / vmap / grad compatible).
+
+    Args:
+      scen: the scenario; its numbers may be traced (vmap over a batch of scenarios, grad
+        with respect to masses, positions, friction, limits).
+      options: ``SolverOptions`` (static).
+      init: None (default quintic start), a previous ``Solution`` or a ``WarmStart`` of the
+        same structure.
+    Returns a ``Solution`` whose ``t_e``, ``q``, ``qd``, ... are differentiable with respect to
+    the scenario's numbers through the optimality conditions (``sensitivity.optimum``).
+    """
+    from .solve import postprocess  # the same post-processing as the host path
+
+    opts = options or SolverOptions()
+    if init is None:
+        warm, feasible = default_start(scen, opts)
+    else:
+        warm = warm_start_from(scen, init) if isinstance(init, Solution) else init
+        feasible = jnp.asarray(True)
+    warm = jax.lax.stop_gradient(warm)  # the optimum does not depend on where the search began
+    st: SolverState = optimum(scen, warm.s, warm.v, warm.lam, warm.rho, opts)
+    post = postprocess(scen, st, opts.fine_factor)
+    status = st.status
+    status = jnp.where(feasible, status, int(Status.INFEASIBLE))
+    status = jnp.where((status == int(Status.CONVERGED)) & (post["max_violation"] > opts.tol_feas), int(Status.MAX_ITERATIONS), status)
+    return Solution(
+        status=status.astype(jnp.int32),
+        multipliers=st.lam,
+        kkt=jnp.maximum(post["stationarity"], post["complementarity"]),
+        outer_iterations=st.outer,
+        inner_iterations=st.inner_total,
+        rho=st.rho,
+        s=st.s,
+        v=st.v,
+        compile_time=jnp.zeros(()),
+        solve_time=jnp.zeros(()),
+        constraint_names=tuple(constraint_names(scen)),
+        joint_names=scen.robot.joint_names,
+        cup_names=scen.cup_names,
+        reason="",
+        **post,
+    )
+
+
+__all__ = ["WarmStart", "default_start", "solve_jax", "warm_start_from"]

@@ -1,0 +1,1 @@
+"""Studies on top of the solver: parameter sweeps, sensitivities, tray-layout design."""

@@ -1,0 +1,356 @@
+"""Parameter sweeps: one jit-compiled, vmapped, sharded solve per chunk of cases.
+
+``sweep(scenario, mu0=np.linspace(0.2, 1.0, 32))`` solves one optimal motion per case. Cases
+are the Cartesian product of the axes (``product=True``) or the axes zipped (all of one
+length). Parameter names are those of ``studies.params`` (``mu0``, ``x.cup1``, ``position.cup2``,
+``qd_max_scale``, ...).
+
+Execution: the cases are cut into chunks of ``chunk_size`` (a multiple of the number of
+devices); a chunk is one compiled call that splits its batch over all local devices
+(``jax.shard_map`` on a one-axis mesh), and each device solves its block with
+``jax.vmap(solve_jax)`` (GPUs) or ``jax.lax.map`` (CPUs), so the same code runs on one CPU,
+one GPU, several GPUs or JAX's multi-host runtime. The last chunk is padded with copies of its
+last case, so every chunk reuses one compiled program. A case that fails (infeasible, NaN)
+carries its status in its row and does not spoil the rest of its batch: the solver keeps the
+last finite iterate per case and vmap keeps cases apart.
+
+On disk (``out=DIR``): ``DIR/sweep.json`` (scenario, axes, options: what the sweep is) and
+``DIR/rows.jsonl`` (one JSON row per case, appended chunk by chunk and flushed). A rerun with
+the same arguments reads what is there and solves only the missing chunks, so an interrupted
+sweep loses at most the chunk in flight; a rerun with other arguments is refused.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import itertools
+import json
+import os
+import sys
+import time
+from typing import Any, Mapping
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..errors import field_error
+from ..problem import constraint_names
+from ..scenario.scenario import Scenario
+from ..solver.functional import solve_jax
+from ..solver.options import SolverOptions
+from ..solver.solve import enable_persistent_cache
+from ..solver.status import Status
+from .params import check_names, parameter_shape, with_params
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepResult:
+    """The rows of a sweep, one per case (numpy arrays with a leading case axis)."""
+
+    params: dict
+    """name -> [B, ...] parameter values of each case."""
+    t_e: np.ndarray
+    """[B] optimal final time (s); NaN where the case failed."""
+    status: np.ndarray
+    """[B] ``Status`` code of each case."""
+    max_violation: np.ndarray
+    """[B] largest normalised violation at the nodes."""
+    kkt: np.ndarray
+    """[B] KKT residual."""
+    iterations: np.ndarray
+    """[B] Newton steps."""
+    active: list
+    """[B] name of the constraint group active at most nodes (e.g. 'slip'), '' if none."""
+    rows: list
+    """The rows as dicts (what rows.jsonl holds)."""
+    seconds: float = 0.0
+    """Wall time of the solves in this call (s)."""
+
+    @property
+    def n_cases(self) -> int:
+        """Number of cases."""
+        return len(self.t_e)
+
+    @property
+    def ok(self) -> np.ndarray:
+        """[B] True where the case converged or stopped acceptable."""
+        return np.isin(self.status, [int(Status.CONVERGED), int(Status.ACCEPTABLE)])
+
+    def table(self) -> str:
+        """The rows as an aligned text table."""
+        names = list(self.params)
+        head = "".join(f"{n:>14}" for n in names) + f"{'t_e [s]':>12}{'status':>12}{'violation':>11}{'active':>10}"
+        lines = [head]
+        for i in range(self.n_cases):
+            vals = "".join(f"{_fmt(self.params[n][i]):>14}" for n in names)
+            lines.append(
+                vals + f"{self.t_e[i]:>12.6f}{Status(int(self.status[i])).name.lower():>12}"
+                f"{self.max_violation[i]:>11.1e}{self.active[i]:>10}"
+            )
+        return "\n".join(lines)
+
+
+def _fmt(x) -> str:
+    a = np.asarray(x)
+    return f"{float(a):.4g}" if a.ndim == 0 else ",".join(f"{float(v):.4g}" for v in a)
+
+
+def make_cases(axes: Mapping[str, Any], product: bool = True) -> dict[str, np.ndarray]:
+    """name -> [B, ...] values: the Cartesian product of the axes, or the axes zipped."""
+    cols = {}
+    for name, vals in axes.items():
+        a = np.asarray(vals, dtype=float)
+        shp = parameter_shape(name)
+        if a.ndim == len(shp):
+            a = a[None]
+        if a.shape[1:] != shp or a.shape[0] == 0:
+            raise field_error(f"sweep axis {name}", list(a.shape), f"an array of shape [B{', ' + str(shp[0]) if shp else ''}] with B >= 1")
+        cols[name] = a
+    if not cols:
+        raise field_error("sweep axes", "{}", "at least one parameter axis, e.g. mu0=[0.3, 0.5]")
+    if product:
+        idx = list(itertools.product(*[range(len(v)) for v in cols.values()]))
+        return {n: np.stack([cols[n][ix[j]] for ix in idx]) for j, n in enumerate(cols)}
+    lengths = {n: len(v) for n, v in cols.items()}
+    if len(set(lengths.values())) != 1:
+        raise field_error("sweep axes", lengths, "axes of one length when product=False")
+    return cols
+
+
+def _dominant_active(margins: np.ndarray, jerk: np.ndarray, names: list[str], tol: float = 1e-4) -> str:
+    groups: dict[str, list[int]] = {}
+    for i, nm in enumerate(names):
+        groups.setdefault(nm.split(":")[0], []).append(i)
+    frac = {g: float(np.mean(np.any(margins[:, ix] > -tol, axis=1))) for g, ix in groups.items()}
+    frac["jerk"] = float(np.mean(np.any(jerk > -tol, axis=1)))
+    best = max(frac, key=frac.get)
+    return best if frac[best] > 0 else ""
+
+
+_BATCHED: dict[Any, Any] = {}
+
+
+def default_batching(devices=None) -> str:
+    """'vmap' on accelerators (one wide batch per step), 'map' on CPUs (cases one after
+    another inside one compiled program: XLA:CPU gains nothing from batching the solver's
+    stage-wise work and compiles the vmapped while-loops very slowly)."""
+    devices = devices or jax.devices()
+    return "map" if devices[0].platform == "cpu" else "vmap"
+
+
+def batched_solver(scen: Scenario, opts: SolverOptions, batch: int, devices=None, batching: str | None = None):
+    """The compiled ``scenarios [B] -> summary [B]`` solver of a chunk, cached by the problem
+    structure, the options and the chunk size only (not by which parameters vary: the whole
+    batched scenario is the input), so every sweep of a structure shares one program.
+
+    The batch is split over ``devices`` with ``jax.shard_map`` (one block of B / n_devices
+    cases per device); each device runs its block with ``jax.vmap`` or ``jax.lax.map``."""
+    devices = tuple(devices or jax.devices())
+    batching = batching or default_batching(devices)
+    if batching not in ("vmap", "map"):
+        raise field_error("batching", batching, "'vmap' or 'map'")
+    key = (jax.tree_util.tree_structure(scen), opts, batch, devices, batching)
+    if key in _BATCHED:
+        return _BATCHED[key]
+    mesh = jax.sharding.Mesh(np.array(devices), ("cases",))
+    spec = jax.sharding.PartitionSpec("cases")
+    shard = jax.sharding.NamedSharding(mesh, spec)
+
+    def one(sc):
+        sol = solve_jax(sc, opts)
+        return dict(
+            t_e=sol.t_e, status=sol.status, max_violation=sol.max_violation, kkt=sol.kkt,
+            iterations=sol.inner_iterations, node_margins=sol.node_margins, jerk_margins=sol.jerk_margins,
+        )
+
+    def local(sc_batch):
+        if batching == "vmap":
+            return jax.vmap(one)(sc_batch)
+        return jax.lax.map(one, sc_batch)
+
+    if len(devices) == 1:
+        fn = jax.jit(local)
+    else:
+        fn = jax.jit(jax.shard_map(local, mesh=mesh, in_specs=spec, out_specs=spec, check_vma=False))
+    _BATCHED[key] = (fn, shard)
+    return fn, shard
+
+
+_SCENARIOS: dict[Any, Any] = {}
+
+
+def batched_scenarios(scen: Scenario, names: tuple):
+    """Compiled ``params [B] -> scenarios [B]`` (``with_params`` under vmap; small, per name set)."""
+    key = (jax.tree_util.tree_structure(scen), names)
+    if key not in _SCENARIOS:
+        _SCENARIOS[key] = jax.jit(jax.vmap(lambda sc, p: with_params(sc, p), in_axes=(None, 0)))
+    return _SCENARIOS[key]
+
+
+def _fingerprint(scen: Scenario, cases: dict, opts: SolverOptions) -> str:
+    from ..scenario.scenario import scenario_to_dict
+
+    blob = json.dumps(
+        {"scenario": scenario_to_dict(scen), "N": scen.N, "pf": scen.path_following,
+         "cases": {k: np.asarray(v).tolist() for k, v in cases.items()}, "options": repr(opts)},
+        sort_keys=True,
+    )
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+class _Progress:
+    def __init__(self, total: int, done: int, enabled: bool):
+        self.total, self.done, self.enabled, self.t0, self.new = total, done, enabled, time.perf_counter(), 0
+
+    def update(self, n: int):
+        self.done += n
+        self.new += n
+        if not self.enabled:
+            return
+        dt = time.perf_counter() - self.t0
+        rate = self.new / dt if dt > 0 else 0.0
+        eta = (self.total - self.done) / rate if rate > 0 else float("inf")
+        width = 30
+        fill = int(width * self.done / max(self.total, 1))
+        print(f"\r  [{'#' * fill}{'.' * (width - fill)}] {self.done}/{self.total} cases  {rate:.2f} cases/s  eta {eta:.0f} s",
+              end="" if self.done < self.total else "\n", file=sys.stderr, flush=True)
+
+
+def sweep(
+    scenario: Scenario,
+    params: Mapping[str, Any] | None = None,
+    /,
+    *,
+    product: bool = True,
+    out: str | None = None,
+    chunk_size: int = 64,
+    options: SolverOptions | None = None,
+    devices=None,
+    batching: str | None = None,
+    progress: bool = True,
+    **axes: Any,
+) -> SweepResult:
+    """Solve one optimal motion per case (module doc).
+
+    Args:
+      scenario: the base scenario; every case shares its structure.
+      params / axes: parameter name -> values (``studies.params``), e.g. ``mu0=[0.3, 0.5]`` or
+        ``{"position.cup1": [[0.2, 0.0], [0.1, 0.0]]}``.
+      product: Cartesian product of the axes (True) or zipped (False).
+      out: directory for ``sweep.json`` and ``rows.jsonl`` (resumable); None keeps it in memory.
+      chunk_size: cases per compiled batch (rounded up to a multiple of the device count).
+      options: ``SolverOptions`` for every case.
+      devices: the devices to shard over (default: all local devices).
+      batching: 'vmap' or 'map' per device (default: ``default_batching``).
+      progress: a progress bar on stderr.
+    """
+    enable_persistent_cache()
+    opts = options or SolverOptions()
+    axes = {**(params or {}), **axes}
+    check_names(scenario, axes)
+    cases = make_cases(axes, product)
+    names = tuple(cases)
+    B = len(next(iter(cases.values())))
+    devices = tuple(devices or jax.devices())
+    n_dev = len(devices)
+    chunk = max(1, int(chunk_size))
+    chunk = min(chunk, B)
+    chunk = -(-chunk // n_dev) * n_dev
+    n_chunks = -(-B // chunk)
+    cnames = constraint_names(scenario)
+
+    rows: dict[int, dict] = {}
+    rows_path = None
+    if out is not None:
+        os.makedirs(out, exist_ok=True)
+        meta = {"scenario": scenario.name, "source": scenario.source, "parameters": list(names), "n_cases": B,
+                "product": product, "chunk_size": chunk, "fingerprint": _fingerprint(scenario, cases, opts)}
+        meta_path = os.path.join(out, "sweep.json")
+        rows_path = os.path.join(out, "rows.jsonl")
+        if os.path.isfile(meta_path):
+            with open(meta_path) as fh:
+                old = json.load(fh)
+            if old.get("fingerprint") != meta["fingerprint"] or old.get("chunk_size") != chunk:
+                raise field_error("out", out, "an empty directory or one holding this same sweep (its sweep.json describes another one)")
+            if os.path.isfile(rows_path):
+                with open(rows_path) as fh:
+                    for line in fh:
+                        line = line.strip()
+                        if not line:
+                            continue
+                        try:
+                            r = json.loads(line)
+                        except json.JSONDecodeError:
+                            continue  # a row cut off by an interruption: solved again
+                        rows[int(r["case"])] = r
+        else:
+            with open(meta_path, "w") as fh:
+                json.dump(meta, fh, indent=1)
+
+    todo = [c for c in range(n_chunks) if not all(i in rows for i in range(c * chunk, min(B, (c + 1) * chunk)))]
+    bar = _Progress(B, B - sum(min(B, (c + 1) * chunk) - c * chunk for c in todo), progress)
+    t_start = time.perf_counter()
+    if todo:
+        fn, shard = batched_solver(scenario, opts, chunk, devices, batching)
+        make = batched_scenarios(scenario, names)
+    for c in todo:
+        lo, hi = c * chunk, min(B, (c + 1) * chunk)
+        idx = np.minimum(np.arange(lo, lo + chunk), hi - 1)  # pad with the last case
+        batch = make(scenario, {n: jnp.asarray(cases[n][idx]) for n in names})
+        res = jax.device_get(fn(jax.device_put(batch, shard)))
+        new_rows = []
+        for j, i in enumerate(range(lo, hi)):
+            st = int(res["status"][j])
+            te = float(res["t_e"][j])
+            good = np.isfinite(te) and st != int(Status.NAN)
+            row = {
+                "case": i,
+                **{n: np.asarray(cases[n][i]).tolist() for n in names},
+                "t_e": te if good else None,
+                "status": Status(st).name.lower(),
+                "status_code": st,
+                "max_violation": float(res["max_violation"][j]),
+                "kkt": float(res["kkt"][j]),
+                "iterations": int(res["iterations"][j]),
+                "active": _dominant_active(np.asarray(res["node_margins"][j]), np.asarray(res["jerk_margins"][j]), cnames) if good else "",
+            }
+            rows[i] = row
+            new_rows.append(row)
+        if rows_path is not None:
+            with open(rows_path, "a") as fh:
+                for r in new_rows:
+                    fh.write(json.dumps(r) + "\n")
+                fh.flush()
+                os.fsync(fh.fileno())
+        bar.update(hi - lo)
+    seconds = time.perf_counter() - t_start
+    ordered = [rows[i] for i in range(B)]
+    return SweepResult(
+        params={n: np.asarray(cases[n]) for n in names},
+        t_e=np.array([np.nan if r["t_e"] is None else r["t_e"] for r in ordered]),
+        status=np.array([r["status_code"] for r in ordered]),
+        max_violation=np.array([r["max_violation"] for r in ordered]),
+        kkt=np.array([r["kkt"] for r in ordered]),
+        iterations=np.array([r["iterations"] for r in ordered]),
+        active=[r["active"] for r in ordered],
+        rows=ordered,
+        seconds=seconds,
+    )
+
+
+def parse_range(text: str, field: str) -> np.ndarray:
+    """``'0.2:1.0:32'`` -> 32 values from 0.2 to 1.0; ``'0.3,0.5'`` -> a list; ``'0.5'`` -> one."""
+    try:
+        if ":" in text:
+            a, b, n = text.split(":")
+            if int(n) < 1:
+                raise ValueError
+            return np.linspace(float(a), float(b), int(n))
+        return np.array([float(x) for x in text.split(",")])
+    except ValueError:
+        raise field_error(field, text, "START:STOP:COUNT (e.g. 0.2:1.0:32) or comma-separated numbers") from None
+
+
+__all__ = ["SweepResult", "batched_solver", "make_cases", "parse_range", "sweep"]

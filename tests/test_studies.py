@@ -1,0 +1,249 @@
+"""Studies: sweeps (vmap, chunks, resume, sharding), sensitivities of the optimum, layout design.
+
+One problem structure (paper, N = 30) for all of them, so that the compiled programs are shared:
+the vmapped chunk solver (batch 2), the forward-mode sensitivity, the gradient of the design.
+"""
+
+import json
+import os
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxwaiter as jw
+from jaxwaiter._pytree import replace
+from jaxwaiter.dynamics.kinematics import tray_pose
+from jaxwaiter.errors import ScenarioError
+from jaxwaiter.studies.design import LayoutOptions, design_layout, layout_feasible, project_layout
+from jaxwaiter.studies.params import get_params, with_params
+from jaxwaiter.studies.sensitivities import optimal_time_gradient
+from jaxwaiter.studies.sweep import make_cases, sweep
+
+N = 30
+OK = (int(jw.Status.CONVERGED), int(jw.Status.ACCEPTABLE))
+# every sweep in this file uses these three zipped axes and chunks of 2: one compiled program
+AXES = ("mu0", "x.cup1", "tau_max_scale")
+
+
+@pytest.fixture(scope="module")
+def scen():
+    return replace(jw.load_scenario("paper"), N=N)
+
+
+def _zipped(scen, **vals):
+    base = {"mu0": float(scen.cups.mu0[0]), "x.cup1": float(scen.cups.position[0, 0]), "tau_max_scale": 1.0}
+    n = max(len(v) for v in vals.values())
+    return {k: np.asarray(vals.get(k, [base[k]] * n), dtype=float) for k in AXES}
+
+
+def test_with_params_sets_named_numbers_and_rejects_unknown_names(scen):
+    s2 = with_params(scen, {"mu0.cup2": 0.3, "position.cup1": [0.1, 0.02], "mass": 0.2, "qd_max_scale": 0.5})
+    np.testing.assert_allclose(np.asarray(s2.cups.mu0), [0.5, 0.3])
+    np.testing.assert_allclose(np.asarray(s2.cups.position[0]), [0.1, 0.02])
+    np.testing.assert_allclose(np.asarray(s2.cups.mass), [0.2, 0.2])
+    # the inertia scales with the mass (same shape, denser)
+    np.testing.assert_allclose(np.asarray(s2.cups.inertia), np.asarray(scen.cups.inertia) * 0.2 / 0.12)
+    np.testing.assert_allclose(np.asarray(s2.robot.qd_max), 0.5 * np.asarray(scen.robot.qd_max))
+    assert float(get_params(s2, ["y.cup1"])["y.cup1"]) == pytest.approx(0.02)
+    with pytest.raises(ScenarioError, match=r"mu1.*mu0"):
+        with_params(scen, {"mu1": 0.3})
+    with pytest.raises(ScenarioError, match="position.cup1"):
+        with_params(scen, {"position.cup1": 0.3})
+    with pytest.raises(ScenarioError, match="x.cup1"):
+        make_cases({"x.cup1": [[0.1, 0.2]]})
+
+
+@pytest.fixture(scope="module")
+def friction_sweep(scen, tmp_path_factory):
+    """mu0 = 0.3 ... 0.8 and one case whose torque limits are below the static load."""
+    out = tmp_path_factory.mktemp("sweep")
+    cases = _zipped(scen, mu0=[0.3, 0.4, 0.5, 0.6, 0.8, 0.5], tau_max_scale=[1, 1, 1, 1, 1, 0.01])
+    res = sweep(scen, cases, product=False, out=str(out), chunk_size=2, progress=False)
+    return out, cases, res
+
+
+def test_sweep_rows_equal_single_solves_and_mark_failed_cases(scen, friction_sweep):
+    out, cases, res = friction_sweep
+    assert res.n_cases == 6
+    rows = [json.loads(x) for x in (out / "rows.jsonl").read_text().splitlines()]
+    assert sorted(r["case"] for r in rows) == list(range(6))
+    # the case with 1 % of the torque limits cannot even hold the cups still: marked, not NaN,
+    # and it did not spoil the other case of its chunk
+    assert res.rows[5]["status"] == "infeasible" and res.status[5] == int(jw.Status.INFEASIBLE)
+    assert np.all(np.isin(res.status[:5], OK))
+    assert np.all(res.max_violation[:5] <= 1e-6)
+    for i in (1, 4):
+        single = jw.solve(with_params(scen, {k: cases[k][i] for k in AXES}))
+        assert int(single.status) in OK
+        assert res.t_e[i] == pytest.approx(float(single.t_e), rel=1e-6)
+
+
+def test_sweep_physics_te_non_increasing_in_friction(friction_sweep):
+    _, _, res = friction_sweep
+    t = res.t_e[:5]
+    # more friction never makes the optimum slower (up to the solver's accuracy)
+    assert np.all(np.diff(t) <= 2e-5 * t[:-1]), t
+    # at low friction the cups limit the motion
+    assert res.active[0] == "slip"
+    assert t[0] > t[2] * 1.05
+
+
+def test_sweep_resumes_from_disk_and_loses_at_most_a_chunk(scen, friction_sweep):
+    out, cases, res = friction_sweep
+    rows_path = out / "rows.jsonl"
+    lines = rows_path.read_text().splitlines()
+    # an interruption in the middle of writing chunk 2: its rows are lost, one is cut off
+    rows_path.write_text("\n".join(lines[:4]) + "\n" + lines[4][:10])
+    res2 = sweep(scen, cases, product=False, out=str(out), chunk_size=2, progress=False)
+    np.testing.assert_allclose(res2.t_e[:5], res.t_e[:5], rtol=1e-12)
+    assert list(res2.status) == list(res.status)
+    # a different sweep into the same directory is refused
+    with pytest.raises(ScenarioError, match="out"):
+        sweep(scen, _zipped(scen, mu0=[0.3, 0.9]), product=False, out=str(out), chunk_size=2, progress=False)
+
+
+def test_moving_a_cup_toward_the_rotation_axis_does_not_slow_the_motion(scen):
+    # q0 and qe differ in joint 1 only, so the path-following problem is a pure base rotation:
+    # every inertial load on a cup grows with its distance from the base axis
+    pf = replace(scen, path_following=True)
+    tr = tray_pose(scen.robot, scen.q0)
+    to_axis_world = -np.array([float(tr.pos[0]), float(tr.pos[1]), 0.0])
+    to_axis_tray = np.asarray(tr.rot).T @ (to_axis_world / np.linalg.norm(to_axis_world))
+    assert abs(to_axis_tray[0]) > 0.9  # on this tray, x points toward / away from the axis
+    x0 = float(scen.cups.position[0, 0])
+    step = 0.04 * np.sign(to_axis_tray[0])
+    t = []
+    for x in (x0 - step, x0, x0 + step, x0 + 2 * step):
+        both = with_params(pf, {"x.cup1": x, "x.cup2": x})
+        sol = jw.solve(both)
+        assert int(sol.status) in OK
+        t.append(float(sol.t_e))
+    assert np.all(np.diff(t) <= 2e-5 * np.asarray(t[:-1])), t
+    assert t[0] > t[-1] * 1.01, t  # 12 cm nearer the axis is clearly faster
+
+
+@jax.jit
+def _tangent(sc, d):
+    """Forward mode through the optimality conditions: (t_e, q) and their derivatives along d.
+    ``jw.solve`` on traced numbers takes the pure path."""
+
+    def f(s):
+        sol = jw.solve(s)
+        return sol.t_e, sol.q
+
+    return jax.jvp(f, (sc,), (d,))
+
+
+def _direction(scen, **fields):
+    d = jax.tree_util.tree_map(jnp.zeros_like, scen)
+    return replace(d, cups=replace(d.cups, **fields))
+
+
+def test_sensitivities_match_finite_differences_of_resolved_optima(scen):
+    dir_mu = _direction(scen, mu0=jnp.ones_like(scen.cups.mu0))
+    dir_x = _direction(scen, position=jnp.zeros_like(scen.cups.position).at[0, 0].set(1.0))
+    _, (dt_mu, dq_mu) = _tangent(scen, dir_mu)
+    _, (dt_x, _) = _tangent(scen, dir_x)
+    assert np.isfinite(float(dt_mu)) and float(dt_mu) < 0  # more friction, faster
+
+    mu, x = float(scen.cups.mu0[0]), float(scen.cups.position[0, 0])
+    h_mu, h_x = 0.01, 0.004
+    cases = _zipped(scen, mu0=[mu - h_mu, mu + h_mu, mu, mu], **{"x.cup1": [x, x, x - h_x, x + h_x]})
+    res = sweep(scen, cases, product=False, chunk_size=2, progress=False)
+    assert np.all(res.ok)
+    fd_mu = (res.t_e[1] - res.t_e[0]) / (2 * h_mu)
+    fd_x = (res.t_e[3] - res.t_e[2]) / (2 * h_x)
+    assert float(dt_mu) == pytest.approx(fd_mu, rel=0.02)
+    assert float(dt_x) == pytest.approx(fd_x, rel=0.02, abs=0.02 * abs(fd_mu) * h_mu / h_x)
+
+    # the whole trajectory: d q / d mu0 against re-solved trajectories (on the common time grid
+    # in normalised time, q at node i)
+    q_lo = jw.solve(with_params(scen, {"mu0": mu - h_mu})).q
+    q_hi = jw.solve(with_params(scen, {"mu0": mu + h_mu})).q
+    fd_q = (np.asarray(q_hi) - np.asarray(q_lo)) / (2 * h_mu)
+    err = np.linalg.norm(np.asarray(dq_mu) - fd_q) / np.linalg.norm(fd_q)
+    assert err < 0.05, err
+
+
+def test_reverse_mode_gradient_equals_forward_mode(scen):
+    sol, g = optimal_time_gradient(scen)  # reverse mode (linearise and transpose the KKT rule)
+    assert int(sol.status) in OK
+    for field, d in (("mu0", jnp.ones_like(scen.cups.mu0)), ("position", jnp.zeros_like(scen.cups.position).at[1, 1].set(1.0))):
+        _, (dt, _) = _tangent(scen, _direction(scen, **{field: d}))
+        assert float(jnp.sum(getattr(g.cups, field) * d)) == pytest.approx(float(dt), rel=1e-6, abs=1e-9)
+    # envelope theorem: d J* / d mu0 = d L / d mu0 at fixed (z*, lambda*), J* ~ t_e* (k = 1e-6)
+    from jaxwaiter.solver.al import lagrangian
+
+    def lag(mu):
+        sc = with_params(scen, {"mu0": mu})
+        return lagrangian(sc, sol.s, sol.v, sol.multipliers)
+
+    assert float(jax.grad(lag)(0.5)) == pytest.approx(float(jnp.sum(g.cups.mu0)), rel=0.02)
+
+
+def test_layout_design_is_faster_and_admissible(scen):
+    opts = LayoutOptions(steps=4, learning_rate=0.01)
+    res = design_layout(scen, options=opts)
+    r0 = float(np.max(np.asarray(scen.cups.footprint_radius)))
+    ext = np.asarray(scen.tray_extent)
+    lo = np.array([[ext[0] + r0, ext[2] + r0]] * 2)
+    hi = np.array([[ext[1] - r0, ext[3] - r0]] * 2)
+    assert layout_feasible(res.positions, lo, hi, 2 * r0 + opts.clearance)
+    assert res.t_e < res.t_e_before * (1 - 1e-3)
+    # the designed layout re-solved from scratch gives the reported time
+    again = jw.solve(res.scenario)
+    assert float(again.t_e) == pytest.approx(res.t_e, rel=1e-4)
+
+
+def test_projection_onto_admissible_layouts():
+    lo, hi = np.array([[0.0, 0.0]] * 2), np.array([[1.0, 1.0]] * 2)
+    p = project_layout(np.array([[0.5, 0.5], [0.52, 0.5]]), lo, hi, 0.2)
+    assert layout_feasible(p, lo, hi, 0.2)
+    np.testing.assert_allclose(p.mean(axis=0), [0.51, 0.5], atol=1e-12)  # symmetric push
+    p = project_layout(np.array([[-1.0, 2.0], [0.5, 0.5]]), lo, hi, 0.2)
+    np.testing.assert_allclose(p[0], [0.0, 1.0])
+
+
+SHARDED = r"""
+import json, sys
+import numpy as np
+import jax
+import jaxwaiter as jw
+from jaxwaiter._pytree import replace
+from jaxwaiter.studies.sweep import sweep
+assert len(jax.devices()) == 4, jax.devices()
+scen = replace(jw.load_scenario("paper"), N=int(sys.argv[1]))
+cases = json.loads(sys.argv[2])
+res = sweep(scen, cases, product=False, chunk_size=4, progress=False)
+print(json.dumps({"t_e": res.t_e.tolist(), "status": res.status.tolist()}))
+"""
+
+
+def test_sweep_shards_over_four_host_devices(scen, friction_sweep):
+    _, cases, res = friction_sweep
+    sub = {k: v[:4].tolist() for k, v in cases.items()}
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4")
+    out = subprocess.run([sys.executable, "-c", SHARDED, str(N), json.dumps(sub)], capture_output=True, text=True, env=env, timeout=1500)
+    assert out.returncode == 0, out.stderr[-3000:]
+    got = json.loads(out.stdout.strip().splitlines()[-1])
+    np.testing.assert_allclose(got["t_e"], res.t_e[:4], rtol=1e-6)
+    assert got["status"] == list(res.status[:4])
+
+
+def test_cli_sweep_writes_rows_table_summary_and_figure(tmp_path, friction_sweep):
+    out = tmp_path / "sw"
+    cmd = [sys.executable, "-m", "jaxwaiter.cli", "sweep", "paper", "--N", str(N), "--mu0", "0.4,0.6", "--chunk-size", "2", "--out", str(out)]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=1500, check=False)
+    assert res.returncode == 0, res.stdout + res.stderr[-3000:]
+    assert "cases/s" in res.stderr  # the progress bar
+    rows = [json.loads(x) for x in (out / "rows.jsonl").read_text().splitlines()]
+    assert [r["mu0"] for r in rows] == [0.4, 0.6]
+    _, _, ref = friction_sweep  # the same cases solved in this process (mu0 0.4 and 0.6)
+    assert rows[0]["t_e"] == pytest.approx(ref.t_e[1], rel=1e-6) and rows[1]["t_e"] == pytest.approx(ref.t_e[3], rel=1e-6)
+    assert json.loads((out / "summary.json").read_text())["n_ok"] == 2
+    assert (out / "t_e_vs_mu0.png").stat().st_size > 10_000
+    assert "t_e [s]" in (out / "table.txt").read_text()
