@@ -3,6 +3,8 @@
     jaxwaiter check SCENARIO          validate and print a summary (robot, limits, cups, static margins)
     jaxwaiter show SCENARIO --json    print the fully resolved scenario as JSON
     jaxwaiter solve SCENARIO --out DIR   time-optimal solve: solution.json, feedforward.csv, figures
+    jaxwaiter identify DATA.csv --robot ROBOT --out MODEL.xml   identify the dynamic model from torques
+    jaxwaiter identify DATA.csv --robot ROBOT --simulate          write synthetic data to DATA.csv
 
 SCENARIO is a built-in name (``paper``) or a TOML file. Errors in the input exit with status 2
 and a message that names the field, the value and what would be valid.
@@ -131,6 +133,76 @@ def _cmd_solve(args) -> int:
     return 0 if int(sol.status) in (0, 4) else 1
 
 
+# --- identify (issue 7) -------------------------------------------------------------------
+def _cmd_identify(args) -> int:
+    from .identification.workflow import (
+        identify_file,
+        load_for_identification,
+        simulate_file,
+    )
+
+    robot = load_for_identification(args.robot, ee_link=args.ee_link, coulomb_eps=args.coulomb_eps)
+    if args.simulate:
+        print(f"simulating {robot.name}: {args.perturbation:.0%} perturbed model, noise {args.noise:g} tau_max, "
+              f"{args.steps} excitation steps (first call compiles)", flush=True)
+        res = simulate_file(args.data, robot, perturbation=args.perturbation, noise=args.noise, q_noise=args.q_noise,
+                            rate_hz=args.rate, period=args.period, steps=args.steps, derivatives=not args.no_derivatives,
+                            seed=args.seed)
+        print(f"wrote       {res['csv']} ({res['samples']} samples), {res['truth']}\n"
+              f"excitation  cond(W_b) {res['cond_initial']:.4g} -> {res['cond_base_regressor']:.4g}, "
+              f"limit use {', '.join(f'{k} {v:.2f}' for k, v in res['limit_use'].items())}")
+        return 0
+    if not args.out:
+        print("jaxwaiter: error: --out = None is invalid: the model file to write (e.g. identified.xml), or --simulate", file=sys.stderr)
+        return 2
+    rep = identify_file(args.data, robot, args.out, cutoff_hz=args.cutoff)
+    ident = rep["identification"]
+    print(f"data        {rep['data']}: {rep['n_samples']} samples, derivatives {rep['derivatives']}")
+    print(f"base        {rep['base_rank']} base parameters of {13 * robot.n_joints} (rank tolerance {rep['rank_tolerance']:.2g}), "
+          f"cond(W_b) {rep['cond_base_regressor']:.4g}")
+    print(f"\n{'value':>13} {'std':>10} {'std %':>7}   base parameter")
+    for nm, v, sd in zip(ident.base.names, ident.values, ident.std):
+        print(f"{v:>13.6g} {sd:>10.2g} {100 * sd / max(abs(v), 1e-300):>7.2f}   {nm}")
+    print(f"\n{'joint':<22}{'sigma':>10}{'rms res':>10}")
+    for j, nm in enumerate(robot.joint_names):
+        print(f"{nm:<22}{ident.sigma[j]:>10.4g}{ident.residual_rms[j]:>10.4g}")
+    if not rep["consistent"]:
+        bad = {k: v for k, v in rep["pseudo_inertia_min_eig"].items() if v <= 0}
+        print(f"jaxwaiter: error: identified base parameters = {len(ident.values)} values admit no physically consistent "
+              f"model near the nominal one (links {sorted(bad)} non-positive pseudo-inertia): more or more exciting data; "
+              f"report {rep['report_file']}", file=sys.stderr)
+        return 1
+    rl = rep["reload"]
+    print(f"\nconsistent  physical standard parameters, base parameters {rep['consistent_mode']} "
+          f"(chi2 {rep['consistent_chi2']:.3g} for {rep['base_rank']} base parameters)")
+    print(f"wrote       {rep['model_file']}, {rep['report_file']}\n"
+          f"reload      standard parameters differ by {rl['max_abs']:.2g} at most; torques on the data by "
+          f"{rl['max_torque_difference']:.2g} N m from the identified base model; RMS torque residual of the file's model "
+          + ", ".join(f"{v:.3g}" for v in rl["rms_residual_model_file"].values()) + " N m")
+    return 0 if np.isfinite(rl["max_torque_difference"]) else 1
+
+
+def _add_identify_parser(sub) -> None:
+    i = sub.add_parser("identify", help="identify base parameters from measured torques; write a model file")
+    i.add_argument("data", help="CSV: time, q_<joint>, [qd_<joint>, qdd_<joint>], tau_<joint> (feedforward.csv layout)")
+    i.add_argument("--robot", required=True, help="nominal robot: built-in name (rx160, ur5e, panda) or MJCF/URDF file")
+    i.add_argument("--ee-link", default=None, help="EE body of the chain (default: the file's last body)")
+    i.add_argument("--out", default=None, help="model file to write (MJCF); a JSON report goes next to it")
+    i.add_argument("--cutoff", type=float, default=10.0, help="low-pass cutoff (Hz) when qd/qdd come from q")
+    i.add_argument("--coulomb-eps", type=float, default=0.01, help="speed (rad/s) of the smooth Coulomb friction")
+    i.add_argument("--simulate", action="store_true", help="write synthetic data to DATA instead of identifying")
+    i.add_argument("--perturbation", type=float, default=0.1, help="--simulate: relative perturbation of the true model")
+    i.add_argument("--noise", type=float, default=0.005, help="--simulate: torque noise std as a fraction of tau_max")
+    i.add_argument("--q-noise", type=float, default=0.0, help="--simulate: position noise std (rad)")
+    i.add_argument("--rate", type=float, default=100.0, help="--simulate: sampling rate (Hz)")
+    i.add_argument("--period", type=float, default=10.0, help="--simulate: trajectory duration (s)")
+    i.add_argument("--steps", type=int, default=100, help="--simulate: excitation optimiser steps (0: random Fourier)")
+    i.add_argument("--no-derivatives", action="store_true", help="--simulate: omit qd_/qdd_ columns")
+    i.add_argument("--seed", type=int, default=0, help="--simulate: random seed")
+    i.set_defaults(func=_cmd_identify)
+# --- end identify --------------------------------------------------------------------------
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``jaxwaiter`` command."""
     p = argparse.ArgumentParser(prog="jaxwaiter", description="Time-optimal waiter motion in JAX.")
@@ -151,6 +223,7 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--quiet", action="store_true", help="no progress lines")
     v.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     v.set_defaults(func=_cmd_solve)
+    _add_identify_parser(sub)
     return p
 
 

@@ -63,6 +63,8 @@ class Identification:
     """[n] torque noise level of each joint (residual std of the ordinary LS) (N m)."""
     residual_rms: np.ndarray = static_field(default=None, compare=False, hash=False)
     """[n] RMS torque residual of each joint with the final estimate (N m)."""
+    information: np.ndarray = static_field(default=None, compare=False, hash=False)
+    """[r, r] information matrix W_b^T Sigma^-1 W_b (the inverse covariance of ``values``)."""
     cond: float = static_field(default=np.nan)
     """Condition number of the stacked base regressor of the data."""
     n_samples: int = static_field(default=0)
@@ -130,4 +132,6 @@ def identify(robot: Robot, base: BaseParameters, data: Derivatives) -> Identific
     cov = (vt.T / sv**2) @ vt
     std = np.sqrt(np.diag(cov))
     rms = np.sqrt(np.mean((y - Wb @ x) ** 2, axis=0))
-    return Identification(base=base, values=x, std=std, sigma=sigma, residual_rms=rms, cond=cond, n_samples=S)
+    return Identification(
+        base=base, values=x, std=std, sigma=sigma, residual_rms=rms, information=Aw.T @ Aw, cond=cond, n_samples=S
+    )

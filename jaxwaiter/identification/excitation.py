@@ -202,11 +202,11 @@ def optimise_excitation(
     if not period > 0:
         raise field_error("period", period, "a duration > 0 s")
     n, L = robot.n_joints, harmonics
-    centre, half, lim = _limits(robot)
+    centre, _, lim = _limits(robot)
     q0 = centre if q_center is None else np.asarray(q_center, float)
     if q0.shape != (n,):
         raise field_error("q_center", q_center, f"an array of shape ({n},), one per joint")
-    loss, unpack, na, nb = _make_loss(robot, base, float(period), L, n_samples, margin, weight)
+    loss, unpack, _, _ = _make_loss(robot, base, float(period), L, n_samples, margin, weight)
     rng = np.random.default_rng(seed)
     vmax = np.where(np.isfinite(lim["qd_max"]), lim["qd_max"], 2.0)
     amp = 0.3 * vmax[:, None] / L

@@ -7,7 +7,9 @@ Only base parameters are identifiable; the solver needs a full, physically consi
                                                    J_i(p) positive definite (every link),
                                                    fv, fc, ia >= 0,
 
-with s a per-parameter scale (|p_nom| or a floor per kind), K the base map and J_i the 4x4
+(relaxed to the most likely consistent p given the estimate's covariance when the exact
+problem has no solution, see ``consistent_parameters``) with s a per-parameter scale
+(|p_nom| or a floor per kind), K the base map and J_i the 4x4
 pseudo-inertia of link i, [[tr(I_o)/2 1 - I_o, h], [h^T, m]] (positive definite iff m > 0
 and the inertia about the centre of mass meets the triangle inequalities strictly, what a
 body of positive density has and MuJoCo's compiler requires). K p = p_b is kept exactly by
@@ -36,7 +38,12 @@ import scipy.optimize
 from .._pytree import pytree_dataclass, replace, static_field
 from ..model.robot import HINGE, Robot
 from .base import BaseParameters
-from .regressor import N_PER_JOINT, inertial_to_physical, parameter_names, standard_parameters
+from .regressor import (
+    N_PER_JOINT,
+    inertial_to_physical,
+    parameter_names,
+    standard_parameters,
+)
 
 _FLOORS = np.array([1e-2, 1e-3, 1e-3, 1e-3, 1e-4, 1e-4, 1e-4, 1e-4, 1e-4, 1e-4, 1e-2, 1e-2, 1e-4])
 """Scale floors per parameter kind (kg, kg m, kg m^2, N m s/rad, N m, kg m^2)."""
@@ -69,55 +76,93 @@ class ConsistentParameters:
     """max |K p - p_b| (round-off: the constraint is kept exactly)."""
     distance: float = static_field(default=np.nan)
     """|| (p - p_nom) / s || (dimensionless)."""
+    mode: str = static_field(default="exact")
+    """'exact' (K p = p_b to round-off) or 'within uncertainty' (the relaxed fit)."""
+    chi2: float = static_field(default=np.nan)
+    """(K p - p_b)^T information (K p - p_b): 0 when exact; about r or less: within the data's noise."""
 
 
-def consistent_parameters(robot: Robot, base: BaseParameters, values, margin: float = 1e-3) -> ConsistentParameters:
+def consistent_parameters(
+    robot: Robot, base: BaseParameters, values, information=None, margin: float = 1e-3, prior: float = 1e-2
+) -> ConsistentParameters:
     """The standard parameters closest to ``robot``'s own that give base parameters ``values``
-    [r] and are physically consistent (see the module docstring)."""
+    [r] and are physically consistent (see the module docstring).
+
+    First K p = values is imposed exactly. Noisy estimates of poorly excited combinations often
+    admit no physical p; then, with ``information`` [r, r] (the estimate's inverse covariance),
+    the fit is relaxed to minimise 1/2 (K p - values)^T information (K p - values) +
+    prior/2 || (p - p_nom) / s ||^2 under the same conditions: the consistent model that is most
+    likely given the data, ``chi2`` = (K p - values)^T information (K p - values) reports the
+    price (about r or less: compatible with the data)."""
     n = robot.n_joints
     p_nom = np.asarray(standard_parameters(robot), float)
-    floors = np.tile(_FLOORS, n)
-    s = np.maximum(np.abs(p_nom), floors)
+    s = np.maximum(np.abs(p_nom), np.tile(_FLOORS, n))
     K = base.K
+    values = np.asarray(values, float)
     KS = K * s[None, :]
-    rhs = np.asarray(values, float) - K @ p_nom
+    rhs = values - K @ p_nom
     y0 = np.linalg.lstsq(KS, rhs, rcond=None)[0]
     _, sv, vt = np.linalg.svd(KS)
     rank = int(np.sum(sv > 1e-10 * sv[0]))
     N = vt[rank:].T  # [P, P - rank]
-    eig_nom = np.linalg.eigvalsh(np.asarray(pseudo_inertia(p_nom, n)))
-    tr_nom = np.trace(np.asarray(pseudo_inertia(p_nom, n)), axis1=1, axis2=2)
-    delta = np.where(eig_nom[:, 0] > 0, margin * eig_nom[:, 0], 1e-9 * np.maximum(tr_nom, 1e-6))
+    J_nom = np.asarray(pseudo_inertia(p_nom, n))
+    eig_nom = np.linalg.eigvalsh(J_nom)
+    tr_nom = np.maximum(np.trace(J_nom, axis1=1, axis2=2), 1e-12)
+    delta = np.where(eig_nom[:, 0] > 0, margin * eig_nom[:, 0], 1e-9 * tr_nom)
     nonneg = np.zeros((n, N_PER_JOINT), bool)
     nonneg[:, 10:] = True
     nonneg = nonneg.reshape(-1)
-    p_nom_j, s_j, y0_j, N_j = (jnp.asarray(x) for x in (p_nom, s, y0, N))
-    delta_j, tr_j, nn_j = jnp.asarray(delta), jnp.asarray(np.maximum(tr_nom, 1e-12)), jnp.asarray(nonneg)
+    p_nom_j, s_j, y0_j, N_j, K_j = (jnp.asarray(x) for x in (p_nom, s, y0, N, K))
+    delta_j, tr_j, nn_j, v_j = jnp.asarray(delta), jnp.asarray(tr_nom), jnp.asarray(nonneg), jnp.asarray(values)
 
-    def p_of(z):
-        return p_nom_j + s_j * (y0_j + N_j @ z)
-
-    def violation(z):
-        p = p_of(z)
+    def violation_p(p):
         lam = jnp.linalg.eigvalsh(pseudo_inertia(p, n))
         v_eig = jnp.sum(jax.nn.relu((delta_j[:, None] - lam) / tr_j[:, None]) ** 2)
-        v_nn = jnp.sum(jnp.where(nn_j, jax.nn.relu(-p / s_j), 0.0) ** 2)
-        return v_eig + v_nn
+        return v_eig + jnp.sum(jnp.where(nn_j, jax.nn.relu(-p / s_j), 0.0) ** 2)
 
-    z = np.zeros(N.shape[1])
-    for w in (1e2, 1e4, 1e6, 1e8, 1e10, 1e12):
-        f = jax.jit(jax.value_and_grad(lambda z, w=w: 0.5 * jnp.sum((y0_j + N_j @ z) ** 2) + w * violation(z)))
-        res = scipy.optimize.minimize(lambda z: tuple(np.asarray(v, float) for v in f(jnp.asarray(z))), z, jac=True, method="L-BFGS-B", options={"maxiter": 2000})
-        z = res.x
-        if float(violation(jnp.asarray(z))) == 0.0:
-            break
-    p = np.asarray(p_of(jnp.asarray(z)))
+    def solve(objective, p_of, x0):
+        f = jax.jit(jax.value_and_grad(lambda x, w: objective(x) + w * violation_p(p_of(x))))
+        x = x0
+        for w in (1e2, 1e4, 1e6, 1e8, 1e10, 1e12):
+
+            def fun(x, w=w):
+                v, g = f(jnp.asarray(x), w)
+                return float(v), np.asarray(g, float)
+
+            x = scipy.optimize.minimize(fun, x, jac=True, method="L-BFGS-B", options={"maxiter": 3000}).x
+            if float(violation_p(p_of(jnp.asarray(x)))) == 0.0:
+                break
+        return np.asarray(p_of(jnp.asarray(x)))
+
+    def p_exact(z):  # the affine solution set of K p = values
+        return p_nom_j + s_j * (y0_j + N_j @ z)
+
+    p = solve(lambda z: 0.5 * jnp.sum((y0_j + N_j @ z) ** 2), p_exact, np.zeros(N.shape[1]))
+    mode = "exact"
+    if not _is_consistent(p, n, nonneg) and information is not None:
+        info_j = jnp.asarray(information)
+
+        def p_relaxed(y):  # any p near the nominal one
+            return p_nom_j + s_j * y
+
+        def objective(y):
+            e = K_j @ p_relaxed(y) - v_j
+            return 0.5 * e @ info_j @ e + 0.5 * prior * jnp.sum(y**2)
+
+        p = solve(objective, p_relaxed, (p - p_nom) / s)
+        mode = "within uncertainty"
     lam = np.linalg.eigvalsh(np.asarray(pseudo_inertia(p, n)))[:, 0]
-    ok = bool(np.all(lam > 0) and np.all(p[nonneg] >= 0))
+    e = K @ p - values
     return ConsistentParameters(
-        p=p, consistent=ok, min_eig=lam, base_error=float(np.max(np.abs(K @ p - np.asarray(values)))),
-        distance=float(np.linalg.norm((p - p_nom) / s)),
+        p=p, consistent=_is_consistent(p, n, nonneg), min_eig=lam, base_error=float(np.max(np.abs(e))),
+        distance=float(np.linalg.norm((p - p_nom) / s)), mode=mode,
+        chi2=float(e @ information @ e) if information is not None else np.nan,
     )
+
+
+def _is_consistent(p, n, nonneg) -> bool:
+    lam = np.linalg.eigvalsh(np.asarray(pseudo_inertia(p, n)))[:, 0]
+    return bool(np.all(lam > 0) and np.all(np.asarray(p)[nonneg] >= 0))
 
 
 def robot_with_parameters(robot: Robot, p) -> Robot:
@@ -191,7 +236,7 @@ def model_header(robot: Robot, base: BaseParameters, values, std, data_source: s
         "parameter set, closest to the nominal model, that reproduces the identified base parameters.",
         f"nominal model: {robot.source or robot.name}",
         f"data: {data_source}" if data_source else "",
-        f"written: {datetime.datetime.now(datetime.timezone.utc).isoformat(timespec='seconds')}",
+        f"written: {datetime.datetime.now(datetime.UTC).isoformat(timespec='seconds')}",
         f"coulomb_eps used: {float(robot.coulomb_eps):g} rad/s (pass the same to load_robot / the scenario)",
         "base parameters (value +- std):",
     ]
