@@ -32,7 +32,7 @@ from ..dynamics.inverse_dynamics import inverse_dynamics
 from ..errors import field_error
 from ..model.robot import Robot
 from .base import BaseParameters
-from .regressor import regressor
+from .regressor import map_states, regressor
 
 
 @pytree_dataclass
@@ -57,8 +57,8 @@ class FourierTrajectory:
         """q, qd, qdd, qddd [S, n] at times t [S] (s)."""
         t = jnp.asarray(t, float)
         L = self.a.shape[1]
-        wl = self.omega * jnp.arange(1, L + 1, dtype=float)  # [L]
-        ph = t[:, None] * wl[None, :]  # [S, L]
+        wl = self.omega * jnp.arange(1, L + 1, dtype=float)[None, :]  # [1, L]
+        ph = t[:, None] * wl  # [S, L]
         s, c = jnp.sin(ph), jnp.cos(ph)
         q = self.q0[None, :] + s @ (self.a / wl).T - c @ (self.b / wl).T
         qd = c @ self.a.T + s @ self.b.T
@@ -110,7 +110,7 @@ def limit_use(robot: Robot, traj: FourierTrajectory, n_samples: int) -> dict[str
     torque of the robot's nominal model."""
     centre, half, lim = _limits(robot)
     q, qd, qdd, qddd = (np.asarray(x) for x in traj.sample(traj.times(n_samples)))
-    tau = np.asarray(_tau(robot, jnp.asarray(q), jnp.asarray(qd), jnp.asarray(qdd)))
+    tau = map_states(_tau, robot, q, qd, qdd)
     with np.errstate(divide="ignore", invalid="ignore"):
         return {
             "q": float(np.max(np.abs(q - centre) / half)),
@@ -158,11 +158,11 @@ def _make_loss(robot, base, period, L, n_samples, margin, weight):
         sv = jnp.linalg.svd(_base_regressor(robot, ind, q, qd, qdd), compute_uv=False)
         tau = jax.vmap(inverse_dynamics, in_axes=(None, 0, 0, 0))(robot, q, qd, qdd)
         uses = [
-            jnp.abs(q - centre) * inv_half,
-            jnp.abs(qd) * inv["qd_max"],
-            jnp.abs(qdd) * inv["qdd_max"],
-            jnp.abs(qddd) * inv["qddd_max"],
-            jnp.abs(tau) * inv["tau_max"],
+            jnp.abs(q - centre[None]) * inv_half[None],
+            jnp.abs(qd) * inv["qd_max"][None],
+            jnp.abs(qdd) * inv["qdd_max"][None],
+            jnp.abs(qddd) * inv["qddd_max"][None],
+            jnp.abs(tau) * inv["tau_max"][None],
         ]
         pen = sum(jnp.sum(jax.nn.relu(u - margin) ** 2) for u in uses) / n_samples
         return jnp.log(sv[0] / sv[-1]) + weight * pen

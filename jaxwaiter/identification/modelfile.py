@@ -56,7 +56,7 @@ def pseudo_inertia(p, n: int):
     xx, xy, xz, yy, yz, zz = (b[:, 4 + k] for k in range(6))
     i_o = jnp.stack([jnp.stack([xx, xy, xz], -1), jnp.stack([xy, yy, yz], -1), jnp.stack([xz, yz, zz], -1)], axis=1)
     tr = xx + yy + zz
-    sig = 0.5 * tr[:, None, None] * jnp.eye(3) - i_o
+    sig = 0.5 * tr[:, None, None] * jnp.eye(3)[None] - i_o
     top = jnp.concatenate([sig, h[:, :, None]], axis=2)
     bot = jnp.concatenate([h[:, None, :], m[:, None, None]], axis=2)
     return jnp.concatenate([top, bot], axis=1)

@@ -54,7 +54,7 @@ def standard_parameters(robot: Robot):
     c = robot.com
     h = m[:, None] * c
     cc = jnp.einsum("ni,ni->n", c, c)
-    i_o = robot.inertia + m[:, None, None] * (cc[:, None, None] * jnp.eye(3) - jnp.einsum("ni,nj->nij", c, c))
+    i_o = robot.inertia + m[:, None, None] * (cc[:, None, None] * jnp.eye(3)[None] - jnp.einsum("ni,nj->nij", c, c))
     six = jnp.stack(
         [i_o[:, 0, 0], i_o[:, 0, 1], i_o[:, 0, 2], i_o[:, 1, 1], i_o[:, 1, 2], i_o[:, 2, 2]], axis=1
     )
@@ -79,7 +79,7 @@ def inertial_to_physical(p, n: int):
     m, h, i_o, _, _, _ = _unpack(jnp.asarray(p), n)
     c = h / m[:, None]
     cc = jnp.einsum("ni,ni->n", c, c)
-    i_c = i_o - m[:, None, None] * (cc[:, None, None] * jnp.eye(3) - jnp.einsum("ni,nj->nij", c, c))
+    i_c = i_o - m[:, None, None] * (cc[:, None, None] * jnp.eye(3)[None] - jnp.einsum("ni,nj->nij", c, c))
     return m, c, i_c
 
 
@@ -114,14 +114,34 @@ def regressor(robot: Robot, q, qd, qdd):
     return jax.jacrev(lambda p: torques_linear(robot, p, q, qd, qdd))(p0)
 
 
+CHUNK = 64
+"""States per compiled call: longer inputs run in chunks (the last one padded), so every length
+reuses one compilation per robot structure."""
+
+
 @jax.jit
 def _stacked(robot: Robot, q, qd, qdd):
     return jax.vmap(regressor, in_axes=(None, 0, 0, 0))(robot, q, qd, qdd)
 
 
-def stacked_regressor(robot: Robot, q, qd, qdd):
-    """Theta at S states, q, qd, qdd [S, n] -> [S, n, P] (jit-compiled once per robot structure)."""
-    return _stacked(robot, jnp.asarray(q, float), jnp.asarray(qd, float), jnp.asarray(qdd, float))
+def map_states(fn, robot: Robot, *arrays, chunk: int = CHUNK) -> np.ndarray:
+    """Apply a jitted ``fn(robot, *[chunk, n] arrays)`` to [S, n] arrays in chunks of ``chunk``
+    states (the last padded by repeating the final state); returns the [S, ...] results."""
+    arrays = [np.asarray(a, float) for a in arrays]
+    S = arrays[0].shape[0]
+    out = []
+    for k in range(0, S, chunk):
+        block = [a[k : k + chunk] for a in arrays]
+        m = block[0].shape[0]
+        if m < chunk:
+            block = [np.concatenate([b, np.repeat(b[-1:], chunk - m, axis=0)]) for b in block]
+        out.append(np.asarray(fn(robot, *(jnp.asarray(b) for b in block)))[:m])
+    return np.concatenate(out) if out else np.zeros((0,))
+
+
+def stacked_regressor(robot: Robot, q, qd, qdd) -> np.ndarray:
+    """Theta at S states, q, qd, qdd [S, n] -> [S, n, P] (numpy; compiled once per robot structure)."""
+    return map_states(_stacked, robot, q, qd, qdd)
 
 
 def random_states(robot: Robot, n_states: int, seed: int = 0, speed: float = 2.0, accel: float = 6.0):

@@ -17,6 +17,7 @@ from ..errors import field_error
 from ..model.robot import Robot
 from .data import Measurements
 from .excitation import FourierTrajectory
+from .regressor import map_states
 
 
 def perturbed_robot(robot: Robot, rel: float = 0.1, seed: int = 0) -> Robot:
@@ -62,7 +63,7 @@ def simulate_measurements(
     S = round(periods * trajectory.period * rate_hz) + 1
     t = np.arange(S) / rate_hz
     q, qd, qdd, _ = (np.asarray(x) for x in trajectory.sample(t))
-    tau = np.asarray(_torques(robot, jnp.asarray(q), jnp.asarray(qd), jnp.asarray(qdd)))
+    tau = map_states(_torques, robot, q, qd, qdd)
     rng = np.random.default_rng(seed)
     noise = np.broadcast_to(np.asarray(tau_noise, float), (robot.n_joints,))
     tau = tau + rng.standard_normal(tau.shape) * noise[None, :]

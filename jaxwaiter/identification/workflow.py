@@ -14,11 +14,8 @@ import json
 import os
 from typing import Any
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
-from ..dynamics.inverse_dynamics import inverse_dynamics
 from ..model.loader import load_robot
 from ..model.robot import Robot
 from .base import base_parameters
@@ -32,8 +29,8 @@ from .modelfile import (
     robot_with_parameters,
     write_mjcf,
 )
-from .regressor import standard_parameters
-from .simulate import perturbed_robot, simulate_measurements
+from .regressor import map_states, stacked_regressor, standard_parameters
+from .simulate import _torques, perturbed_robot, simulate_measurements
 
 
 def _derivatives(meas, cutoff_hz: float) -> Derivatives:
@@ -79,11 +76,7 @@ def identify_file(data_path: str, robot: Robot, out_path: str, *, cutoff_hz: flo
         write_mjcf(ident_robot, out_path, model_header(robot, base, ident.values, ident.std, os.path.abspath(data_path)))
         chk = check_model_file(out_path, ident_robot, cons.p)
         loaded = chk.pop("robot")
-        tau_file = np.asarray(
-            jax.vmap(inverse_dynamics, in_axes=(None, 0, 0, 0))(loaded, jnp.asarray(data.q), jnp.asarray(data.qd), jnp.asarray(data.qdd))
-        )
-        from .regressor import stacked_regressor
-
+        tau_file = map_states(_torques, loaded, data.q, data.qd, data.qdd)
         tau_base = ident.predict(np.asarray(stacked_regressor(robot, data.q, data.qd, data.qdd)))
         diff = tau_file - tau_base
         report["reload"] = {
