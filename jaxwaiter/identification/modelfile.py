@@ -1,22 +1,19 @@
 """A model file of the identified robot that ``load_robot`` and a scenario's ``robot.file`` load.
 
 Only base parameters are identifiable; the solver needs a full, physically consistent robot.
-``consistent_parameters`` picks the standard parameter vector p closest to the nominal one,
+``consistent_parameters`` picks the consistent standard parameter vector p that the data make
+most likely, with a weak pull towards the nominal model for what the data do not determine:
 
-    minimise || (p - p_nom) / s ||^2   subject to   K p = p_b (exactly),
-                                                   J_i(p) positive definite (every link),
-                                                   fv, fc, ia >= 0,
+    minimise  1/2 (K p - p_b)^T F (K p - p_b) + prior/2 || (p - p_nom) / s ||^2
 
-(relaxed to the most likely consistent p given the estimate's covariance when the exact
-problem has no solution, see ``consistent_parameters``) with s a per-parameter scale
-(|p_nom| or a floor per kind), K the base map and J_i the 4x4
-pseudo-inertia of link i, [[tr(I_o)/2 1 - I_o, h], [h^T, m]] (positive definite iff m > 0
-and the inertia about the centre of mass meets the triangle inequalities strictly, what a
-body of positive density has and MuJoCo's compiler requires). K p = p_b is kept exactly by
-writing p on the affine solution set (minimum-norm point plus a null-space basis); the
-consistency conditions enter as a quadratic penalty on eigenvalues below ``margin`` times the
-nominal link's smallest one, raised until they hold, minimised by L-BFGS (scipy) with JAX
-gradients.
+with K the base map, p_b the estimate and F its information matrix (inverse covariance), s a
+per-parameter scale (|p_nom| or a floor per kind). Consistency holds by construction: each
+link's 4x4 pseudo-inertia J = [[tr(I_o)/2 1 - I_o, h], [h^T, m]] is written as L L^T with a
+log-Cholesky factor L (positive definite, i.e. m > 0 and the inertia about the COM meets the
+triangle inequalities strictly, what a body of positive density has and MuJoCo's compiler
+requires; Rucker and Wensing 2022), and fv, fc, ia are softplus of free numbers. The problem
+is then unconstrained; optax's L-BFGS solves it in one jit. chi2 = (K p - p_b)^T F (K p - p_b)
+measures what consistency costs in the data's own units (about r or less: within the noise).
 
 ``write_mjcf`` writes that robot as MJCF with full float64 precision: one body per link
 (pose, joint axis and anchor, range, damping, frictionloss, armature, actuatorfrcrange, the
@@ -28,12 +25,13 @@ reproduced; ``check_model_file`` measures this.
 from __future__ import annotations
 
 import datetime
+from functools import partial
 from typing import Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-import scipy.optimize
+import optax
 
 from .._pytree import pytree_dataclass, replace, static_field
 from ..model.robot import HINGE, Robot
@@ -76,93 +74,109 @@ class ConsistentParameters:
     """max |K p - p_b| (round-off: the constraint is kept exactly)."""
     distance: float = static_field(default=np.nan)
     """|| (p - p_nom) / s || (dimensionless)."""
-    mode: str = static_field(default="exact")
-    """'exact' (K p = p_b to round-off) or 'within uncertainty' (the relaxed fit)."""
+    mode: str = static_field(default="most likely consistent")
+    """How p was chosen."""
     chi2: float = static_field(default=np.nan)
-    """(K p - p_b)^T information (K p - p_b): 0 when exact; about r or less: within the data's noise."""
+    """(K p - p_b)^T information (K p - p_b): about r or less: within the data's noise."""
+
+
+def _tril_index():
+    return np.tril_indices(4)
+
+
+def _params_from_cholesky(x, n: int):
+    """Standard parameters [P] from the unconstrained vector x [13 n]: per link a log-Cholesky
+    factor L of the pseudo-inertia (J = L L^T, 10 numbers, diagonal exp(.)) and the softplus of
+    fv, fc, ia; every x gives a physically consistent p."""
+    rows, cols = _tril_index()
+    xb = x.reshape(n, N_PER_JOINT)
+    diag = rows == cols
+
+    def one(v):
+        vals = jnp.where(jnp.asarray(diag), jnp.exp(v[:10]), v[:10])
+        L = jnp.zeros((4, 4)).at[rows, cols].set(vals)
+        J = L @ L.T
+        sig, h, m = J[:3, :3], J[:3, 3], J[3, 3]
+        i_o = jnp.trace(sig) * jnp.eye(3) - sig
+        six = jnp.stack([i_o[0, 0], i_o[0, 1], i_o[0, 2], i_o[1, 1], i_o[1, 2], i_o[2, 2]])
+        return jnp.concatenate([m[None], h, six, jax.nn.softplus(v[10:])])
+
+    return jax.vmap(one)(xb).reshape(-1)
+
+
+def _cholesky_from_params(p, n: int) -> np.ndarray:
+    """Inverse of ``_params_from_cholesky`` (pseudo-inertias lifted to positive definite)."""
+    rows, cols = _tril_index()
+    J = np.asarray(pseudo_inertia(p, n))
+    b = np.asarray(p).reshape(n, N_PER_JOINT)
+    out = np.zeros((n, N_PER_JOINT))
+    for i in range(n):
+        Ji = 0.5 * (J[i] + J[i].T)
+        lam = np.linalg.eigvalsh(Ji)
+        floor = 1e-6 * max(np.trace(Ji), 1e-6)
+        if lam[0] < floor:
+            Ji = Ji + (floor - lam[0]) * np.eye(4)
+        L = np.linalg.cholesky(Ji)
+        v = L[rows, cols]
+        v[rows == cols] = np.log(v[rows == cols])
+        f = np.maximum(b[i, 10:], 1e-6)
+        out[i, :10], out[i, 10:] = v, f + np.log(-np.expm1(-f))  # softplus^-1
+    return out.reshape(-1)
 
 
 def consistent_parameters(
-    robot: Robot, base: BaseParameters, values, information=None, margin: float = 1e-3, prior: float = 1e-2
+    robot: Robot, base: BaseParameters, values, information=None, prior: float = 1e-2, iterations: int = 600
 ) -> ConsistentParameters:
-    """The standard parameters closest to ``robot``'s own that give base parameters ``values``
-    [r] and are physically consistent (see the module docstring).
-
-    First K p = values is imposed exactly. Noisy estimates of poorly excited combinations often
-    admit no physical p; then, with ``information`` [r, r] (the estimate's inverse covariance),
-    the fit is relaxed to minimise 1/2 (K p - values)^T information (K p - values) +
-    prior/2 || (p - p_nom) / s ||^2 under the same conditions: the consistent model that is most
-    likely given the data, ``chi2`` = (K p - values)^T information (K p - values) reports the
-    price (about r or less: compatible with the data)."""
+    """The physically consistent standard parameters that best explain the identified base
+    parameters ``values`` [r] (see the module docstring): minimise
+    1/2 (K p - values)^T information (K p - values) + prior/2 || (p - p_nom) / s ||^2 over
+    p = p(x) consistent by construction (``_params_from_cholesky``), by L-BFGS (optax, one jit).
+    ``information`` [r, r] is the estimate's inverse covariance (default: values known to
+    1e-6 relative). ``chi2`` reports the first term times 2: about r or less means the model
+    file is compatible with the data."""
     n = robot.n_joints
+    values = np.asarray(values, float)
+    if information is None:
+        information = np.diag(1.0 / (1e-6 * np.maximum(np.abs(values), 1e-6)) ** 2)
     p_nom = np.asarray(standard_parameters(robot), float)
     s = np.maximum(np.abs(p_nom), np.tile(_FLOORS, n))
-    K = base.K
-    values = np.asarray(values, float)
-    KS = K * s[None, :]
-    rhs = values - K @ p_nom
-    y0 = np.linalg.lstsq(KS, rhs, rcond=None)[0]
-    _, sv, vt = np.linalg.svd(KS)
-    rank = int(np.sum(sv > 1e-10 * sv[0]))
-    N = vt[rank:].T  # [P, P - rank]
-    J_nom = np.asarray(pseudo_inertia(p_nom, n))
-    eig_nom = np.linalg.eigvalsh(J_nom)
-    tr_nom = np.maximum(np.trace(J_nom, axis1=1, axis2=2), 1e-12)
-    delta = np.where(eig_nom[:, 0] > 0, margin * eig_nom[:, 0], 1e-9 * tr_nom)
-    nonneg = np.zeros((n, N_PER_JOINT), bool)
-    nonneg[:, 10:] = True
-    nonneg = nonneg.reshape(-1)
-    p_nom_j, s_j, y0_j, N_j, K_j = (jnp.asarray(x) for x in (p_nom, s, y0, N, K))
-    delta_j, tr_j, nn_j, v_j = jnp.asarray(delta), jnp.asarray(tr_nom), jnp.asarray(nonneg), jnp.asarray(values)
-
-    def violation_p(p):
-        lam = jnp.linalg.eigvalsh(pseudo_inertia(p, n))
-        v_eig = jnp.sum(jax.nn.relu((delta_j[:, None] - lam) / tr_j[:, None]) ** 2)
-        return v_eig + jnp.sum(jnp.where(nn_j, jax.nn.relu(-p / s_j), 0.0) ** 2)
-
-    def solve(objective, p_of, x0):
-        f = jax.jit(jax.value_and_grad(lambda x, w: objective(x) + w * violation_p(p_of(x))))
-        x = x0
-        for w in (1e2, 1e4, 1e6, 1e8, 1e10, 1e12):
-
-            def fun(x, w=w):
-                v, g = f(jnp.asarray(x), w)
-                return float(v), np.asarray(g, float)
-
-            x = scipy.optimize.minimize(fun, x, jac=True, method="L-BFGS-B", options={"maxiter": 3000}).x
-            if float(violation_p(p_of(jnp.asarray(x)))) == 0.0:
-                break
-        return np.asarray(p_of(jnp.asarray(x)))
-
-    def p_exact(z):  # the affine solution set of K p = values
-        return p_nom_j + s_j * (y0_j + N_j @ z)
-
-    p = solve(lambda z: 0.5 * jnp.sum((y0_j + N_j @ z) ** 2), p_exact, np.zeros(N.shape[1]))
-    mode = "exact"
-    if not _is_consistent(p, n, nonneg) and information is not None:
-        info_j = jnp.asarray(information)
-
-        def p_relaxed(y):  # any p near the nominal one
-            return p_nom_j + s_j * y
-
-        def objective(y):
-            e = K_j @ p_relaxed(y) - v_j
-            return 0.5 * e @ info_j @ e + 0.5 * prior * jnp.sum(y**2)
-
-        p = solve(objective, p_relaxed, (p - p_nom) / s)
-        mode = "within uncertainty"
+    info = np.asarray(information, float)
+    x0 = _cholesky_from_params(p_nom, n)
+    x = _minimise(jnp.asarray(x0), jnp.asarray(base.K), jnp.asarray(values), jnp.asarray(info), jnp.asarray(p_nom),
+                  jnp.asarray(s), float(prior), n, int(iterations))
+    p = np.asarray(_params_from_cholesky(jnp.asarray(x), n))
     lam = np.linalg.eigvalsh(np.asarray(pseudo_inertia(p, n)))[:, 0]
-    e = K @ p - values
+    e = base.K @ p - values
     return ConsistentParameters(
-        p=p, consistent=_is_consistent(p, n, nonneg), min_eig=lam, base_error=float(np.max(np.abs(e))),
-        distance=float(np.linalg.norm((p - p_nom) / s)), mode=mode,
-        chi2=float(e @ information @ e) if information is not None else np.nan,
+        p=p, consistent=_is_consistent(p, n), min_eig=lam, base_error=float(np.max(np.abs(e))),
+        distance=float(np.linalg.norm((p - p_nom) / s)), mode="most likely consistent", chi2=float(e @ info @ e),
     )
 
 
-def _is_consistent(p, n, nonneg) -> bool:
+@partial(jax.jit, static_argnums=(7, 8))
+def _minimise(x0, K, values, info, p_nom, s, prior, n, iterations):
+    def f(x):
+        p = _params_from_cholesky(x, n)
+        e = K @ p - values
+        return 0.5 * e @ info @ e / values.shape[0] + 0.5 * prior * jnp.sum(((p - p_nom) / s) ** 2) / values.shape[0]
+
+    opt = optax.lbfgs()
+    vg = optax.value_and_grad_from_state(f)
+
+    def step(carry, _):
+        x, state = carry
+        value, grad = vg(x, state=state)
+        upd, state = opt.update(grad, state, x, value=value, grad=grad, value_fn=f)
+        return (optax.apply_updates(x, upd), state), value
+
+    (x, _), _ = jax.lax.scan(step, (x0, opt.init(x0)), None, length=iterations)
+    return x
+
+
+def _is_consistent(p, n) -> bool:
     lam = np.linalg.eigvalsh(np.asarray(pseudo_inertia(p, n)))[:, 0]
-    return bool(np.all(lam > 0) and np.all(np.asarray(p)[nonneg] >= 0))
+    fr = np.asarray(p).reshape(n, N_PER_JOINT)[:, 10:]
+    return bool(np.all(lam > 0) and np.all(fr >= 0))
 
 
 def robot_with_parameters(robot: Robot, p) -> Robot:
