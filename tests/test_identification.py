@@ -398,7 +398,7 @@ def test_bad_input_names_field_value_and_what_is_valid(tmp_path, arm3, capsys):
     rows[5][1] = "0"
     rows[7] = rows[7][:-2]
     bad.write_text("\n".join(",".join(r) for r in rows))
-    with pytest.raises(DataError, match=r"row 8 of .* = '23 fields' is invalid: 25 fields"):
+    with pytest.raises(DataError, match=r"row 8 of .* = '11 fields' is invalid: 13 fields, one per header column"):
         read_csv(str(bad), names)
     # non-uniform time when filtering, cutoff above Nyquist
     with pytest.raises(JaxwaiterError, match=r"time = 'steps from .* is invalid: uniform sampling"):

@@ -32,7 +32,7 @@ from ..dynamics.inverse_dynamics import inverse_dynamics
 from ..errors import field_error
 from ..model.robot import Robot
 from .base import BaseParameters
-from .regressor import map_states, regressor
+from .regressor import map_states, regressor, stacked_regressor
 
 
 @pytree_dataclass
@@ -134,7 +134,8 @@ def _base_regressor(robot, independent, q, qd, qdd):
 def base_condition(robot: Robot, base: BaseParameters, traj: FourierTrajectory, n_samples: int) -> float:
     """cond(W_b) of the base regressor stacked over ``n_samples`` times of one period."""
     q, qd, qdd, _ = traj.sample(traj.times(n_samples))
-    return float(jnp.linalg.cond(_base_regressor(robot, base.independent, q, qd, qdd)))
+    Wb = base.base_regressor(stacked_regressor(robot, q, qd, qdd))
+    return float(np.linalg.cond(Wb.reshape(-1, base.n_base)))
 
 
 def _make_loss(robot, base, period, L, n_samples, margin, weight):
