@@ -139,7 +139,6 @@ def base_condition(robot: Robot, base: BaseParameters, traj: FourierTrajectory, 
 
 
 def _make_loss(robot, base, period, L, n_samples, margin, weight):
-    n = robot.n_joints
     na = jnp.asarray(_null_basis(np.ones(L)))
     nb = jnp.asarray(_null_basis(np.arange(1, L + 1, dtype=float)))
     centre, half, lim = _limits(robot)
@@ -168,7 +167,6 @@ def _make_loss(robot, base, period, L, n_samples, margin, weight):
         pen = sum(jnp.sum(jax.nn.relu(u - margin) ** 2) for u in uses) / n_samples
         return jnp.log(sv[0] / sv[-1]) + weight * pen
 
-    del n
     return loss, unpack, na, nb
 
 

@@ -17,7 +17,9 @@ measures what consistency costs in the data's own units (about r or less: within
 
 ``write_mjcf`` writes that robot as MJCF with full float64 precision: one body per link
 (pose, joint axis and anchor, range, damping, frictionloss, armature, actuatorfrcrange, the
-lumped inertial), the EE body, gravity and the jaxwaiter limit numerics. Loading the file gives
+lumped inertial), the EE body, the jaxwaiter limit numerics, and gravity as MuJoCo's
+``<option gravity>`` (``load_robot`` takes gravity as an argument, -9.81 m/s^2 along z by
+default, as for any robot file). Loading the file gives
 the same ``Robot`` (standard parameters equal to round-off), so the identified torques are
 reproduced; ``check_model_file`` measures this.
 """
