@@ -15,7 +15,12 @@ from .base import BaseParameters, base_parameters
 from .estimate import Identification, filtered_derivatives, identify
 from .excitation import FourierTrajectory, optimise_excitation
 from .modelfile import consistent_parameters, robot_to_mjcf, write_mjcf
-from .regressor import parameter_names, regressor, stacked_regressor, standard_parameters
+from .regressor import (
+    parameter_names,
+    regressor,
+    stacked_regressor,
+    standard_parameters,
+)
 
 __all__ = [
     "BaseParameters",
