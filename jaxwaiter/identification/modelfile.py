@@ -127,7 +127,7 @@ def _cholesky_from_params(p, n: int) -> np.ndarray:
 
 
 def consistent_parameters(
-    robot: Robot, base: BaseParameters, values, information=None, prior: float = 1e-2, iterations: int = 600
+    robot: Robot, base: BaseParameters, values, information=None, prior: float = 1e-4, iterations: int = 2000
 ) -> ConsistentParameters:
     """The physically consistent standard parameters that best explain the identified base
     parameters ``values`` [r] (see the module docstring): minimise
