@@ -143,27 +143,36 @@ def _direction(scen, **fields):
     return replace(d, cups=replace(d.cups, **fields))
 
 
-def test_sensitivities_match_finite_differences_of_resolved_optima(scen):
-    dir_mu = _direction(scen, mu0=jnp.ones_like(scen.cups.mu0))
-    dir_x = _direction(scen, position=jnp.zeros_like(scen.cups.position).at[0, 0].set(1.0))
-    _, (dt_mu, dq_mu) = _tangent(scen, dir_mu)
-    _, (dt_x, _) = _tangent(scen, dir_x)
-    assert np.isfinite(float(dt_mu)) and float(dt_mu) < 0  # more friction, faster
+def _fd_base(scen, name, center, h, offsets=(-3, -1, 1, 3)):
+    """Central differences of re-solved optima around center + 2 k h, at the first base point
+    whose two neighbours both converged (KKT <= 1e-6): a solve that stops 'acceptable' can sit
+    a few 1e-4 (relative) above the optimum, which a difference over 2 h would amplify."""
+    vals = [center + o * h for o in offsets]
+    res = sweep(scen, _zipped(scen, **{name: vals}), product=False, chunk_size=2, progress=False)
+    for i in range(len(vals) - 1):
+        if res.status[i] == res.status[i + 1] == int(jw.Status.CONVERGED):
+            return 0.5 * (vals[i] + vals[i + 1]), (res.t_e[i + 1] - res.t_e[i]) / (vals[i + 1] - vals[i])
+    pytest.fail(f"no two neighbouring solves converged around {name} = {center}: {res.status}")
 
+
+def test_sensitivities_match_finite_differences_of_resolved_optima(scen):
     mu, x = float(scen.cups.mu0[0]), float(scen.cups.position[0, 0])
     h_mu, h_x = 0.01, 0.004
-    cases = _zipped(scen, mu0=[mu - h_mu, mu + h_mu, mu, mu], **{"x.cup1": [x, x, x - h_x, x + h_x]})
-    res = sweep(scen, cases, product=False, chunk_size=2, progress=False)
-    assert np.all(res.ok)
-    fd_mu = (res.t_e[1] - res.t_e[0]) / (2 * h_mu)
-    fd_x = (res.t_e[3] - res.t_e[2]) / (2 * h_x)
+    base_mu, fd_mu = _fd_base(scen, "mu0", mu, h_mu)
+    base_x, fd_x = _fd_base(scen, "x.cup1", x, h_x)
+    # forward mode through the optimality conditions at the same base points
+    sc_mu = with_params(scen, {"mu0": base_mu})
+    _, (dt_mu, dq_mu) = _tangent(sc_mu, _direction(sc_mu, mu0=jnp.ones_like(scen.cups.mu0)))
+    sc_x = with_params(scen, {"x.cup1": base_x})
+    _, (dt_x, _) = _tangent(sc_x, _direction(sc_x, position=jnp.zeros_like(scen.cups.position).at[0, 0].set(1.0)))
+    assert float(dt_mu) < 0  # more friction, faster
     assert float(dt_mu) == pytest.approx(fd_mu, rel=0.02)
     assert float(dt_x) == pytest.approx(fd_x, rel=0.02, abs=0.02 * abs(fd_mu) * h_mu / h_x)
 
-    # the whole trajectory: d q / d mu0 against re-solved trajectories (on the common time grid
-    # in normalised time, q at node i)
-    q_lo = jw.solve(with_params(scen, {"mu0": mu - h_mu})).q
-    q_hi = jw.solve(with_params(scen, {"mu0": mu + h_mu})).q
+    # the whole trajectory: d q / d mu0 against re-solved trajectories (q at the nodes, which sit
+    # at fixed fractions of t_e)
+    q_lo = jw.solve(with_params(scen, {"mu0": base_mu - h_mu})).q
+    q_hi = jw.solve(with_params(scen, {"mu0": base_mu + h_mu})).q
     fd_q = (np.asarray(q_hi) - np.asarray(q_lo)) / (2 * h_mu)
     err = np.linalg.norm(np.asarray(dq_mu) - fd_q) / np.linalg.norm(fd_q)
     assert err < 0.05, err

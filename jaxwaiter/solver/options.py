@@ -47,6 +47,13 @@ class SolverOptions:
     """The default initial guess is the quintic profile slowed until every constraint <= -init_margin."""
     fine_factor: int = 10
     """Constraints are also checked on a grid this many times finer than the nodes."""
+    polish_steps: int = 6
+    """Primal-dual active-set Newton steps on the KKT conditions after the augmented-Lagrangian
+    loop (``polish.py``); 0 switches the polish off."""
+    polish_kappa: float = 1.0
+    """Scale of the active-set test lam_i + kappa c_i > 0 of the polish (normalised
+    constraints; kappa = rho_max made the steps diverge on the paper scenario, 1 converges
+    quadratically)."""
     hessian: str = "exact"
     """Inner Hessian: 'gauss_newton' (rho J^T J on the active set, PSD), 'exact_psd' (exact
     per-node Hessian of the merit, projected onto the PSD cone) or 'exact' (exact, indefinite

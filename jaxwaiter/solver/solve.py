@@ -50,7 +50,9 @@ def _initial(scen: Scenario, margin):
 
 
 def _solve_core(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOptions) -> SolverState:
-    return run(scen, s0, v0, lam0, rho0, opts)
+    from .polish import polish
+
+    return polish(scen, run(scen, s0, v0, lam0, rho0, opts), opts)
 
 
 def postprocess(scen: Scenario, st: SolverState, fine_factor: int) -> dict:
