@@ -69,17 +69,17 @@ def cup_fluid(cup: ConicalCup, h: float, dx: float, rho0: float = 1000.0) -> tup
     holds a volume ~dx^3 and the outermost ring sits dr/2 inside the wall. Returns the
     positions and the particle mass rho0 V(h) / count (the exact liquid mass)."""
     cup.check_fill(h)
-    nz = max(1, int(round(h / dx)))
+    nz = max(1, round(h / dx))
     dz = h / nz
     pts = []
     for iz in range(nz):
         z = (iz + 0.5) * dz
         rz = float(cup.radius(z))
-        nr = max(1, int(round(rz / dx)))
+        nr = max(1, round(rz / dx))
         dr = rz / nr
         for ir in range(nr):
             rr = (ir + 0.5) * dr
-            n = max(1, int(round(2 * math.pi * rr / dx)))
+            n = max(1, round(2 * math.pi * rr / dx))
             th = 2 * math.pi * (np.arange(n) + 0.5 * (iz % 2)) / n
             pts.append(np.column_stack([rr * np.cos(th), rr * np.sin(th), np.full(n, z)]))
     pts = np.concatenate(pts, axis=0)
@@ -101,7 +101,7 @@ def cup_walls(cup: ConicalCup, dx: float, layers: int = 3, top: float | None = N
         pts.append(np.column_stack([disc, np.full(len(disc), -off)]))
         for z in np.arange(dx / 2, top + 1e-12, dx * cosa):
             rr = float(cup.radius(z)) + off / cosa
-            n = max(6, int(round(2 * math.pi * rr / dx)))
+            n = max(6, round(2 * math.pi * rr / dx))
             th = 2 * math.pi * (np.arange(n) + 0.5 * (k % 2)) / n
             pts.append(np.column_stack([rr * np.cos(th), rr * np.sin(th), np.full(n, z)]))
     return np.concatenate(pts, axis=0)

@@ -77,7 +77,7 @@ def at_rest(dim: int = 3, gravity=None, acc=None, dtype=jnp.float32) -> Containe
     g[-1] = -9.81
     g = g if gravity is None else np.asarray(gravity, float)
     a = np.zeros(dim) if acc is None else np.asarray(acc, float)
-    f = lambda x: jnp.asarray(x, dtype)  # noqa: E731
+    f = lambda x: jnp.asarray(x, dtype)
     z = np.zeros((2, dim))
     return ContainerMotion(f(1.0), f(np.stack([np.eye(dim)] * 2)), f(z), f(z), f(np.stack([a, a])),
                            f(np.zeros((2, 3))), f(np.zeros((2, 3))), f(g))
@@ -85,7 +85,7 @@ def at_rest(dim: int = 3, gravity=None, acc=None, dtype=jnp.float32) -> Containe
 
 def from_arrays(dt, rot, pos, vel, acc, omega, alpha, gravity, dtype=jnp.float32) -> ContainerMotion:
     """A ``ContainerMotion`` from host arrays (cast to the SPH dtype)."""
-    f = lambda x: jnp.asarray(np.asarray(x, float), dtype)  # noqa: E731
+    f = lambda x: jnp.asarray(np.asarray(x, float), dtype)
     return ContainerMotion(f(dt), f(rot), f(pos), f(vel), f(acc), f(omega), f(alpha), f(gravity))
 
 

@@ -8,7 +8,7 @@ z up the cup axis, origin at the centre of the inner bottom, which stands on the
 
 with s = R^T (a_P - g) [3] the specific force ("accelerometer reading") at the slosh mass's
 rest point P = (0, 0, h1) in C, from the tray's 3-D acceleration and rotation (``drive``;
-alpha x r and omega x (omega x r) at P are in a_P, Coriolis of the slosh mass is neglected).
+alpha x r and omega x (omega x r) at P are in a_P, Coriolis of the slosh mass is neglected; ``trajectory.specific_force``).
 s_z / g makes the pendulum's stiffness follow the vertical specific force.
 
 Parameters (linear potential-flow theory, first antisymmetric mode xi = 1.8412 of an upright
@@ -168,16 +168,6 @@ def slosh_wrench(model: SloshModel, z, s):
     h1 = jnp.stack([jnp.zeros((), z.dtype), jnp.zeros((), z.dtype), jnp.asarray(model.h_slosh, z.dtype)])
     mom = jnp.cross(r, model.m_slosh * s) + jnp.cross(h1, f)
     return jnp.concatenate([f, mom])
-
-
-def drive(robot, q, qd, qdd, r_E):
-    """[3] specific force s = R_E^T (a_P - g) at the tray point r_E [3] (tray frame = cup frame
-    C for a cup standing upright on the tray), from jaxwaiter.dynamics.kinematics."""
-    from ..dynamics.kinematics import tray_point_motion, tray_pose
-
-    pm = tray_point_motion(robot, q, qd, qdd, r_E)
-    rot = tray_pose(robot, q).rot
-    return rot.T @ (pm.acc - robot.gravity)
 
 
 def natural_frequency_hz(model: SloshModel) -> float:

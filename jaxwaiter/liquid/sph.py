@@ -14,7 +14,7 @@ Method (one concept each, all standard):
   free slip (no viscous wall term).
 - Non-inertial container frame C: per unit mass b - alpha x r - 2 omega x v - omega x (omega x r)
   with b = R^T (g - a_O) (``motion``); walls need no motion.
-- Symplectic (semi-implicit) Euler time stepping with a fixed step dt <= 0.25 h / c0, in
+- Symplectic (semi-implicit) Euler time stepping with a fixed step dt = 0.2 h / c0, in
   blocks of ``rebuild_every`` steps sharing one neighbour list of radius 2h + skin
   (``neighbors``; the skin is checked against the largest speed and reported).
 - Spill: a fluid particle leaves the cup when it is outside the inner wall radius at or above
@@ -67,8 +67,8 @@ class SPHParams:
     """Smoothing length h = h_factor dx."""
     skin: float = static_field(default=0.15)
     """Neighbour-list skin as a fraction of the support 2h."""
-    cfl: float = static_field(default=0.25)
-    """dt = cfl h / c0."""
+    cfl: float = static_field(default=0.2)
+    """dt = cfl h / c0 (0.25 let a still 2-D column go unstable after 0.25 s; 0.2 is stable)."""
 
     @property
     def h(self):
@@ -123,7 +123,8 @@ class Records(NamedTuple):
     """Per block of steps: time ``t`` [B], fluid centre of mass ``com`` [B, d] (C frame),
     highest fluid particle ``z_max`` [B] (m, C frame), its height at the wall ``z_wall`` [B]
     (highest fluid particle within 1.5 dx of the wall), particles spilled so far
-    ``n_spilled`` [B], largest speed ``v_max`` [B] (m/s), neighbour overflow ``overflow`` [B]."""
+    ``n_spilled`` [B], largest speed ``v_max`` [B] (m/s), neighbour overflow ``overflow`` [B],
+    largest first coordinate of a fluid particle ``x_front`` [B] (m, e.g. a dam-break front)."""
 
     t: Any
     com: Any
@@ -132,6 +133,7 @@ class Records(NamedTuple):
     n_spilled: Any
     v_max: Any
     overflow: Any
+    x_front: Any
 
 
 class SPHResult(NamedTuple):
@@ -183,10 +185,10 @@ def make_system(particles: Particles, params: SPHParams, *, lower, upper, gravit
     h = params.h_factor * particles.dx
     radius = 2.0 * h * (1.0 + params.skin)
     dens = (radius / particles.dx) ** d
-    kc = max_per_cell or int(math.ceil(1.8 * dens)) + 4
-    kn = max_neighbors or int(math.ceil((math.pi if d == 2 else 4.0 * math.pi / 3.0) * dens * 1.35)) + 4
+    kc = max_per_cell or math.ceil(1.8 * dens) + 4
+    kn = max_neighbors or math.ceil((math.pi if d == 2 else 4.0 * math.pi / 3.0) * dens * 1.35) + 4
     grid = make_grid(lower, upper, radius, kc, kn)
-    f = lambda a: jnp.asarray(a, dtype)  # noqa: E731
+    f = lambda a: jnp.asarray(a, dtype)
     inf = float("inf")
     return System(
         f(x0), f(rho), f(mass), jnp.asarray(is_fluid), jnp.asarray(on),
@@ -205,7 +207,7 @@ def stack_systems(systems: list[System]) -> System:
 
 def initial_state(sys: System) -> SPHState:
     """Fluid at rest at its initial (hydrostatic) density."""
-    p, d = sys.x0.shape
+    p, _d = sys.x0.shape
     inf = jnp.full(p, jnp.inf, sys.x0.dtype)
     active = sys.fluid_on | ~sys.is_fluid
     z = jnp.zeros_like(sys.x0)
@@ -338,7 +340,8 @@ def simulate(params: SPHParams, sys: System, motion: ContainerMotion, n_blocks: 
             zwall = zmax
         nsp = jnp.sum(jnp.isfinite(st.spill_time))
         vmax = jnp.max(jnp.where(fluid, jnp.sqrt(jnp.sum(st.v * st.v, axis=1)), 0.0))
-        rec = Records(t, com, zmax, zwall, nsp, vmax, nl.overflow)
+        xf = jnp.max(jnp.where(fluid, st.x[:, 0], -jnp.inf))
+        rec = Records(t, com, zmax, zwall, nsp, vmax, nl.overflow, xf)
         return (st, t), rec
 
     st0 = initial_state(sys)

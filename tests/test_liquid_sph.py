@@ -1,0 +1,126 @@
+"""Validation of the SPH code (jaxwaiter.liquid.sph) against closed-form and published results.
+
+Small sizes, CPU. The SPH runs in float32 (see the module doc); tolerances are stated per test.
+"""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxwaiter.liquid import geometry, motion, neighbors, sph, validation
+from jaxwaiter.liquid.slosh_model import cylinder_frequency
+
+
+def test_neighbor_list_matches_brute_force():
+    rng = np.random.default_rng(0)
+    for d in (2, 3):
+        x = rng.uniform(0.0, 0.05, (300, d)).astype(np.float32)
+        x[:5] += 0.2  # outside the box: clipped into edge cells, distances stay exact
+        active = rng.uniform(size=300) > 0.1
+        radius = 0.008
+        grid = neighbors.make_grid([0.0] * d, [0.05] * d, radius, max_per_cell=64, max_neighbors=64)
+        nl = neighbors.neighbor_list(grid, jnp.asarray(x), jnp.asarray(active), radius)
+        assert not bool(nl.overflow)
+        dist = np.linalg.norm(x[:, None] - x[None], axis=-1)
+        want = (dist < radius) & active[:, None] & active[None, :] & ~np.eye(300, dtype=bool)
+        idx = np.asarray(nl.index)
+        got = np.zeros_like(want)
+        for i in range(300):
+            j = idx[i][idx[i] < 300]
+            got[i, j] = True
+        np.testing.assert_array_equal(got, want)
+    # overflow is reported, not silent
+    small = neighbors.make_grid([0.0] * 3, [0.05] * 3, radius, max_per_cell=2, max_neighbors=2)
+    assert bool(neighbors.neighbor_list(small, jnp.asarray(x), jnp.asarray(active), radius).overflow)
+
+
+def test_hydrostatic_pressure_still_column_2d():
+    """Still 2-D column, H = 0.1 m, dx = H / 20, 0.3 s: p = rho g (H - y) within 5 % of rho g H
+    (mean abs error below the top two layers), slope within 5 % of rho g, fluid at rest."""
+    H = 0.1
+    y, p, res = validation.hydrostatic_column_2d(height=H, dx=0.005, t_end=0.3)
+    assert not bool(jnp.any(res.records.overflow)) and bool(res.skin_ok)
+    sel = y < H - 0.01
+    p_ref = 1000.0 * 9.81 * (H - y[sel])
+    err = np.mean(np.abs(p[sel] - p_ref)) / (1000.0 * 9.81 * H)
+    slope = np.polyfit(p_ref, p[sel], 1)[0]
+    assert err < 0.05, err
+    assert abs(slope - 1.0) < 0.05, slope
+    assert float(res.records.v_max[-1]) < 0.05 * math.sqrt(9.81 * H)
+
+
+def test_dam_break_front_martin_moyce():
+    """2-D dam break a x 2a, a = 0.05 m, dx = a / 10: front Z(T) within 10 % of Martin & Moyce
+    (1952, n^2 = 2) at T = 1.2, 2.0, 2.5 (coarse resolution; SPH runs slightly ahead early)."""
+    tt, z, res = validation.dam_break_2d(a=0.05, n=10, t_star_end=2.6)
+    assert not bool(jnp.any(res.records.overflow)) and bool(res.skin_ok)
+    ref = validation.MARTIN_MOYCE_N2_2[1:4]
+    z_sph = np.interp(ref[:, 0], tt, z)
+    rel = np.abs(z_sph - ref[:, 1]) / ref[:, 1]
+    assert np.all(rel < 0.10), (z_sph, ref[:, 1])
+    # and the front moves: a broken dam must not stand still
+    assert z_sph[-1] > 2.5
+
+
+def test_first_sloshing_frequency_cylinder_3d():
+    """3-D upright cylinder R = 0.02 m filled to h = 0.02 m, dx = R / 5: first mode within 5 %
+    of linear theory omega^2 = (g xi / R) tanh(xi h / R), xi = 1.8412 (4.66 Hz)."""
+    R = h = 0.02
+    cup = geometry.ConicalCup(R, R, 0.045)
+    f, _, _, res = validation.sloshing_frequency(cup, h, R / 5, t_end=0.33)
+    assert not bool(jnp.any(res.records.overflow))
+    f_th = float(cylinder_frequency(R, h)) / (2 * math.pi)
+    assert abs(f - f_th) / f_th < 0.05, (f, f_th)
+
+
+def test_spill_detection_and_ballistic_landing():
+    """A small cup under a strong lateral acceleration spills: spilled particles leave the
+    simulation with a spill time, and their landing points follow the ballistic formula."""
+    cup = geometry.ConicalCup(0.01, 0.012, 0.02)
+    dx = 0.0025
+    parts = geometry.cup_particles(cup, 0.016, dx)
+    par = sph.SPHParams(dx=dx, c0=6.0, alpha=0.1)
+    r = cup.r_top + 4 * dx
+    sy = sph.make_system(parts, par, lower=(-r, -r, -4 * dx), upper=(r, r, 0.03), cup=cup, fill_height=0.016)
+    mo = motion.at_rest(3, acc=[12.0, 0.0, 0.0])
+    mo = motion.ContainerMotion(mo.dt, mo.rot, mo.pos.at[:, 2].set(1.0), mo.vel.at[:, 0].set(0.5), mo.acc,
+                                mo.omega, mo.alpha, mo.gravity)
+    res = jax.jit(sph.simulate, static_argnums=(3, 4))(par, sy, mo, 40, 10)
+    st = res.state
+    spilled = np.isfinite(np.asarray(st.spill_time))
+    assert spilled.sum() > 0 and int(res.records.n_spilled[-1]) == spilled.sum()
+    assert not np.any(np.asarray(st.active)[spilled])
+    # body force -12 m/s^2 along x: the water leaves over the rim on the -x side
+    x_sp = np.asarray(st.spill_pos)[spilled]
+    assert np.all(x_sp[:, 0] < 0) and np.all(x_sp[:, 2] > 1.0 + cup.h_cup - dx)
+    land = np.asarray(sph.landing_points(st))
+    p0, v0 = x_sp, np.asarray(st.spill_vel)[spilled]
+    tau = (v0[:, 2] + np.sqrt(v0[:, 2] ** 2 + 2 * 9.81 * p0[:, 2])) / 9.81
+    np.testing.assert_allclose(land[spilled, :2], p0[:, :2] + v0[:, :2] * tau[:, None], rtol=1e-4, atol=1e-6)
+    np.testing.assert_allclose(p0[:, 2] + v0[:, 2] * tau - 0.5 * 9.81 * tau**2, 0.0, atol=1e-4)
+    assert np.all(np.isnan(land[~spilled]))
+
+
+def test_vmap_over_fillings_equals_single_runs():
+    """Fillings padded to one particle count and vmapped give the single runs' results."""
+    cup = geometry.ConicalCup(0.01, 0.012, 0.02)
+    dx = 0.0025
+    par = sph.SPHParams(dx=dx, c0=6.0, alpha=0.1)
+    fills = [0.006, 0.01]
+    stacked, counts = validation.stack_fillings(cup, fills, dx, par, upper_z=0.03)
+    mo = validation.pulse_motion(2.0, 0.02, 0.1)
+    run = jax.jit(sph.simulate, static_argnums=(3, 4))
+    batched = jax.jit(jax.vmap(sph.simulate, (None, 0, None, None, None)), static_argnums=(3, 4))(par, stacked, mo, 6, 5)
+    for i in range(2):
+        one = jax.tree_util.tree_map(lambda a, i=i: a[i], stacked)
+        single = run(par, one, mo, 6, 5)
+        np.testing.assert_allclose(np.asarray(batched.records.com[i]), np.asarray(single.records.com), atol=2e-6)
+        assert int(jnp.sum(one.fluid_on)) == counts[i]
+
+
+def test_bad_fill_height_is_a_clear_error():
+    with pytest.raises(ValueError, match="filling height"):
+        geometry.cup_fluid(geometry.PAPER_CUP, 0.1, 0.003)
