@@ -11,6 +11,7 @@ and a message that names the field, the value and what would be valid.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 import numpy as np
@@ -115,6 +116,16 @@ def _cmd_solve(args) -> int:
     t0 = time.perf_counter()
     sol = solve(scen, options=opts)
     wall = time.perf_counter() - t0
+    if getattr(args, "fill", None) is not None:  # liquid-filled cup: slosh-aware optimum (jaxwaiter.liquid)
+        from .liquid.cli import solve_filled
+
+        if not 0.0 < args.fill < 0.088:
+            print(f"jaxwaiter: error: --fill = {args.fill} is invalid: a filling height in (0, 0.088) m (the paper's cup is 88 mm high)", file=sys.stderr)
+            return 2
+        write_solution(scen, sol, os.path.join(args.out, "rigid"))
+        print(f"rigid optimum t_e {float(sol.t_e):.6f} s (written to {os.path.join(args.out, 'rigid')}); slosh-aware, fill {args.fill} m ...", flush=True)
+        _, sol, res = solve_filled(scen, sol, args.fill, args.fill_margin)
+        print(f"slosh-aware t_e {res.t_e:.6f} s, rim max {res.rim_max * 1e3:.1f} mm, violation {res.max_violation:.1e}, SLSQP {res.message}")
     files = write_solution(scen, sol, args.out)
     figs = [] if args.no_plots else paper_figures(scen, sol, args.out)
     act = ", ".join(f"{k} {v:.0%}" for k, v in sol.active_fractions().items() if v > 0)
@@ -150,7 +161,12 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--path-following", action="store_true", help="time-optimal along the straight joint-space line (the paper's baseline)")
     v.add_argument("--quiet", action="store_true", help="no progress lines")
     v.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    v.add_argument("--fill", type=float, default=None, help="filling height (m) of the last cup: slosh-aware optimum (jaxwaiter.liquid)")
+    v.add_argument("--fill-margin", type=float, default=0.005, help="free surface at least this far below the rim (m)")
     v.set_defaults(func=_cmd_solve)
+    from .liquid.cli import add_parser as _add_slosh_parser
+
+    _add_slosh_parser(sub)
     return p
 
 

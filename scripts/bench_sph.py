@@ -17,6 +17,8 @@ import time
 
 import numpy as np
 
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+
 
 def bench(dx: float, fill: float, batch: int, steps: int, rebuild: int = 10) -> dict:
     import jax
