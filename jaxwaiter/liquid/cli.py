@@ -40,22 +40,26 @@ def _fills(text: str):
 def model_rim_levels(scen, sol, fills, cup_index, dt=0.002, t_after=0.3):
     """Rim level (m) over time along the solution for each filling, from the mechanical model
     driven densely (dt) by the exact trajectory. Returns (t [T], rim [F, T])."""
+    import jax
     import jax.numpy as jnp
 
     from .geometry import PAPER_CUP
     from .slosh_model import cup_model, rim_height, simulate
     from .trajectory import dense_joints, specific_force
-    import jax
 
     js = dense_joints(sol, dt, t_after)
     xy = np.asarray(scen.cups.position)[cup_index]
+
+    @jax.jit
+    def series(model, q, qd, qdd, r_p):
+        s = jax.vmap(lambda a, b, c: specific_force(scen.robot, a, b, c, r_p))(q, qd, qdd)
+        return rim_height(model, simulate(model, s, dt))
+
     rims = []
     for h in fills:
         m = cup_model(PAPER_CUP, float(h))
         r_p = jnp.asarray([xy[0], xy[1], float(m.h_slosh)])
-        s = jax.jit(jax.vmap(lambda q, qd, qdd: specific_force(scen.robot, q, qd, qdd, r_p)))(
-            jnp.asarray(js.q), jnp.asarray(js.qd), jnp.asarray(js.qdd))
-        rims.append(np.asarray(rim_height(m, simulate(m, s, dt))))
+        rims.append(np.asarray(series(m, jnp.asarray(js.q), jnp.asarray(js.qd), jnp.asarray(js.qdd), r_p)))
     return js.t, np.stack(rims)
 
 
@@ -64,8 +68,8 @@ def cmd_slosh(args) -> int:
     from .study import h_crit, run_case, save_motion
     from .trajectory import cup_frame_motion, dense_joints
 
-    scen, sol = read_solution(args.solution)
     fills = _fills(args.fill)
+    scen, sol = read_solution(args.solution)
     ci = scen.n_cups - 1 if args.cup is None else args.cup
     if not 0 <= ci < scen.n_cups:
         print(f"jaxwaiter: error: --cup = {args.cup} is invalid: 0 <= index < {scen.n_cups}", file=sys.stderr)
@@ -83,9 +87,9 @@ def cmd_slosh(args) -> int:
     t_e = float(sol.t_e)
     t, rims = model_rim_levels(scen, sol, fills, ci, t_after=args.t_after)
     h_cup = 0.088
-    model = [dict(fill=float(h), rim_max=float(r.max()), t_rim_max=float(t[r.argmax()]), spills=bool(r.max() >= h_cup))
+    model = [{"fill": float(h), "rim_max": float(r.max()), "t_rim_max": float(t[r.argmax()]), "spills": bool(r.max() >= h_cup)}
              for h, r in zip(fills, rims)]
-    result = dict(solution=os.path.abspath(args.solution), t_e=t_e, cup=scen.cup_names[ci], h_cup=h_cup, model=model)
+    result = {"solution": os.path.abspath(args.solution), "t_e": t_e, "cup": scen.cup_names[ci], "h_cup": h_cup, "model": model}
     print(f"{scen.name}: t_e {t_e:.4f} s, cup {scen.cup_names[ci]} (paper cup: 46/72 mm, 88 mm high)")
     print(f"{'fill mm':>8} {'model rim max mm':>17} {'at t s':>7} {'spills':>7}")
     for m in model:

@@ -163,24 +163,70 @@ def solve_slosh_aware(scen, fill: float, init, *, cup_index: int | None = None, 
         s, v = unpack(w)
         return objective(fs, s, v)
 
-    def ineq(w):
+    def node_rows(x, z):
+        ph = joint_physical(fs, x)
+        _, wrench = torques_and_wrenches(fs, ph.q, ph.qd, ph.qdd)
+        xy = fs.cups.position[ci]
+        r_p = jnp.concatenate([xy, jnp.reshape(jnp.asarray(model.h_slosh, xy.dtype), (1,))])
+        s_p = specific_force(fs.robot, ph.q, ph.qd, ph.qdd, r_p)
+        wrench = wrench.at[ci].add(slosh_wrench(model, z, s_p))
+        m = contact_margins(wrench, fs.cups)
+        return jnp.concatenate([node_constraints(fs, x)[: 8 * n], m.lift, m.slip, m.tip, m.twist])
+
+    span = model.h_cup - model.fill
+
+    def rim_rows(z):
+        rim = (rim_height(model, z) + margin - model.h_cup) / span
+        end = (residual_amplitude_rim(model, z[-1]) + margin - model.h_cup) / span
+        return jnp.concatenate([rim, end[None]])
+
+    def zeta(w):
+        s, _ = unpack(w)
+        return slosh_along(fs, model, ci, s, substeps).z
+
+    def jerk_rows(w):
         s, v = unpack(w)
-        c = constraints(fs, model, ci, margin, s, v, substeps)
-        return -jnp.concatenate([c.robot.ravel(), c.cups.ravel(), c.rim, c.jerk.ravel()])
+        return jax.vmap(lambda x, u: interval_constraints(fs, x, u))(s[:-1], v).ravel()
 
     def eq(w):
-        s, _v = unpack(w)
+        s, _ = unpack(w)
         return terminal_residual(fs, s[-1])
 
+    @jax.jit
+    def ineq_and_jac(w):
+        # stage-wise Jacobians chained with the (linear) roll-out and the slosh sensitivities:
+        # no reverse pass through the whole trajectory
+        s, _ = unpack(w)
+        ds_dw = jax.jacfwd(lambda u: unpack(u)[0])(w)  # [N+1, ns, nw] (constant: linear roll-out)
+        z, dz_dw = zeta(w), jax.jacfwd(zeta)(w)  # [N+1, 4], [N+1, 4, nw]
+        c_n = jax.vmap(node_rows)(s, z)
+        j_s, j_z = jax.vmap(jax.jacfwd(node_rows, argnums=(0, 1)))(s, z)
+        j_n = jnp.einsum("kms,ksw->kmw", j_s, ds_dw) + jnp.einsum("kmz,kzw->kmw", j_z, dz_dw)
+        c_r = rim_rows(z)
+        j_r = jnp.einsum("rkz,kzw->rw", jax.jacfwd(rim_rows)(z), dz_dw)
+        c_j, j_j = jerk_rows(w), jax.jacfwd(jerk_rows)(w)
+        c = jnp.concatenate([c_n.ravel(), c_r, c_j])
+        jac = jnp.concatenate([j_n.reshape(-1, w.shape[0]), j_r, j_j])
+        return -c, -jac
+
+    cache = {}
+
+    def ineq_cached(w, which):
+        key = w.tobytes()
+        if key not in cache:
+            cache.clear()
+            c, j = ineq_and_jac(jnp.asarray(w))
+            cache[key] = (np.asarray(c), np.asarray(j))
+        return cache[key][which]
+
     fj = jax.jit(jax.value_and_grad(f))
-    ij, ijac = jax.jit(ineq), jax.jit(jax.jacrev(ineq))
     ej, ejac = jax.jit(eq), jax.jit(jax.jacfwd(eq))
     w0 = np.concatenate([np.asarray(init.v).ravel() / np.tile(np.asarray(vs), N), [1.0]])
     t0 = time.perf_counter()
     res = minimize(
         lambda w: tuple(np.asarray(a, float) for a in fj(jnp.asarray(w))), w0, jac=True, method="SLSQP",
         constraints=[
-            {"type": "ineq", "fun": lambda w: np.asarray(ij(jnp.asarray(w))), "jac": lambda w: np.asarray(ijac(jnp.asarray(w)))},
+            {"type": "ineq", "fun": lambda w: ineq_cached(w, 0), "jac": lambda w: ineq_cached(w, 1)},
             {"type": "eq", "fun": lambda w: np.asarray(ej(jnp.asarray(w))), "jac": lambda w: np.asarray(ejac(jnp.asarray(w)))},
         ],
         bounds=[(None, None)] * (N * n) + [(0.05, 20.0)],
@@ -189,9 +235,8 @@ def solve_slosh_aware(scen, fill: float, init, *, cup_index: int | None = None, 
     wall = time.perf_counter() - t0
     w = jnp.asarray(res.x)
     s, v = unpack(w)
-    c = constraints(fs, model, ci, margin, s, v, substeps)
-    viol = max(float(jnp.max(-ij(w))), 0.0)
-    viol = max(viol, float(jnp.max(jnp.abs(c.terminal))))
+    viol = max(float(np.max(-ineq_cached(np.asarray(res.x), 0))), 0.0)
+    viol = max(viol, float(jnp.max(jnp.abs(ej(w)))))
     tr = slosh_along(fs, model, ci, s, substeps)
     rim = max(float(jnp.max(rim_height(model, tr.z))), float(residual_amplitude_rim(model, tr.z[-1])))
     return SloshAwareResult(s, v, float(s[0, 3 * n]), tr.z, rim, viol, bool(res.success), str(res.message), int(res.nit), wall)
@@ -225,7 +270,7 @@ def as_solution(scen, fill: float, res: SloshAwareResult, cup_index: int | None 
     st = SolverState(s=res.s, v=res.v, lam=lam, rho=jnp.asarray(1.0), reg=jnp.asarray(0.0), outer=jnp.asarray(res.nit),
                      inner_total=jnp.asarray(0), violation=jnp.asarray(res.max_violation), kkt=jnp.asarray(math.nan),
                      status=jnp.asarray(0 if ok else 1), done=jnp.asarray(True), stall=jnp.asarray(0), still=jnp.asarray(0))
-    post = _postprocess(fs, st, 10)
+    post = jax.jit(_postprocess, static_argnums=(2,))(fs, st, 10)
     return fs, Solution(
         status=jnp.asarray(0 if ok else 1), multipliers=lam, kkt=jnp.asarray(math.nan), outer_iterations=jnp.asarray(res.nit),
         inner_iterations=jnp.asarray(0), rho=jnp.asarray(1.0), s=res.s, v=res.v, compile_time=0.0, solve_time=res.solve_time,
