@@ -37,12 +37,15 @@ def _fills(text: str):
     return fills
 
 
-def model_rim_levels(scen, sol, fills, cup_index, dt=0.002, t_after=0.3):
+def model_rim_levels(scen, sol, fills, cup_index, dt=0.002, t_after=0.3, vibration=None):
     """Rim level (m) over time along the solution for each filling, from the mechanical model
-    driven densely (dt) by the exact trajectory. Returns (t [T], rim [F, T])."""
+    driven densely (dt) by the exact trajectory (plus, with ``vibration`` = (Hz, m/s^2), the
+    acceleration amp sin(2 pi f t) on every world axis while t <= t_e, as in the SPH).
+    Returns (t [T], rim [F, T])."""
     import jax
     import jax.numpy as jnp
 
+    from ..dynamics.kinematics import tray_pose
     from .geometry import PAPER_CUP
     from .slosh_model import cup_model, rim_height, simulate
     from .trajectory import dense_joints, specific_force
@@ -50,16 +53,27 @@ def model_rim_levels(scen, sol, fills, cup_index, dt=0.002, t_after=0.3):
     js = dense_joints(sol, dt, t_after)
     xy = np.asarray(scen.cups.position)[cup_index]
 
+    t = jnp.asarray(js.t)
+    if vibration is None:
+        a_vib = jnp.zeros((t.shape[0], 3))
+    else:
+        on = (t <= float(sol.t_e)).astype(t.dtype)
+        a_vib = (vibration[1] * jnp.sin(2 * np.pi * vibration[0] * t) * on)[:, None] * jnp.ones((1, 3))
+
     @jax.jit
-    def series(model, q, qd, qdd, r_p):
-        s = jax.vmap(lambda a, b, c: specific_force(scen.robot, a, b, c, r_p))(q, qd, qdd)
+    def series(model, q, qd, qdd, r_p, a_v):
+        def one(a, b, c, av):
+            rot = tray_pose(scen.robot, a).rot
+            return specific_force(scen.robot, a, b, c, r_p) + rot.T @ av
+
+        s = jax.vmap(one)(q, qd, qdd, a_v)
         return rim_height(model, simulate(model, s, dt))
 
     rims = []
     for h in fills:
         m = cup_model(PAPER_CUP, float(h))
         r_p = jnp.asarray([xy[0], xy[1], float(m.h_slosh)])
-        rims.append(np.asarray(series(m, jnp.asarray(js.q), jnp.asarray(js.qd), jnp.asarray(js.qdd), r_p)))
+        rims.append(np.asarray(series(m, jnp.asarray(js.q), jnp.asarray(js.qd), jnp.asarray(js.qdd), r_p, a_vib)))
     return js.t, np.stack(rims)
 
 
@@ -90,10 +104,16 @@ def cmd_slosh(args) -> int:
     model = [{"fill": float(h), "rim_max": float(r.max()), "t_rim_max": float(t[r.argmax()]), "spills": bool(r.max() >= h_cup)}
              for h, r in zip(fills, rims)]
     result = {"solution": os.path.abspath(args.solution), "t_e": t_e, "cup": scen.cup_names[ci], "h_cup": h_cup, "model": model}
+    if vib:
+        _, rims_v = model_rim_levels(scen, sol, fills, ci, t_after=args.t_after, vibration=vib)
+        result["model_vibration"] = [{"fill": float(h), "rim_max": float(r.max()), "t_rim_max": float(t[r.argmax()]),
+                                      "spills": bool(r.max() >= h_cup)} for h, r in zip(fills, rims_v)]
     print(f"{scen.name}: t_e {t_e:.4f} s, cup {scen.cup_names[ci]} (paper cup: 46/72 mm, 88 mm high)")
     print(f"{'fill mm':>8} {'model rim max mm':>17} {'at t s':>7} {'spills':>7}")
     for m in model:
         print(f"{m['fill'] * 1e3:8.1f} {m['rim_max'] * 1e3:17.1f} {m['t_rim_max']:7.3f} {('yes' if m['spills'] else 'no'):>7}")
+    for m in result.get("model_vibration", []):
+        print(f"{m['fill'] * 1e3:8.1f} {m['rim_max'] * 1e3:17.1f} {m['t_rim_max']:7.3f} {('yes' if m['spills'] else 'no'):>7}  (with vibration)")
     js = dense_joints(sol, 0.002, args.t_after)
     motion_file = os.path.join(out, "cup_motion.npz")
     save_motion(motion_file, cup_frame_motion(scen.robot, js, np.asarray(scen.cups.position)[ci]), t_e)
