@@ -73,6 +73,15 @@ for h in [0.02, 0.026, 0.035, 0.045, 0.052, 0.06][:: (2 if QUICK else 1)]:
 plt.axhline(88, color="k", ls="--"); plt.axvline(t_e, color="gray", ls=":")
 plt.xlabel("t (s)"); plt.ylabel("surface at the wall (mm)"); plt.legend(fontsize=7, ncol=3)
 print({f"{k * 1e3:.0f} mm": f"{v * 1e3:.1f} mm" for k, v in rims.items()})"""),
+    ("md", "## 3b. Rigid optimum vs slosh-aware optimum (fill 50 mm, 5 mm margin), model rim maxima over fillings"),
+    ("code", """fig, ax = plt.subplots(figsize=(6, 3.5))
+for name, fn in [("rigid optimum (N=150)", "slosh_model_paper_rigid.json"), ("slosh-aware @ 50 mm (N=30)", "slosh_model_aware50.json")]:
+    dd = json.load(open(os.path.join(ROOT, "benchmarks", fn)))
+    ax.plot([m["fill"] * 1e3 for m in dd["model"]], [m["rim_max"] * 1e3 for m in dd["model"]], "o-", label=f"{name}, t_e {dd['t_e']:.4f} s")
+    if "model_vibration" in dd:
+        ax.plot([m["fill"] * 1e3 for m in dd["model_vibration"]], [m["rim_max"] * 1e3 for m in dd["model_vibration"]], "s--", label=name + " + 5 Hz, 2 m/s^2")
+ax.axhline(88, color="k", ls="--", lw=1)
+ax.set(xlabel="filling height (mm)", ylabel="model: highest surface at the wall (mm)"); ax.legend(fontsize=7)"""),
     ("md", """## 4. SPH along the trajectory
 
 Quick mode: a coarse SPH of one filling over the first part of the motion (shows the pipeline).
