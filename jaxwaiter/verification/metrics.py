@@ -22,21 +22,6 @@ import numpy as np
 from .._config import G_REF
 
 
-@partial(jax.jit)
-def _tray_poses(robot, q):
-    from ..dynamics.kinematics import tray_pose
-
-    pose = jax.vmap(lambda x: tray_pose(robot, x))(q)
-    return pose.rot, pose.pos
-
-
-def tray_frames(robot, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(R_E [..., 3, 3], o_E [..., 3]) of the tray frame at joint values q [..., n]."""
-    shape = q.shape[:-1]
-    rot, pos = _tray_poses(robot, jnp.asarray(q.reshape(-1, q.shape[-1])))
-    return np.asarray(rot).reshape(*shape, 3, 3), np.asarray(pos).reshape(*shape, 3)
-
-
 def quat_to_matrix(quat: np.ndarray) -> np.ndarray:
     """[..., 3, 3] rotation matrices of unit quaternions [..., 4] (w, x, y, z)."""
     q = quat / np.linalg.norm(quat, axis=-1, keepdims=True)
@@ -52,16 +37,17 @@ def quat_to_matrix(quat: np.ndarray) -> np.ndarray:
 
 
 def cup_motion(scene, scenario, qpos: np.ndarray, ref: int) -> dict[str, np.ndarray]:
-    """Time series [B, S, k] of slip, tilt, lift, twist and p_rel [B, S, k, 3] (see module doc)."""
-    r_e, o_e = tray_frames(scenario.robot, qpos[..., scene.robot_qpos])
+    """Time series [B, S, k] of slip, tilt, lift, twist and p_rel [B, S, k, 3] (footprint centre
+    in the tray frame E, relative to the patch origin; see the module doc)."""
     h_c = np.asarray(scenario.cups.com_height, dtype=float)
     r0 = np.asarray(scenario.cups.footprint_radius, dtype=float)
-    adr = scene.cup_qpos
-    com = np.stack([qpos[..., a : a + 3] for a in adr], axis=-2)  # [B, S, k, 3]
-    r_c = quat_to_matrix(np.stack([qpos[..., a + 3 : a + 7] for a in adr], axis=-2))  # [B, S, k, 3, 3]
+    com = np.stack([qpos[..., a : a + 3] for a in scene.cup_qpos], axis=-2)  # [B, S, k, 3]
+    r_c = quat_to_matrix(np.stack([qpos[..., a + 3 : a + 7] for a in scene.cup_qpos], axis=-2))
+    o_t = np.stack([qpos[..., a : a + 3] for a in scene.patch_qpos], axis=-2)
+    r_t = quat_to_matrix(np.stack([qpos[..., a + 3 : a + 7] for a in scene.patch_qpos], axis=-2))
     p = com - r_c[..., :, 2] * h_c[:, None]
-    p_rel = np.einsum("bsji,bskj->bski", r_e, p - o_e[:, :, None])
-    r_rel = np.einsum("bsji,bskjl->bskil", r_e, r_c)
+    p_rel = np.einsum("bskji,bskj->bski", r_t, p - o_t)
+    r_rel = np.einsum("bskji,bskjl->bskil", r_t, r_c)
     tilt = np.arccos(np.clip(r_rel[..., 2, 2], -1.0, 1.0))
     yaw = np.arctan2(r_rel[..., 1, 0], r_rel[..., 0, 0])
     twist = np.angle(np.exp(1j * (yaw - yaw[:, ref : ref + 1])))
@@ -70,14 +56,15 @@ def cup_motion(scene, scenario, qpos: np.ndarray, ref: int) -> dict[str, np.ndar
     return {"slip": slip, "tilt": tilt, "lift": lift, "twist": twist, "p_rel": p_rel}
 
 
-def summarize(scenario, motion: dict[str, np.ndarray], ref: int) -> dict[str, np.ndarray]:
+def summarize(scenario, motion: dict[str, np.ndarray], ref: int, position: np.ndarray) -> dict[str, np.ndarray]:
     """Per case and cup [B, k]: max slip (mm), max tilt (deg), max lift (mm), max |twist| (deg),
-    fallen (bool), from the time series after sample ``ref``."""
+    fallen (bool), from the time series after sample ``ref``; ``position`` [B, k, 2] are the
+    cups' rest positions on the tray (frame E)."""
     h_c = np.asarray(scenario.cups.com_height, dtype=float)
     r0 = np.asarray(scenario.cups.footprint_radius, dtype=float)
     ext = np.asarray(scenario.tray_extent, dtype=float)
     after = slice(ref, None)
-    final = motion["p_rel"][:, -1]
+    final = motion["p_rel"][:, -1, :, :2] + np.asarray(position, dtype=float)
     off_tray = (final[..., 0] < ext[0]) | (final[..., 0] > ext[1]) | (final[..., 1] < ext[2]) | (final[..., 1] > ext[3])
     fallen = (motion["tilt"][:, -1] > np.arctan2(r0, h_c)) | off_tray | (motion["lift"][:, -1] < -r0)
     return {

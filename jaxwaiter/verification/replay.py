@@ -1,24 +1,28 @@
-"""Replay of a solved trajectory in the verification scene: references, controls, initial states.
+"""Replay of a solved trajectory in the verification scene: tray references, patch wrenches.
 
 Shapes (B cases, n joints, k cups, N intervals, T simulation steps):
-  Trajectory: time [N+1], q/qd/qdd [N+1, n], u [N, n] (jerk, constant per interval), t_e []
+  Trajectory: time [N+1], q/qd/qdd [N+1, n], u [N, n] (jerk, constant per interval)
   Cases:      mu [B, k], mass [B, k], position [B, k, 2], scale [B]
-  controls    [B, T, n]    qpos0 [B, nq]
+  tray poses  R [T+1, 3, 3], o [T+1, 3] (world <- E) at the step times t_j = j dt
+  wrenches    [T, k, 6] world force and torque applied to each tray patch per step
+  qpos0       [B, nq]
 
-Timeline of one case (simulation time t): the robot holds q0 for ``settle`` s (the cups
-settle onto the tray), then plays the trajectory time-scaled by ``scale`` (q_s(t') = q(scale t'),
-so scale > 1 is faster), then holds qe; the run lasts settle + max(t_e / scale) + ``tail``,
-so every case gets at least ``tail`` (0.5 s) after its own end.
+Timeline of one case (simulation time t): the tray holds its pose at q0 for ``settle`` s (the
+cups settle into the soft contact), then the trajectory plays time-scaled by ``scale``
+(q_s(t') = q(scale t'), so scale > 1 is faster), then the tray holds qe; the run lasts
+settle + max(t_e / scale) + ``tail`` so that every case gets at least ``tail`` (0.5 s) after
+its own end.
 
-How the robot follows q(t): stiff tracking with feed-forward. Each joint has a PD loop
-(kp = omega^2 M_jj, kv = 2 omega M_jj, omega = 100 rad/s, see scene.py) plus the inverse
-dynamics torque of jaxwaiter's model (the cups rigidly attached, viscous friction and armature
-included; Coulomb friction is absent from the scene). With an exact model the PD loop only
-removes integration drift. Why not kinematic replay: ``mujoco.rollout`` applies controls, it
-cannot overwrite joint positions per step, and a robot whose qpos is overwritten has no
-consistent qvel for the contact velocities; tracking keeps one physical model for both backends.
-The reference at step i is the exact polynomial of the triple integrator (piecewise-constant
-jerk) at t_i, the start of the step.
+How the tray follows q(t): kinematically exact. The joint reference is the exact polynomial of
+the triple integrator (piecewise-constant jerk); the tray pose is jaxwaiter's forward kinematics
+of it. Each patch (scene.py) gets the force and torque for which MuJoCo's semi-implicit Euler
+step lands exactly on the next reference pose: v_{j+1} = (x_{j+1} - x_j) / dt, angular velocity
+log(R_j^T R_{j+1}) / dt in the body frame (MuJoCo's free-joint convention; the quaternion is
+integrated exactly), the isotropic patch inertia has no gyroscopic torque, and the cup's own
+rigid-body wrench is added so that its reaction leaves the patch on its path (the remainder,
+while a cup slips, accelerates the 10 kg patch by at most mu m g / 10 kg, 0.06 m/s^2 for the paper's cups). The robot arm is not
+simulated: the cups only feel the tray (see scene.py for why a tray carried by MuJoCo's joints
+would bias the friction).
 """
 
 from __future__ import annotations
@@ -104,24 +108,9 @@ def case_cups(scenario, cases: Cases, b):
 
 
 def reference(traj: Trajectory, scale, t, settle: float):
-    """Scaled reference (q, qd, qdd) [n] at simulation time t."""
+    """Scaled joint reference (q, qd, qdd) [n] at simulation time t."""
     q, qd, qdd = sample(traj, scale * (t - settle))
     return q, scale * qd, scale * scale * qdd
-
-
-def control(robot_ff, cups, traj: Trajectory, scale, t, kp, kv, settle: float):
-    """Tracking control [n] at simulation time t: feed-forward + kp q_ref + kv qd_ref."""
-    from ..dynamics.inverse_dynamics import inverse_dynamics_with_objects
-
-    q, qd, qdd = reference(traj, scale, t, settle)
-    tau = inverse_dynamics_with_objects(robot_ff, cups, q, qd, qdd)
-    return tau + kp * q + kv * qd
-
-
-def feedforward_robot(scenario):
-    """The robot as simulated: jaxwaiter's model without Coulomb friction (absent from the scene)."""
-    r = scenario.robot
-    return replace(r, coulomb=jnp.zeros_like(r.coulomb))
 
 
 def n_steps(traj: Trajectory, cases: Cases, dt: float, settle: float, tail: float) -> int:
@@ -130,27 +119,103 @@ def n_steps(traj: Trajectory, cases: Cases, dt: float, settle: float, tail: floa
     return int(np.ceil((settle + t_e / float(np.min(np.asarray(cases.scale))) + tail) / dt))
 
 
+def tray_reference_pose(robot, traj: Trajectory, scale, t, settle: float):
+    """(R_E [3, 3], o_E [3]) of the tray at simulation time t."""
+    from ..dynamics.kinematics import tray_pose
+
+    pose = tray_pose(robot, reference(traj, scale, t, settle)[0])
+    return pose.rot, pose.pos
+
+
+def patch_origins(rot, pos, cups):
+    """[..., k, 3] world origin of each patch (its cup's rest centre of mass) for tray poses
+    rot [..., 3, 3], pos [..., 3]."""
+    com = jnp.concatenate([cups.position, cups.com_height[:, None]], axis=-1)  # [k, 3]
+    return pos[..., None, :] + jnp.einsum("...ij,kj->...ki", rot, com)
+
+
+def _rotvec(r):
+    """Rotation vector [3] of a rotation matrix near the identity (|angle| < pi / 2)."""
+    w = 0.5 * jnp.sqrt(jnp.maximum(1.0 + jnp.trace(r), 1e-12))
+    v = jnp.stack([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]]) / (4.0 * w)
+    s = jnp.linalg.norm(v)
+    factor = jnp.where(s > 1e-12, 2.0 * jnp.arctan2(s, w) / jnp.where(s > 1e-12, s, 1.0), 2.0 / w)
+    return v * factor
+
+
+def patch_wrench(rot3, x3, cups, dt: float, gravity, patch_mass: float, patch_inertia: float):
+    """[k, 6] world force and torque on each patch for the step j -> j+1, from the tray
+    rotations rot3 [3, 3, 3] and patch origins x3 [3, k, 3] at steps j-1, j, j+1."""
+    v0 = (x3[1] - x3[0]) / dt
+    v1 = (x3[2] - x3[1]) / dt
+    acc = (v1 - v0) / dt  # [k, 3]
+    w0 = _rotvec(rot3[0].T @ rot3[1]) / dt
+    w1 = _rotvec(rot3[1].T @ rot3[2]) / dt
+    alpha_w = rot3[1] @ ((w1 - w0) / dt)
+    omega_w = rot3[1] @ w1
+    force = (patch_mass + cups.mass[:, None]) * (acc - gravity[None, :])
+    i_w = jnp.einsum("ij,kjl,ml->kim", rot3[1], cups.inertia, rot3[1])  # cups' inertia, world axes
+    iw_alpha = jnp.einsum("kij,j->ki", i_w, alpha_w)
+    iw_omega = jnp.einsum("kij,j->ki", i_w, omega_w)
+    torque = patch_inertia * alpha_w[None, :] + iw_alpha + jnp.cross(omega_w[None, :], iw_omega)
+    return jnp.concatenate([force, torque], axis=-1)
+
+
+_CHUNK = 256
+"""Time samples per compiled chunk of reference poses (one compilation per robot structure)."""
+
+
 @partial(jax.jit, static_argnames=("settle",))
-def _controls(robot_ff, cups_b, traj, scale_b, t, kp, kv, settle):
-    def one_case(cups, scale):
-        return jax.vmap(lambda tt: control(robot_ff, cups, traj, scale, tt, kp, kv, settle))(t)
-
-    return jax.vmap(one_case)(cups_b, scale_b)
+def _pose_chunk(robot, traj, scale, t, settle):
+    return jax.vmap(lambda tt: tray_reference_pose(robot, traj, scale, tt, settle))(t)
 
 
-def controls(scene, scenario, traj: Trajectory, cases: Cases, t, settle: float):
-    """[B, T, n] tracking controls of every case at the step start times t [T] (float64)."""
-    jc = jax.tree_util.tree_map(jnp.asarray, cases)
-    cups_b = jax.vmap(lambda b: case_cups(scenario, jc, b))(jnp.arange(cases.n_cases))
-    out = _controls(
-        feedforward_robot(scenario), cups_b, traj, jnp.asarray(cases.scale), jnp.asarray(t),
-        jnp.asarray(scene.kp), jnp.asarray(scene.kv), settle,
+def tray_reference_poses(robot, traj: Trajectory, scale: float, t: np.ndarray, settle: float):
+    """(R [S, 3, 3], o [S, 3]) tray reference poses at the simulation times t [S] (float64)."""
+    S = len(t)
+    pad = np.concatenate([t, np.full((-S) % _CHUNK, t[-1])])
+    out_r, out_o = [], []
+    for c in range(0, len(pad), _CHUNK):
+        r, o = _pose_chunk(robot, traj, jnp.asarray(scale, dtype=jnp.float64), jnp.asarray(pad[c : c + _CHUNK]), settle)
+        out_r.append(np.asarray(r))
+        out_o.append(np.asarray(o))
+    return np.concatenate(out_r)[:S], np.concatenate(out_o)[:S]
+
+
+def _wrench_series(rot, x, cups, gravity, dt, patch_mass, patch_inertia):
+    """[T, k, 6] patch wrenches from poses at T+1 steps (step -1 = step 0: at rest before)."""
+    rot_p = jnp.concatenate([rot[:1], rot], axis=0)
+    x_p = jnp.concatenate([x[:1], x], axis=0)
+    r3 = jnp.stack([rot_p[:-2], rot_p[1:-1], rot_p[2:]])
+    x3 = jnp.stack([x_p[:-2], x_p[1:-1], x_p[2:]])
+    return jax.vmap(lambda r, x: patch_wrench(r, x, cups, dt, gravity, patch_mass, patch_inertia), in_axes=(1, 1))(r3, x3)
+
+
+def case_controls(scene, scenario, traj: Trajectory, cases: Cases, b: int, T: int, settle: float) -> np.ndarray:
+    """[T, k, 6] patch wrenches of case b for T steps (numpy, float64)."""
+    dt = scene.params.timestep
+    t = np.arange(T + 1) * dt
+    rot, pos = tray_reference_poses(scenario.robot, traj, float(np.asarray(cases.scale)[b]), t, settle)
+    cups = case_cups(scenario, jax.tree_util.tree_map(jnp.asarray, cases), b)
+    x = np.asarray(patch_origins(jnp.asarray(rot), jnp.asarray(pos), cups))
+    w = _wrench_series(
+        jnp.asarray(rot), jnp.asarray(x), cups, jnp.asarray(scenario.robot.gravity), dt, scene.params.patch_mass,
+        scene.params.patch_inertia,
     )
-    return np.asarray(out)
+    return np.asarray(w)
+
+
+def xfrc_controls(scene, wrenches: np.ndarray) -> np.ndarray:
+    """[..., nbody * 6] xfrc_applied control vectors from patch wrenches [..., k, 6]."""
+    nb = scene.model.nbody
+    out = np.zeros(wrenches.shape[:-2] + (nb, 6))
+    out[..., scene.patch_body, :] = wrenches
+    return out.reshape(wrenches.shape[:-2] + (nb * 6,))
 
 
 def initial_qpos(scene, scenario, cases: Cases) -> np.ndarray:
-    """[B, nq] qpos at t = 0: robot at q0, each cup's footprint on the tray at its position."""
+    """[B, nq] qpos at t = 0: every patch at the tray pose at q0, every cup's centre of mass on
+    its patch's origin (footprint on the tray at the case's position)."""
     import mujoco
 
     from ..dynamics.kinematics import tray_pose
@@ -159,14 +224,15 @@ def initial_qpos(scene, scenario, cases: Cases) -> np.ndarray:
     r_e, o_e = np.asarray(pose.rot), np.asarray(pose.pos)
     quat = np.zeros(4)
     mujoco.mju_mat2Quat(quat, r_e.flatten())
-    qpos = np.repeat(np.asarray(scene.model.qpos0, dtype=float)[None], cases.n_cases, axis=0)
-    qpos[:, scene.robot_qpos] = np.asarray(scenario.q0, dtype=float)
+    B = cases.n_cases
+    qpos = np.repeat(np.asarray(scene.model.qpos0, dtype=float)[None], B, axis=0)
     h_c = np.asarray(scenario.cups.com_height, dtype=float)
     pos = np.asarray(cases.position, dtype=float)
-    for i, adr in enumerate(scene.cup_qpos):
-        com = np.concatenate([pos[:, i], np.full((cases.n_cases, 1), h_c[i])], axis=1)
-        qpos[:, adr : adr + 3] = o_e + com @ r_e.T
-        qpos[:, adr + 3 : adr + 7] = quat
+    for i in range(scenario.n_cups):
+        com = np.concatenate([pos[:, i], np.full((B, 1), h_c[i])], axis=1)
+        for adr in (scene.cup_qpos[i], scene.patch_qpos[i]):
+            qpos[:, adr : adr + 3] = o_e + com @ r_e.T
+            qpos[:, adr + 3 : adr + 7] = quat
     return qpos
 
 

@@ -1,42 +1,49 @@
-"""The MuJoCo scene of a scenario: the robot, a collision box for the tray, free cups.
+"""The MuJoCo scene of a scenario: for every cup a free cup body on its own tray patch.
+
+Tray. The tray is replayed kinematically (replay.py): its pose along the trajectory is
+jaxwaiter's forward kinematics of q(t), and every cup stands on its own *tray patch*, a heavy
+free body (``patch_mass``, isotropic inertia) that carries a collision box the size of the
+tray (``tray_extent``, in frame E) and whose origin sits at that cup's centre of mass at rest.
+The patches are driven by feed-forward wrenches (``xfrc_applied``) that reproduce the tray's
+pose exactly at every time step (discrete-consistent with MuJoCo's semi-implicit Euler).
+Why not the robot arm itself: MuJoCo's contact constraint leaves out the J'(q) qd term of the
+constraint acceleration and relies on velocity stabilisation (-b v) to absorb it. On a tray
+carried by revolute joints that term is the centripetal acceleration of the contact point
+(about 13 m/s^2 for the paper's base rotation at 1.5 m reach), which the stabilisation turns
+into a steady spurious slip velocity of J'qd / b: measured 9 mm of slip at mu = 0.7 where the
+model needs 0.5, halving when b doubles. A free patch whose origin is the cup's centre of mass
+has, while the cup sticks, the same J'qd at the contact as the cup: the term cancels.
 
 Contact representation (the same in C MuJoCo and MJX 3.17, which has no cylinder-box pair):
-each cup's footprint is a set of ``2 * n_ring`` small spheres (radius ``sphere_radius``) whose
-lowest points lie in the footprint plane, on two aligned rings:
+each cup's footprint is ``2 * n_ring`` small spheres (radius ``sphere_radius``) whose lowest
+points lie in the footprint plane, on two aligned rings:
 
 - ``n_ring`` spheres on the rim, radius r0: the support polygon is the regular n_ring-gon
   inscribed in the footprint circle, so the cup tips about the rim at r0 (exactly r0 towards a
   vertex, at least r0 cos(pi / n_ring) between two vertices: 0.924 r0 for n_ring = 8);
 - ``n_ring`` spheres on an inner ring of radius r0 / 3.
 
-Every sphere has sliding friction mu (condim 3, elliptic cone), the tray box has friction 0
-(MuJoCo takes the larger coefficient of the two geoms, so each cup's mu rules). All spheres
-of a cup get the same contact regulariser (it depends on the body's inverse weight, not on the
-contact point), so at rest they carry equal normal loads: a uniform spring bed. Hence
+Every sphere has sliding friction mu (condim 3, elliptic cone); the patch box has friction 0
+(MuJoCo takes the larger coefficient of the two geoms, so each cup's mu rules). All spheres of
+a cup get the same contact regulariser (MuJoCo's diagonal approximation uses the bodies'
+inverse weights, not the contact point), so at rest they carry equal normal loads, a uniform
+spring bed. Hence
 
-- sliding starts at |f_t| = mu f_z (sum of the sphere cones under a common slip direction);
+- sliding starts at |f_t| = mu f_z (the sum of the sphere cones under a common slip direction);
 - twisting about the footprint centre starts at |M_z| = mu f_z * mean(radius) =
   mu f_z (r0 + r0 / 3) / 2 = (2/3) mu r0 f_z, the torsional limit of a uniformly loaded disc
   (problem.md section 4). The two-ring layout is the calibration; it needs no condim-4
   torsional friction, which would add to the friction of the rings instead of replacing it.
 
-Contact parameters (``ContactParams``): solref (0.005, 1) -- a time constant of 5 time steps,
-critically damped: stiff enough that the cups sink about 10 um, soft enough for a stable
-1 ms Euler step; solimp (0.95, 0.99, 0.001); cone elliptic (the pyramidal cone inscribes the
-friction circle and would slip at mu / sqrt(2) diagonally); impratio 10 (friction rows 10x
-stiffer than normal rows: static friction holds with negligible creep).
+Contact parameters (``ContactParams``): solref (0.005, 1), a time constant of 5 steps,
+critically damped (cups sink about 10 um; stable with the 1 ms Euler step); solimp
+(0.95, 0.99, 0.001); cone elliptic (the pyramidal cone inscribes the friction circle and slips
+at mu / sqrt(2) diagonally); impratio 10 (friction rows 10x stiffer than the normal rows, so
+static friction holds with negligible creep). Solver: Newton, 30 iterations, tolerance 1e-10.
 
-Cup bodies: origin at the centre of mass, axes parallel to the tray frame E, mass and inertia
-(about the COM) from the scenario; the spheres sit at (x, y, rho - h_c) in the body frame.
-
-Robot: its own geoms are switched out of collisions; Coulomb joint friction is removed (MuJoCo
-treats frictionloss as a constraint); joint limits are switched off (the trajectory is inside
-them). Each joint gets a tracking actuator (see replay.py): force = ctrl - kp q - (kv + d) qd,
-with the joint's viscous friction d moved from dof_damping into the actuator (dof_damping = 0).
-Why: MuJoCo's Euler integrator applies joint damping implicitly AFTER the constraint solve, so
-a large damping makes the tray's integrated motion differ from the motion the contact forces
-were solved for; measured, that alone made a cup creep 6 mm/s at 80 % of its friction limit.
-With all velocity terms explicit the creep is 0.01 mm/s (the soft-contact regularisation).
+Bodies: cup i's body has its origin at the centre of mass, axes parallel to frame E, the
+scenario's mass and inertia (about the COM); its spheres sit at (x, y, rho - h_c). Collision
+bits keep cup i on patch i only (so at most 30 cups).
 """
 
 from __future__ import annotations
@@ -73,8 +80,12 @@ class ContactParams:
     """Line-search iterations of the constraint solver."""
     tolerance: float = 1e-10
     """Constraint solver tolerance."""
-    tracking_omega: float = 100.0
-    """Bandwidth of the joint tracking loop (rad/s): kp = omega^2 M_jj, kv = 2 omega M_jj."""
+    patch_mass: float = 10.0
+    """Mass of each tray patch (kg). Heavier is not better: at 1e4 kg the Newton solver's
+    relative tolerance stops on the patch's scale and returns cup contact forces that are off
+    by 200 % (measured); at 10 kg the forces match the model to 0.1 % of m g."""
+    patch_inertia: float = 0.1
+    """Isotropic rotational inertia of each tray patch (kg m^2): no gyroscopic torque."""
     tray_thickness: float = 0.01
     """Thickness of the collision box under the tray surface (m)."""
     tray_half_extent_cap: float = 0.5
@@ -89,10 +100,6 @@ class Scene:
     """mujoco.MjModel of the scene (base case: the scenario's mu0 and masses)."""
     params: ContactParams
     """The parameters it was built with."""
-    robot_qpos: np.ndarray
-    """[n] qpos index of each robot joint."""
-    robot_dof: np.ndarray
-    """[n] dof index of each robot joint."""
     cup_qpos: np.ndarray
     """[k] first qpos index of each cup's free joint (pos 3, quat 4)."""
     cup_dof: np.ndarray
@@ -101,14 +108,14 @@ class Scene:
     """[k] body id of each cup."""
     cup_geoms: np.ndarray
     """[k, 2 n_ring] geom ids of each cup's footprint spheres."""
-    tray_geom: int
-    """Geom id of the tray collision box."""
-    kp: np.ndarray
-    """[n] tracking stiffness per joint (N m / rad)."""
-    kv: np.ndarray
-    """[n] tracking damping per joint (N m s / rad), added to the joint damping."""
-    sphere_offsets: np.ndarray
-    """[2 n_ring, 2] (x, y) of the spheres relative to the footprint centre, in units of r0."""
+    patch_qpos: np.ndarray
+    """[k] first qpos index of each tray patch's free joint."""
+    patch_dof: np.ndarray
+    """[k] first dof index of each tray patch's free joint."""
+    patch_body: np.ndarray
+    """[k] body id of each tray patch."""
+    patch_geom: np.ndarray
+    """[k] geom id of each tray patch's box."""
 
 
 def footprint_layout(n_ring: int) -> np.ndarray:
@@ -117,14 +124,6 @@ def footprint_layout(n_ring: int) -> np.ndarray:
     ang = 2.0 * np.pi * np.arange(n_ring) / n_ring
     ring = np.stack([np.cos(ang), np.sin(ang)], axis=-1)
     return np.concatenate([ring, ring / 3.0])
-
-
-def _quat(rot: np.ndarray) -> np.ndarray:
-    import mujoco
-
-    q = np.zeros(4)
-    mujoco.mju_mat2Quat(q, np.asarray(rot, dtype=float).flatten())
-    return q
 
 
 def _tray_box(extent: np.ndarray, params: ContactParams) -> tuple[np.ndarray, np.ndarray]:
@@ -138,21 +137,22 @@ def _tray_box(extent: np.ndarray, params: ContactParams) -> tuple[np.ndarray, np
 
 
 def build_scene(scenario, params: ContactParams | None = None) -> Scene:
-    """Compile the verification scene of ``scenario`` (see the module doc)."""
+    """Compile the verification scene of ``scenario`` (see the module doc). Bodies are placed
+    at the origin; ``replay.initial_qpos`` puts them on the tray at q0."""
     import mujoco
-
-    from ..dynamics.kinematics import tray_pose
-    from ..model.loader import model_spec
 
     params = params or ContactParams()
     if params.cone not in ("elliptic", "pyramidal"):
         raise field_error("ContactParams.cone", params.cone, "'elliptic' or 'pyramidal'")
     if params.n_ring < 3:
         raise field_error("ContactParams.n_ring", params.n_ring, "an integer >= 3")
-    if scenario.n_cups == 0:
+    k = scenario.n_cups
+    if k == 0:
         raise field_error("scenario.cups", [], "at least one cup to verify")
-    robot = scenario.robot
-    spec = model_spec(robot.source)
+    if k > 30:
+        raise field_error("scenario.cups", f"{k} cups", "at most 30 cups (one collision bit per cup)")
+    spec = mujoco.MjSpec()
+    spec.modelname = f"verify_{scenario.name}"
     spec.option.timestep = params.timestep
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_EULER
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC if params.cone == "elliptic" else mujoco.mjtCone.mjCONE_PYRAMIDAL
@@ -160,36 +160,9 @@ def build_scene(scenario, params: ContactParams | None = None) -> Scene:
     spec.option.iterations = params.iterations
     spec.option.ls_iterations = params.ls_iterations
     spec.option.tolerance = params.tolerance
-    spec.option.gravity = np.asarray(robot.gravity, dtype=float)
-    for g in spec.geoms:
-        g.contype = 0
-        g.conaffinity = 0
-    for name in robot.joint_names:
-        j = spec.joint(name)
-        j.frictionloss = 0.0
-        j.limited = mujoco.mjtLimited.mjLIMITED_FALSE
-        j.actfrclimited = mujoco.mjtLimited.mjLIMITED_FALSE
-    for name in robot.joint_names:
-        act = spec.add_actuator(name=f"verify_track_{name}", target=name)
-        act.trntype = mujoco.mjtTrn.mjTRN_JOINT
-        act.gaintype = mujoco.mjtGain.mjGAIN_FIXED
-        act.biastype = mujoco.mjtBias.mjBIAS_AFFINE
-        act.gainprm = np.array([1.0] + [0.0] * 9)
-        act.biasprm = np.zeros(10)
-        act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
-        act.forcelimited = mujoco.mjtLimited.mjLIMITED_FALSE
+    spec.option.gravity = np.asarray(scenario.robot.gravity, dtype=float)
 
-    tp, tr = np.asarray(robot.tray_pos, dtype=float), np.asarray(robot.tray_rot, dtype=float)
-    ee = spec.body(robot.ee_link)
-    centre, half = _tray_box(np.asarray(scenario.tray_extent, dtype=float), params)
-    ee.add_geom(
-        name="verify_tray", type=mujoco.mjtGeom.mjGEOM_BOX, size=half, pos=tp + tr @ centre, quat=_quat(tr),
-        contype=1, conaffinity=0, condim=3, friction=np.zeros(3), solref=np.asarray(params.solref),
-        solimp=np.asarray(params.solimp), rgba=np.array([0.7, 0.7, 0.75, 1.0]),
-    )
-
-    pose0 = tray_pose(robot, scenario.q0)
-    r_e, o_e = np.asarray(pose0.rot), np.asarray(pose0.pos)
+    box_c, box_h = _tray_box(np.asarray(scenario.tray_extent, dtype=float), params)
     layout = footprint_layout(params.n_ring)
     cups = scenario.cups
     rho = params.sphere_radius
@@ -198,7 +171,19 @@ def build_scene(scenario, params: ContactParams | None = None) -> Scene:
         if rho >= h_c:
             raise field_error(f"cups[{i}].com_height", h_c, f"above the footprint spheres' radius {rho} m")
         com = np.concatenate([np.asarray(cups.position[i], dtype=float), [h_c]])
-        body = spec.worldbody.add_body(name=f"verify_cup_{cname}", pos=o_e + r_e @ com, quat=_quat(r_e))
+        patch = spec.worldbody.add_body(name=f"verify_patch_{cname}")
+        patch.add_freejoint(name=f"verify_patch_{cname}_free")
+        patch.ipos = np.zeros(3)
+        patch.iquat = np.array([1.0, 0.0, 0.0, 0.0])
+        patch.mass = params.patch_mass
+        patch.inertia = np.full(3, params.patch_inertia)
+        patch.explicitinertial = True
+        patch.add_geom(
+            name=f"verify_patch_{cname}_box", type=mujoco.mjtGeom.mjGEOM_BOX, size=box_h, pos=box_c - com,
+            contype=1 << i, conaffinity=0, condim=3, friction=np.zeros(3), solref=np.asarray(params.solref),
+            solimp=np.asarray(params.solimp), mass=0.0, rgba=np.array([0.7, 0.7, 0.75, 0.3]),
+        )
+        body = spec.worldbody.add_body(name=f"verify_cup_{cname}")
         body.add_freejoint(name=f"verify_cup_{cname}_free")
         body.ipos = np.zeros(3)
         body.iquat = np.array([1.0, 0.0, 0.0, 0.0])
@@ -208,32 +193,20 @@ def build_scene(scenario, params: ContactParams | None = None) -> Scene:
         for s, (x, y) in enumerate(layout):
             body.add_geom(
                 name=f"verify_cup_{cname}_s{s}", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=np.array([rho, 0.0, 0.0]),
-                pos=np.array([x * r0, y * r0, rho - h_c]), contype=2, conaffinity=1, condim=3,
+                pos=np.array([x * r0, y * r0, rho - h_c]), contype=0, conaffinity=1 << i, condim=3,
                 friction=np.array([float(cups.mu0[i]), 0.0, 0.0]), solref=np.asarray(params.solref),
                 solimp=np.asarray(params.solimp), mass=0.0, rgba=np.array([0.2, 0.4, 0.9, 1.0]),
             )
     model = spec.compile()
 
-    rq = np.array([model.jnt_qposadr[model.joint(n).id] for n in robot.joint_names])
-    rd = np.array([model.jnt_dofadr[model.joint(n).id] for n in robot.joint_names])
-    cq = np.array([model.jnt_qposadr[model.joint(f"verify_cup_{c}_free").id] for c in scenario.cup_names])
-    cd = np.array([model.jnt_dofadr[model.joint(f"verify_cup_{c}_free").id] for c in scenario.cup_names])
-    cb = np.array([model.body(f"verify_cup_{c}").id for c in scenario.cup_names])
-    cg = np.array([[model.geom(f"verify_cup_{c}_s{s}").id for s in range(len(layout))] for c in scenario.cup_names])
+    def ids(fmt, kind):
+        return np.array([getattr(model, kind)(fmt.format(c)).id for c in scenario.cup_names])
 
-    # tracking gains from the joint-space inertia at the start (robot diagonal, armature included)
-    data = mujoco.MjData(model)
-    data.qpos[rq] = np.asarray(scenario.q0, dtype=float)
-    mujoco.mj_forward(model, data)
-    full = np.zeros((model.nv, model.nv))
-    mujoco.mj_fullM(model, data, full)
-    mjj = np.diag(full)[rd]
-    kp = params.tracking_omega**2 * mjj
-    kv = 2.0 * params.tracking_omega * mjj
-    damping = np.asarray(robot.damping, dtype=float)
-    for j, name in enumerate(robot.joint_names):
-        a = model.actuator(f"verify_track_{name}").id
-        model.actuator_biasprm[a, 1] = -kp[j]
-        model.actuator_biasprm[a, 2] = -(kv[j] + damping[j])
-    model.dof_damping[rd] = 0.0
-    return Scene(model, params, rq, rd, cq, cd, cb, cg, model.geom("verify_tray").id, kp, kv, layout)
+    cj, pj = ids("verify_cup_{}_free", "joint"), ids("verify_patch_{}_free", "joint")
+    cg = np.array([[model.geom(f"verify_cup_{c}_s{s}").id for s in range(len(layout))] for c in scenario.cup_names])
+    return Scene(
+        model=model, params=params,
+        cup_qpos=model.jnt_qposadr[cj].copy(), cup_dof=model.jnt_dofadr[cj].copy(), cup_body=ids("verify_cup_{}", "body"),
+        cup_geoms=cg, patch_qpos=model.jnt_qposadr[pj].copy(), patch_dof=model.jnt_dofadr[pj].copy(),
+        patch_body=ids("verify_patch_{}", "body"), patch_geom=ids("verify_patch_{}_box", "geom"),
+    )
