@@ -3,6 +3,8 @@
     jaxwaiter check SCENARIO          validate and print a summary (robot, limits, cups, static margins)
     jaxwaiter show SCENARIO --json    print the fully resolved scenario as JSON
     jaxwaiter solve SCENARIO --out DIR   time-optimal solve: solution.json, feedforward.csv, figures
+    jaxwaiter verify DIR/solution.json [--sweep mu=0.2:1.0:64] [--backend mjx] [--out DIR]
+                                      replay in MuJoCo with free cups: verify.json, slip plots
 
 SCENARIO is a built-in name (``paper``) or a TOML file. Errors in the input exit with status 2
 and a message that names the field, the value and what would be valid.
@@ -34,8 +36,8 @@ def summary(scenario) -> str:
         f"          {r.n_joints} joints, EE link {r.ee_link!r}, tray offset xyz {np.round(np.asarray(r.tray_pos), 4).tolist()}",
         f"ocp       N = {scenario.N}, k = {float(scenario.k):g}",
         "",
-        f"{'joint':<10}{'q_min':>9}{'q_max':>9}{'qd_max':>9}{'qdd_max':>9}{'qddd_max':>10}{'tau_max':>9}"
-        f"{'visc':>8}{'coul':>8}{'arm':>8}{'q0':>9}{'qe':>9}",
+        (f"{'joint':<10}{'q_min':>9}{'q_max':>9}{'qd_max':>9}{'qdd_max':>9}{'qddd_max':>10}{'tau_max':>9}"
+        f"{'visc':>8}{'coul':>8}{'arm':>8}{'q0':>9}{'qe':>9}"),
     ]
     for j, name in enumerate(r.joint_names):
         lines.append(
@@ -131,6 +133,89 @@ def _cmd_solve(args) -> int:
     return 0 if int(sol.status) in (0, 4) else 1
 
 
+# ---- verify (physics verification in MuJoCo) ------------------------------------------------
+def _cmd_verify(args) -> int:
+    import json
+    import os
+
+    from .io import read_solution
+    from .verification.api import verify
+    from .verification.sweep import Sweep, parse_sweep
+
+    scen, sol = read_solution(args.solution)
+    axes = dict(parse_sweep(s) for s in args.sweep)
+    sweep = Sweep(**axes) if axes else None
+    out = args.out or (os.path.dirname(os.path.abspath(args.solution)) if not os.path.isdir(args.solution) else args.solution)
+    os.makedirs(out, exist_ok=True)
+    n = 1
+    for v in axes.values():
+        n *= len(v)
+    print(f"verifying {scen.name} (t_e = {float(sol.t_e):.4f} s) in MuJoCo, backend {args.backend}, {n} cases", flush=True)
+    res = verify(scen, sol, backend=args.backend, sweep=sweep, record_every=args.record_every)
+    d = res.to_dict()
+    with open(os.path.join(out, "verify.json"), "w") as fh:
+        json.dump(d, fh, indent=1)
+    worst = np.max(res.slip_mm, axis=1)
+    print(f"{'case':>5}  {'mu':>7} {'scale':>6} {'mass':>7}   max slip mm  tilt deg  lift mm  twist deg  fallen")
+    c = res.cases
+    for b in range(min(c.n_cases, 40)):
+        print(
+            f"{b:>5}  {float(np.max(c.mu[b])):>7.4f} {float(c.scale[b]):>6.3f} {float(np.max(c.mass[b])):>7.4f}   {worst[b]:>11.3f}"
+            f"  {float(np.max(res.tilt_deg[b])):>8.3f}  {float(np.max(res.lift_mm[b])):>7.3f}  {float(np.max(res.twist_deg[b])):>9.3f}  {bool(np.any(res.fallen[b]))}"
+        )
+    print(f"contact wrench, case {res.wrench_case}: RMS |f_sim - f_model| / (m g) = {np.round(res.force_rms, 4).tolist()}, "
+          f"moment / (m g r0) = {np.round(res.moment_rms, 4).tolist()}")
+    figs = [] if args.no_plots else _verify_plots(res, out)
+    print(f"wrote {os.path.join(out, 'verify.json')}" + (f", {', '.join(figs)}" if figs else ""))
+    return 0
+
+
+def _verify_plots(res, out: str) -> list[str]:
+    """slip_vs_<axis>.png for every swept axis (max slip over the cups, one line per setting of
+    the other axes), and slip_vs_time.png of the first case."""
+    import os
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = [a for a, _ in res.axes]
+    vals = [v for _, v in res.axes]
+    worst = np.max(res.slip_mm, axis=1)
+    files = []
+    if names:
+        grid = worst.reshape([len(v) for v in vals])
+        for i, (name, v) in enumerate(zip(names, vals)):
+            fig, ax = plt.subplots(figsize=(6, 4))
+            moved = np.moveaxis(grid, i, -1).reshape(-1, len(v))
+            for row in moved[:12]:
+                ax.semilogy(v, np.maximum(row, 1e-4), "o-", ms=3)
+            ax.axhline(1.0, color="k", lw=0.8, ls="--", label="1 mm")
+            ax.set_xlabel({"mu": "simulated friction mu", "scale": "time scaling (>1 faster)"}.get(name, name))
+            ax.set_ylabel("max slip of the cups (mm)")
+            ax.legend()
+            fig.tight_layout()
+            path = os.path.join(out, f"slip_vs_{name}.png")
+            fig.savefig(path, dpi=120)
+            plt.close(fig)
+            files.append(path)
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for i, nm in enumerate(res.cup_names):
+        ax.plot(res.time, res.slip_t_mm[0, :, i], label=nm)
+    ax.set_xlabel("time from the start of the trajectory (s)")
+    ax.set_ylabel("slip on the tray (mm), case 0")
+    ax.legend()
+    fig.tight_layout()
+    path = os.path.join(out, "slip_vs_time.png")
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return files + [path]
+
+
+# ---- end verify --------------------------------------------------------------------------------
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``jaxwaiter`` command."""
     p = argparse.ArgumentParser(prog="jaxwaiter", description="Time-optimal waiter motion in JAX.")
@@ -151,6 +236,15 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--quiet", action="store_true", help="no progress lines")
     v.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     v.set_defaults(func=_cmd_solve)
+    # verify (physics verification in MuJoCo)
+    w = sub.add_parser("verify", help="replay a solution in MuJoCo with free cups; write verify.json and slip plots")
+    w.add_argument("solution", help="solution.json written by `jaxwaiter solve` (or its directory)")
+    w.add_argument("--sweep", action="append", default=[], help="AXIS=START:STOP:COUNT or AXIS=V1,V2 (mu, scale, mass, dx, dy); repeat for a grid")
+    w.add_argument("--backend", choices=("cpu", "mjx"), default="cpu", help="C MuJoCo rollout (default) or MJX")
+    w.add_argument("--out", default=None, help="output directory (default: the solution's)")
+    w.add_argument("--record-every", type=int, default=1, help="keep every n-th simulation step for the metrics")
+    w.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    w.set_defaults(func=_cmd_verify)
     return p
 
 

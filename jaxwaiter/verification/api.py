@@ -51,7 +51,7 @@ class Verification:
     moment_rms: Any
     """[k] RMS over W of |M_sim - M_model| / (m g r0)."""
     wrench_case: int = static_field(default=0)
-    """Index of the case the wrenches belong to (the first in which every cup stuck, else 0)."""
+    """Index of the case the wrenches belong to (the one whose cups slipped least)."""
     backend: str = static_field(default="cpu")
     """'cpu' (C MuJoCo, mujoco.rollout) or 'mjx'."""
     cup_names: tuple = static_field(default=())
@@ -132,11 +132,10 @@ def verify(
 
         qpos = mjx.rollout(scene.model, fields, qpos0, ctrl, record_every=record_every)
         qpos_all = qvel_all = None
-    ref = int(round(settle / dt)) // record_every
+    ref = round(settle / dt) // record_every
     motion = _metrics.cup_motion(scene, scenario, qpos, ref)
     summary = _metrics.summarize(scenario, motion, ref, cases.position)
-    stuck = np.where(np.all(summary["slip_mm"] < 1.0, axis=1))[0]
-    wb = int(stuck[0]) if stuck.size else 0
+    wb = int(np.argmin(np.max(summary["slip_mm"], axis=1)))  # the case whose cups moved least
     w_sim, w_model, w_t, f_rms, m_rms = _wrench_comparison(
         scene, scenario, traj, cases, fields, ctrl, wb, qpos_all, qvel_all, settle, wrench_every, T
     )
@@ -155,8 +154,8 @@ def _wrench_comparison(scene, scenario, traj, cases, fields, ctrl, b, qpos_all, 
     import jax
     import jax.numpy as jnp
 
-    from . import cpu
     from ..model.cup import Cup
+    from . import cpu
 
     dt = scene.params.timestep
     if qpos_all is None:
@@ -166,7 +165,7 @@ def _wrench_comparison(scene, scenario, traj, cases, fields, ctrl, b, qpos_all, 
         qp, qv = qp[0], qv[0]
     else:
         qp, qv = qpos_all[b], qvel_all[b]
-    idx = np.arange(int(round(settle / dt)), T, every)
+    idx = np.arange(round(settle / dt), T, every)
     w_sim = cpu.contact_wrench(scene.model, fields, scene, qp[idx], qv[idx], ctrl[b, idx], b)
     scale = float(np.asarray(cases.scale)[b])
     ref = jax.vmap(lambda t: _replay.reference(traj, scale, t, settle))(jnp.asarray(idx * dt))

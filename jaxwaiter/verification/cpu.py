@@ -34,7 +34,7 @@ def rollout(model, fields, qpos0, controls, nthread: int | None = None):
     from mujoco import rollout as mj_rollout
 
     models = case_models(model, fields)
-    B, T = controls.shape[:2]
+    B, _T = controls.shape[:2]
     nthread = nthread or min(os.cpu_count() or 1, B)
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
     d = mujoco.MjData(model)

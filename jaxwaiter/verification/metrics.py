@@ -13,8 +13,6 @@ phase, the start of the trajectory), so the cups' sinking into the soft contact 
 
 from __future__ import annotations
 
-from functools import partial
-
 import jax
 import jax.numpy as jnp
 import numpy as np

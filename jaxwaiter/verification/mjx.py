@@ -20,7 +20,8 @@ def batched_model(model, fields: dict[str, np.ndarray]):
     """(mjx.Model, dict of the per-case fields [B, ...] that differ from the model)."""
     from mujoco import mjx
 
-    mx = mjx.put_model(model, impl="jax")
+    with jax.numpy_rank_promotion("allow"):
+        mx = mjx.put_model(model, impl="jax")
     dtype = jnp.float64 if jax.config.jax_enable_x64 else jnp.float32
     varying = {}
     for name, v in fields.items():
@@ -69,8 +70,9 @@ def rollout(model, fields, qpos0, controls, record_every: int = 1):
     B = qpos0.shape[0]
     if not varying:  # vmap needs one batched input with the batch axis
         varying = {"geom_friction": jnp.broadcast_to(jnp.asarray(model.geom_friction, dtype=dtype), (B,) + model.geom_friction.shape)}
-    out = _run(
-        mx, varying, jnp.asarray(qpos0, dtype=dtype), jnp.asarray(controls, dtype=dtype), record_every,
-        controls.shape[-2] // record_every, shared,
-    )
+    with jax.numpy_rank_promotion("allow"):  # MJX's own code relies on implicit rank promotion
+        out = _run(
+            mx, varying, jnp.asarray(qpos0, dtype=dtype), jnp.asarray(controls, dtype=dtype), record_every,
+            controls.shape[-2] // record_every, shared,
+        )
     return np.asarray(out, dtype=float)

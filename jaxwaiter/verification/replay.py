@@ -74,14 +74,14 @@ class Cases:
 
 def trajectory_from_solution(sol) -> Trajectory:
     """The joint trajectory of a ``Solution``."""
-    f = lambda x: jnp.asarray(np.asarray(x, dtype=float))  # noqa: E731
+    f = lambda x: jnp.asarray(np.asarray(x, dtype=float))
     return Trajectory(f(sol.time), f(sol.q), f(sol.qd), f(sol.qdd), f(sol.u))
 
 
 def nominal_cases(scenario, n: int = 1) -> Cases:
     """n copies of the scenario's own case (mu0, masses, positions, scale 1)."""
     c = scenario.cups
-    rep = lambda x: np.repeat(np.asarray(x, dtype=float)[None], n, axis=0)  # noqa: E731
+    rep = lambda x: np.repeat(np.asarray(x, dtype=float)[None], n, axis=0)
     return Cases(rep(c.mu0), rep(c.mass), rep(c.position), np.ones(n))
 
 

@@ -1,0 +1,197 @@
+"""Physics verification in MuJoCo (issue 4): closed-form calibration of the contact model,
+the paper optimum replayed with free cups, model-vs-MuJoCo contact wrenches, CPU vs MJX.
+
+Every run is C MuJoCo on the CPU except the MJX agreement check (MJX on the CPU, tiny batch).
+"""
+
+from types import SimpleNamespace
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxwaiter._config import G_REF
+from jaxwaiter._pytree import replace
+from jaxwaiter.dynamics.contact import contact_margins, contact_wrenches_tray
+from jaxwaiter.scenario.scenario import load_scenario, scenario_from_dict
+from jaxwaiter.verification.api import verify
+from jaxwaiter.verification.replay import reference
+from jaxwaiter.verification.sweep import Sweep, parse_sweep
+
+SLIDE = """<mujoco model="slide_tray">
+  <custom>
+    <numeric name="jaxwaiter_qd_max" data="10"/><numeric name="jaxwaiter_qdd_max" data="50"/>
+    <numeric name="jaxwaiter_qddd_max" data="5000"/>
+  </custom>
+  <worldbody><body name="sled" pos="0 0 0.5">
+    <joint name="x" type="{jtype}" axis="{axis}"/>
+    <inertial pos="0 0 0" mass="10" diaginertia="0.1 0.1 0.1"/>
+    <body name="tray"><inertial pos="0 0 -0.005" mass="1" diaginertia="0.01 0.01 0.01"/></body>
+  </body></worldbody>
+</mujoco>
+"""
+
+
+def one_joint_scenario(tmp_path, cup, jtype="slide", axis="1 0 0"):
+    """A tray on one slide (along x) or hinge (about z) joint carrying one cup at the tray origin."""
+    path = tmp_path / f"{jtype}.xml"
+    path.write_text(SLIDE.format(jtype=jtype, axis=axis))
+    data = {
+        "robot": {"file": str(path), "ee_link": "tray"},
+        "tray": {"extent": [-0.5, 0.5, -0.5, 0.5]},
+        "cups": [{"name": "c", "position": [0.0, 0.0], **cup}],
+        "start": {"q": [0.0]}, "goal": {"q": [1.0]}, "ocp": {"N": 80},
+    }
+    return scenario_from_dict(data)
+
+
+def pulse(a, tr=0.05, th=0.3, N=80):
+    """Rest-to-rest joint trajectory: acceleration ramps to +a (tr), holds (th), ramps to -a,
+    holds, ramps to 0; piecewise-constant jerk on N intervals (a Solution-like namespace)."""
+    T = 4 * tr + 2 * th
+    h = T / N
+    tm = (np.arange(N) + 0.5) * h
+    J = a / tr
+    u = np.select([tm < tr, tm < tr + th, tm < 3 * tr + th, tm < 3 * tr + 2 * th], [J, 0.0, -J, 0.0], J)
+    q, qd, qdd = [0.0], [0.0], [0.0]
+    for j in u:
+        q.append(q[-1] + h * qd[-1] + h * h / 2 * qdd[-1] + h**3 / 6 * j)
+        qd.append(qd[-1] + h * qdd[-1] + h * h / 2 * j)
+        qdd.append(qdd[-1] + h * j)
+    col = lambda x: np.asarray(x)[:, None]
+    return SimpleNamespace(time=np.linspace(0, T, N + 1), q=col(q), qd=col(qd), qdd=col(qdd), u=col(u), t_e=T)
+
+
+def model_margins(scen, sol, scale, n=600):
+    """Max over the trajectory of jaxwaiter's four margins [k] at time scaling ``scale``."""
+    from jaxwaiter.verification.replay import trajectory_from_solution
+
+    traj = trajectory_from_solution(sol)
+    ts = jnp.linspace(0.0, float(sol.t_e) / scale, n)
+    m = jax.vmap(lambda t: contact_margins(contact_wrenches_tray(scen.robot, scen.cups, *reference(traj, scale, t, 0.0)), scen.cups))(ts)
+    return {k: np.max(np.asarray(v), axis=0) for k, v in m._asdict().items()}
+
+
+# ---------------------------------------------------------------- closed-form calibration
+
+
+def test_cup_on_accelerating_tray_slides_at_mu0(tmp_path):
+    """Pure translation: |f_t| / f_z = a / g, so the cup must start sliding at a = mu0 g."""
+    mu0 = 0.5
+    scen = one_joint_scenario(tmp_path, {"mass": 0.12, "height": 0.06, "footprint_radius": 0.025, "mu0": mu0})
+    sol = pulse(mu0 * G_REF)
+    ratios = np.array([0.90, 0.95, 0.98, 1.02, 1.05])  # a / (mu0 g)
+    v = verify(scen, sol, sweep=Sweep(scale=tuple(np.sqrt(ratios))), tail=0.3)
+    slip = v.slip_mm[:, 0]
+    assert np.all(slip[ratios < 1] < 0.05), slip  # sticks to within 50 um up to 98 % of mu0 g
+    assert np.all(slip[ratios > 1] > 1.0), slip  # slides from 102 % on
+    assert np.all(v.tilt_deg < 0.5) and not np.any(v.fallen)
+
+
+def test_tall_narrow_cup_tips_exactly_when_the_tip_margin_is_violated(tmp_path):
+    """h_c / r0 = 5 and mu0 = 1: tipping (a = g r0 / h_c) comes long before sliding (a = g).
+    The acceleration points at a rim sphere, where the support polygon reaches r0."""
+    cup = {"mass": 0.2, "height": 0.2, "footprint_radius": 0.02, "mu0": 1.0}
+    scen = one_joint_scenario(tmp_path, cup)
+    a_tip = G_REF * 0.02 / 0.1
+    sol = pulse(a_tip)
+    ratios = np.array([0.90, 0.95, 1.05, 1.10])  # tolerance reached: 5 % (at 0.98 the soft bed lets it tilt > 1 deg)
+    scales = np.sqrt(ratios)
+    v = verify(scen, sol, sweep=Sweep(scale=tuple(scales)), tail=0.3)
+    tipped = v.tilt_deg[:, 0] > 1.0
+    violated = np.array([model_margins(scen, sol, s)["tip"][0] > 0 for s in scales])
+    np.testing.assert_array_equal(tipped, violated, err_msg=f"tilt {v.tilt_deg[:, 0]}")
+    np.testing.assert_array_equal(tipped, ratios > 1)
+    assert np.all(v.tilt_deg[ratios < 1, 0] < 0.5), v.tilt_deg  # below the threshold it stands
+    assert np.all(v.slip_mm[ratios < 1, 0] < 0.05)  # standing, it does not slide either
+
+
+def test_twisting_limit_of_the_simulated_footprint(tmp_path):
+    """A tray rotating about the cup's axis: the cup needs M_z = I_zz alpha and no force. The
+    model's limit is (2/3) mu0 r0 f_z. MEASURED, NOT CALIBRATED: the simulated footprint holds
+    up to about 1.5 times that (about mu0 r0 f_z), so the sim is less strict than the model in
+    twist; this checks that it never twists where the model says it holds, and that it twists
+    at 1.6 times the model's limit."""
+    m, r0, mu0, izz = 0.12, 0.03, 0.5, 0.00108
+    cup = {"mass": m, "com_height": 0.03, "inertia": [izz / 2, izz / 2, izz], "footprint_radius": r0, "mu0": mu0}
+    scen = one_joint_scenario(tmp_path, cup, jtype="hinge", axis="0 0 1")
+    alpha = 2.0 / 3.0 * mu0 * r0 * m * G_REF / izz
+    sol = pulse(alpha, th=0.2)
+    ratios = np.array([0.90, 0.98, 1.60])
+    v = verify(scen, sol, sweep=Sweep(scale=tuple(np.sqrt(ratios))), tail=0.3)
+    twist = v.twist_deg[:, 0]
+    assert np.all(twist[ratios < 1] < 0.2), twist
+    assert twist[-1] > 1.0, twist
+    assert np.all(v.slip_mm < 1.0) and np.all(v.tilt_deg < 0.5)
+
+
+def test_cpu_and_mjx_backends_agree(tmp_path):
+    """Same scene, same inputs: C MuJoCo (float64) and MJX on the CPU (float64)."""
+    scen = one_joint_scenario(tmp_path, {"mass": 0.12, "height": 0.06, "footprint_radius": 0.025, "mu0": 0.5})
+    sol = pulse(0.5 * G_REF, th=0.1)
+    sweep = Sweep(scale=(np.sqrt(0.95), np.sqrt(1.05)))
+    a = verify(scen, sol, sweep=sweep, tail=0.1, backend="cpu", record_every=10)
+    b = verify(scen, sol, sweep=sweep, tail=0.1, backend="mjx", record_every=10)
+    assert a.slip_mm[1, 0] > 1.0  # one sliding, one sticking case
+    np.testing.assert_allclose(b.slip_mm, a.slip_mm, rtol=0.01, atol=1e-3)  # mm
+    np.testing.assert_allclose(b.slip_t_mm, a.slip_t_mm, rtol=0.01, atol=1e-3)
+    np.testing.assert_allclose(b.tilt_deg, a.tilt_deg, atol=1e-3)
+
+
+# ---------------------------------------------------------------- the paper optimum
+
+
+@pytest.fixture(scope="module")
+def paper30():
+    """The paper scenario solved at N = 30 (the CLI test's size: shared compile cache)."""
+    from jaxwaiter.solver.options import SolverOptions
+    from jaxwaiter.solver.solve import solve
+
+    scen = replace(load_scenario("paper"), N=30)
+    sol = solve(scen, options=SolverOptions(verbose=0, max_outer=40))
+    assert int(sol.status) in (0, 4)
+    mu0 = float(scen.cups.mu0[0])
+    factors = (0.85, 0.9, 0.95, 1.0, 1.02, 1.05, 1.1)
+    v = verify(scen, sol, sweep=Sweep(mu=tuple(mu0 * f for f in factors), scale=(1.0, 1.1)))
+    return scen, sol, v, np.array(factors)
+
+
+def test_paper_optimum_holds_its_cups_with_a_5_percent_friction_margin(paper30):
+    scen, _sol, v, _f = paper30
+    nominal = (np.isclose(v.cases.scale, 1.0)) & np.isclose(v.cases.mu[:, 0], 1.05 * float(scen.cups.mu0[0]))
+    (b,) = np.where(nominal)[0]
+    assert np.all(v.slip_mm[b] < 1.0) and np.all(v.tilt_deg[b] < 1.0) and np.all(v.lift_mm[b] < 0.1), v.slip_mm[b]
+
+
+def test_paper_optimum_rides_the_friction_limit(paper30):
+    """Slip > 1 mm sets in within 5 % of mu0 (the optimum sits on the friction cone), the
+    trajectory played 10 % faster slips with that margin, and well below mu0 the cups slide."""
+    scen, _sol, v, f = paper30
+    base = np.isclose(v.cases.scale, 1.0)
+    slipped = np.max(v.slip_mm[base], axis=1) > 1.0
+    assert slipped[0] and slipped[1] and not slipped[-1]  # 0.85 and 0.9 mu0 slide; 1.1 mu0 holds
+    crit = f[np.where(~slipped)[0][0]]  # smallest factor that holds
+    assert 0.95 <= crit <= 1.05, (f, np.max(v.slip_mm[base], axis=1))
+    fast = np.isclose(v.cases.scale, 1.1) & np.isclose(v.cases.mu[:, 0], 1.05 * float(scen.cups.mu0[0]))
+    assert np.max(v.slip_mm[fast]) > 1.0
+
+
+def test_mujoco_contact_wrench_matches_the_model_where_cups_stick(paper30):
+    scen, _sol, v, _f = paper30
+    assert np.all(v.slip_mm[v.wrench_case] < 1.0)
+    assert np.all(v.force_rms < 0.05), v.force_rms  # RMS of |f_sim - f_model| within 5 % of m g
+    assert np.all(v.moment_rms < 0.05), v.moment_rms  # and the moment within 5 % of m g r0
+    # the comparison is not trivial: the model's tangential force reaches mu0 f_z along the way
+    ft = np.linalg.norm(v.wrench_model[..., :2], axis=-1) / v.wrench_model[..., 2]
+    assert np.max(ft) > 0.95 * float(scen.cups.mu0[0])
+
+
+def test_sweep_parsing_and_bad_input():
+    name, vals = parse_sweep("mu=0.2:1.0:5")
+    assert name == "mu" and np.allclose(vals, [0.2, 0.4, 0.6, 0.8, 1.0])
+    assert parse_sweep("scale=0.9,1.1") == ("scale", (0.9, 1.1))
+    with pytest.raises(ValueError, match="--sweep"):
+        parse_sweep("friction=0.2:1:3")
+    with pytest.raises(ValueError, match="backend"):
+        verify(None, None, backend="gpu")
