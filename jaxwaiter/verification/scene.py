@@ -30,10 +30,14 @@ inverse weights, not the contact point), so at rest they carry equal normal load
 spring bed. Hence
 
 - sliding starts at |f_t| = mu f_z (the sum of the sphere cones under a common slip direction);
-- twisting about the footprint centre starts at |M_z| = mu f_z * mean(radius) =
+- twisting about the footprint centre was designed to start at |M_z| = mu f_z mean(radius) =
   mu f_z (r0 + r0 / 3) / 2 = (2/3) mu r0 f_z, the torsional limit of a uniformly loaded disc
-  (problem.md section 4). The two-ring layout is the calibration; it needs no condim-4
-  torsional friction, which would add to the friction of the rings instead of replacing it.
+  (problem.md section 4), with no condim-4 torsional friction (which would add to the rings'
+  friction instead of replacing it). MEASURED: not reached. Once the spheres slide, MuJoCo's
+  elliptic soft cone shifts normal load towards the faster-sliding rim (rim spheres 0.103 N,
+  inner 0.044 N under a twisting torque, against 0.074 N each at rest), so the footprint holds
+  about 1.25 to 1.5 times (2/3) mu r0 f_z and then creeps rather than breaking away: the
+  simulation is more permissive than the model in twist (the model stays conservative).
 
 Contact parameters (``ContactParams``): solref (0.005, 1), a time constant of 5 steps,
 critically damped (cups sink about 10 um; stable with the 1 ms Euler step); solimp
