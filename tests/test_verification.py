@@ -107,22 +107,23 @@ def test_tall_narrow_cup_tips_exactly_when_the_tip_margin_is_violated(tmp_path):
     assert np.all(v.slip_mm[ratios < 1, 0] < 0.05)  # standing, it does not slide either
 
 
-def test_twisting_limit_of_the_simulated_footprint(tmp_path):
-    """A tray rotating about the cup's axis: the cup needs M_z = I_zz alpha and no force. The
-    model's limit is (2/3) mu0 r0 f_z. MEASURED, NOT CALIBRATED: the simulated footprint holds
-    up to about 1.5 times that (about mu0 r0 f_z), so the sim is less strict than the model in
-    twist; this checks that it never twists where the model says it holds, and that it twists
-    at 1.6 times the model's limit."""
+def test_twisting_starts_at_the_models_limit(tmp_path):
+    """A tray rotating about the cup's axis: the cup needs M_z = I_zz alpha and no force, so it
+    must start twisting where the model's twist margin ((2/3) mu0 r0 f_z) turns positive. The
+    simulated onset is a creep, not a break-away (about 0.3 deg at 2 % past the limit, 0.5 deg
+    at 5 %, growing with the excess, over the 0.2 s hold); below the limit it holds."""
     m, r0, mu0, izz = 0.12, 0.03, 0.5, 0.00108
     cup = {"mass": m, "com_height": 0.03, "inertia": [izz / 2, izz / 2, izz], "footprint_radius": r0, "mu0": mu0}
     scen = one_joint_scenario(tmp_path, cup, jtype="hinge", axis="0 0 1")
     alpha = 2.0 / 3.0 * mu0 * r0 * m * G_REF / izz
     sol = pulse(alpha, th=0.2)
-    ratios = np.array([0.90, 0.98, 1.60])
+    ratios = np.array([0.90, 1.05, 1.20])
     v = verify(scen, sol, sweep=Sweep(scale=tuple(np.sqrt(ratios))), tail=0.3)
     twist = v.twist_deg[:, 0]
-    assert np.all(twist[ratios < 1] < 0.2), twist
-    assert twist[-1] > 1.0, twist
+    violated = np.array([model_margins(scen, sol, np.sqrt(r))["twist"][0] > 0 for r in ratios])
+    np.testing.assert_array_equal(violated, ratios > 1)
+    assert twist[0] < 0.05, twist  # holds below the limit
+    assert twist[1] > 0.3 and twist[2] > twist[1], twist  # twists above it, more the more it exceeds
     assert np.all(v.slip_mm < 1.0) and np.all(v.tilt_deg < 0.5)
 
 

@@ -68,7 +68,7 @@ def contact_wrench(model, fields, scene, qpos, qvel, xfrc, b: int):
     out = np.zeros((S, k, 6))
     geom_cup = {int(g): i for i, gs in enumerate(scene.cup_geoms) for g in gs}
     patch_cup = {int(g): i for i, g in enumerate(scene.patch_geom)}
-    h_c = np.array([float(m.geom_size[g[0]][0] - m.geom_pos[g[0]][2]) for g in scene.cup_geoms])
+    h_c = np.array([float(m.geom_size[g[-1]][0] - m.geom_pos[g[-1]][2]) for g in scene.cup_geoms])  # load-ring sphere
     f6 = np.zeros(6)
     for s in range(S):
         d.qpos[:], d.qvel[:] = qpos[s], qvel[s]

@@ -15,29 +15,29 @@ model needs 0.5, halving when b doubles. A free patch whose origin is the cup's 
 has, while the cup sticks, the same J'qd at the contact as the cup: the term cancels.
 
 Contact representation (the same in C MuJoCo and MJX 3.17, which has no cylinder-box pair):
-each cup's footprint is ``2 * n_ring`` small spheres (radius ``sphere_radius``) whose lowest
-points lie in the footprint plane, on two aligned rings:
+each cup's footprint is ``2 * n_ring`` small spheres (radius ``sphere_radius``) on two aligned
+rings, the first sphere of each on the tray's +x axis:
 
-- ``n_ring`` spheres on the rim, radius r0: the support polygon is the regular n_ring-gon
-  inscribed in the footprint circle, so the cup tips about the rim at r0 (exactly r0 towards a
-  vertex, at least r0 cos(pi / n_ring) between two vertices: 0.924 r0 for n_ring = 8);
-- ``n_ring`` spheres on an inner ring of radius r0 / 3.
+- the *load ring*: ``n_ring`` spheres at radius (2/3) r0 whose lowest points lie in the
+  footprint plane; they carry the cup at rest and while it slides or twists;
+- the *rim*: ``n_ring`` spheres at radius r0, raised by ``rim_gap`` (3 um, about twice the rest
+  penetration): they touch as soon as the cup rocks towards its edge, so the support polygon is
+  the regular n_ring-gon inscribed in the footprint circle and the cup tips about the rim at r0
+  (exactly r0 towards a sphere, at least r0 cos(pi / n_ring) = 0.924 r0 between two).
 
-Every sphere has sliding friction mu (condim 3, elliptic cone); the patch box has friction 0
-(MuJoCo takes the larger coefficient of the two geoms, so each cup's mu rules). All spheres of
-a cup get the same contact regulariser (MuJoCo's diagonal approximation uses the bodies'
-inverse weights, not the contact point), so at rest they carry equal normal loads, a uniform
-spring bed. Hence
+Every sphere has sliding friction mu (condim 3, elliptic cone); the tray box has friction 0
+(MuJoCo takes the larger coefficient of the two geoms, so each cup's mu rules). Hence
 
 - sliding starts at |f_t| = mu f_z (the sum of the sphere cones under a common slip direction);
-- twisting about the footprint centre was designed to start at |M_z| = mu f_z mean(radius) =
-  mu f_z (r0 + r0 / 3) / 2 = (2/3) mu r0 f_z, the torsional limit of a uniformly loaded disc
-  (problem.md section 4), with no condim-4 torsional friction (which would add to the rings'
-  friction instead of replacing it). MEASURED: not reached. Once the spheres slide, MuJoCo's
-  elliptic soft cone shifts normal load towards the faster-sliding rim (rim spheres 0.103 N,
-  inner 0.044 N under a twisting torque, against 0.074 N each at rest), so the footprint holds
-  about 1.25 to 1.5 times (2/3) mu r0 f_z and then creeps rather than breaking away: the
-  simulation is more permissive than the model in twist (the model stays conservative).
+- twisting about the footprint centre starts at |M_z| = mu f_z (2/3) r0, the torsional limit of
+  a uniformly loaded disc (problem.md section 4), because the load ring, all at one radius,
+  carries f_z. That is the calibration; no condim-4 torsional friction is used (it would add to
+  the rings' friction). Why not one flat layout (rim plus an inner ring at r0 / 3, mean radius
+  (2/3) r0): measured, once the spheres slide MuJoCo's elliptic soft cone shifts normal load to
+  the faster-sliding rim (0.103 N against 0.044 N per sphere under a twisting torque, 0.074 N
+  each at rest), and that footprint held 1.25 to 1.5 times the twisting limit.
+  Why not a larger gap: at 10 um the tall cup fell at 95 % of its tipping acceleration (the rim
+  impact after rocking across the gap), at 3 um it stands up to the model's limit.
 
 Contact parameters (``ContactParams``): solref (0.005, 1), a time constant of 5 steps,
 critically damped (cups sink about 10 um; stable with the 1 ms Euler step); solimp
@@ -67,7 +67,10 @@ class ContactParams:
     timestep: float = 0.001
     """Integration step (s)."""
     n_ring: int = 8
-    """Spheres per footprint ring (rim at r0 and inner ring at r0 / 3)."""
+    """Spheres per footprint ring (rim at r0, raised by rim_gap, and load ring at (2/3) r0)."""
+    rim_gap: float = 3.0e-6
+    """Height (m) of the rim spheres above the footprint plane: they touch only when the cup
+    rocks towards its rim (tipping), so at rest and in sliding the load ring carries f_z."""
     sphere_radius: float = 0.0005
     """Radius of the footprint spheres (m); their lowest points lie in the footprint plane."""
     solref: tuple = (0.005, 1.0)
@@ -123,11 +126,11 @@ class Scene:
 
 
 def footprint_layout(n_ring: int) -> np.ndarray:
-    """[2 n_ring, 2] sphere positions in units of r0: the rim ring, then the inner ring (r0 / 3),
+    """[2 n_ring, 2] sphere positions in units of r0: the rim ring, then the load ring at (2/3) r0,
     aligned, the first sphere of each ring on the +x axis of the tray frame."""
     ang = 2.0 * np.pi * np.arange(n_ring) / n_ring
     ring = np.stack([np.cos(ang), np.sin(ang)], axis=-1)
-    return np.concatenate([ring, ring / 3.0])
+    return np.concatenate([ring, ring * (2.0 / 3.0)])
 
 
 def _tray_box(extent: np.ndarray, params: ContactParams) -> tuple[np.ndarray, np.ndarray]:
@@ -195,9 +198,10 @@ def build_scene(scenario, params: ContactParams | None = None) -> Scene:
         body.fullinertia = np.asarray(cups.inertia[i], dtype=float)[[0, 1, 2, 0, 0, 1], [0, 1, 2, 1, 2, 2]]
         body.explicitinertial = True
         for s, (x, y) in enumerate(layout):
+            lift = params.rim_gap if s < params.n_ring else 0.0
             body.add_geom(
                 name=f"verify_cup_{cname}_s{s}", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=np.array([rho, 0.0, 0.0]),
-                pos=np.array([x * r0, y * r0, rho - h_c]), contype=0, conaffinity=1 << i, condim=3,
+                pos=np.array([x * r0, y * r0, rho - h_c + lift]), contype=0, conaffinity=1 << i, condim=3,
                 friction=np.array([float(cups.mu0[i]), 0.0, 0.0]), solref=np.asarray(params.solref),
                 solimp=np.asarray(params.solimp), mass=0.0, rgba=np.array([0.2, 0.4, 0.9, 1.0]),
             )
