@@ -62,7 +62,10 @@ def contact_wrench(model, fields, scene, qpos, qvel, xfrc, b: int):
     axes), at S states of case b (qpos [S, nq], qvel [S, nv], xfrc [S, nbody * 6])."""
     import mujoco
 
-    m = case_models(model, {key: v[b : b + 1] for key, v in fields.items()})[0]
+    m = copy.copy(case_models(model, {key: v[b : b + 1] for key, v in fields.items()})[0])
+    # the soft-constraint problem of a state is convex with a unique solution: solve it to the
+    # end (no early stop), so the forces do not depend on the warm start the rollout had
+    m.opt.tolerance, m.opt.iterations, m.opt.ls_iterations = 0.0, 200, 50
     d = mujoco.MjData(m)
     S, k = qpos.shape[0], len(scene.cup_body)
     out = np.zeros((S, k, 6))
