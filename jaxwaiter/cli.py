@@ -189,8 +189,10 @@ def _verify_plots(res, out: str) -> list[str]:
         for i, (name, v) in enumerate(zip(names, vals)):
             fig, ax = plt.subplots(figsize=(6, 4))
             moved = np.moveaxis(grid, i, -1).reshape(-1, len(v))
-            for row in moved[:12]:
-                ax.semilogy(v, np.maximum(row, 1e-4), "o-", ms=3)
+            others = [(n2, v2) for j, (n2, v2) in enumerate(zip(names, vals)) if j != i]
+            labels = [", ".join(f"{o[0]} {o[1][k]:.4g}" for o, k in zip(others, combo)) for combo in np.ndindex(*[len(o[1]) for o in others])] if others else [None]
+            for row, label in list(zip(moved, labels))[:12]:
+                ax.semilogy(v, np.maximum(row, 1e-4), "o-", ms=3, label=label)
             ax.axhline(1.0, color="k", lw=0.8, ls="--", label="1 mm")
             ax.set_xlabel({"mu": "simulated friction mu", "scale": "time scaling (>1 faster)"}.get(name, name))
             ax.set_ylabel("max slip of the cups (mm)")
