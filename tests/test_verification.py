@@ -196,3 +196,30 @@ def test_sweep_parsing_and_bad_input():
         parse_sweep("friction=0.2:1:3")
     with pytest.raises(ValueError, match="backend"):
         verify(None, None, backend="gpu")
+
+
+def test_cli_verify_writes_json_and_plots(paper30, tmp_path):
+    import json
+    import os
+    import subprocess
+    import sys
+
+    from jaxwaiter.io import write_solution
+
+    scen, sol, _v, _f = paper30
+    write_solution(scen, sol, str(tmp_path))
+    res = subprocess.run(
+        [sys.executable, "-m", "jaxwaiter.cli", "verify", str(tmp_path / "solution.json"), "--sweep", "mu=0.45,0.6",
+         "--sweep", "scale=1.0,1.1", "--out", str(tmp_path / "v")],
+        capture_output=True, text=True, timeout=600, env={**os.environ, "JAX_PLATFORMS": "cpu"}, check=False,
+    )
+    assert res.returncode == 0, res.stdout + res.stderr
+    d = json.loads((tmp_path / "v" / "verify.json").read_text())
+    assert d["axes"] == {"mu": [0.45, 0.6], "scale": [1.0, 1.1]} and len(d["cases"]) == 4
+    slip = {(c["mu"][0], c["scale"]): max(c["slip_mm"]) for c in d["cases"]}
+    assert slip[(0.6, 1.0)] < 1.0 < slip[(0.45, 1.0)]
+    for fig in ("slip_vs_mu.png", "slip_vs_scale.png", "slip_vs_time.png"):
+        assert (tmp_path / "v" / fig).stat().st_size > 10_000
+    res = subprocess.run([sys.executable, "-m", "jaxwaiter.cli", "verify", str(tmp_path / "solution.json"), "--sweep", "mu=a:b"],
+                         capture_output=True, text=True, timeout=300, check=False)
+    assert res.returncode == 2 and "--sweep" in res.stderr and "Traceback" not in res.stderr
