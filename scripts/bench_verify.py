@@ -90,6 +90,14 @@ def main() -> None:
     print(f"cpu  B={B:6d}  {wall:8.3f} s  {B * T / wall:12.0f} env-steps/s", flush=True)
 
     card = _card()
+
+    def dump():
+        os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
+        with open(args.out, "w") as fh:
+            json.dump({"card": card, "scene": f"{scen.name}: {scen.n_cups} cups, {scene.model.nbody} bodies, 16 footprint spheres per cup",
+                       "python": sys.version.split()[0], "jax": jax.__version__, "rows": rows}, fh, indent=2)
+
+    dump()
     if not args.skip_mjx:
         from jaxwaiter.verification import mjx as mjx_backend
 
@@ -107,15 +115,13 @@ def main() -> None:
                          "batch": B, "steps": T, "wall_s": wall, "first_call_s": first, "finite": ok,
                          "env_steps_per_s": B * T / wall})
             print(f"mjx  B={B:6d}  {wall:8.3f} s  {B * T / wall:12.0f} env-steps/s  (first call {first:.1f} s, finite {ok})", flush=True)
+            dump()
 
     cpu_rate = rows[0]["env_steps_per_s"]
     print(f"\n{'backend':<34}{'device':<34}{'batch':>7}{'env-steps/s':>14}{'vs CPU':>9}")
     for r in rows:
         print(f"{r['backend']:<34}{r['device'][:33]:<34}{r['batch']:>7}{r['env_steps_per_s']:>14.0f}{r['env_steps_per_s'] / cpu_rate:>9.2f}")
-    os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
-    with open(args.out, "w") as fh:
-        json.dump({"card": card, "scene": f"{scen.name}: {scen.n_cups} cups, {scene.model.nbody} bodies, 16 footprint spheres per cup",
-                   "python": sys.version.split()[0], "jax": jax.__version__, "rows": rows}, fh, indent=2)
+    dump()
     print(f"wrote {args.out}")
 
 
