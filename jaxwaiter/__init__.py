@@ -30,6 +30,7 @@ from .solver.options import SolverOptions  # noqa: E402
 from .solver.solution import Solution  # noqa: E402
 from .solver.solve import solve  # noqa: E402
 from .solver.status import Status  # noqa: E402
+from .verification.api import Verification, verify  # noqa: E402  (physics verification in MuJoCo)
 
 __version__ = "0.1.0"
 
@@ -60,4 +61,6 @@ __all__ = [
     "tray_motion",
     "tray_point_motion",
     "tray_pose",
+    "Verification",
+    "verify",
 ]
