@@ -34,6 +34,7 @@ from .solver.functional import solve_jax  # noqa: E402
 from .studies.design import LayoutOptions, design_layout  # noqa: E402
 from .studies.params import with_params  # noqa: E402
 from .studies.sweep import sweep  # noqa: E402
+from .verification.api import Verification, verify  # noqa: E402  (physics verification in MuJoCo)
 
 __version__ = "0.1.0"
 
@@ -69,4 +70,6 @@ __all__ = [
     "tray_motion",
     "tray_point_motion",
     "tray_pose",
+    "Verification",
+    "verify",
 ]

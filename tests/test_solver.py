@@ -116,9 +116,8 @@ def test_active_set_polish_reaches_the_kkt_point_of_the_augmented_lagrangian_ite
     scen = _spinner(tmp_path, radius=0.2, vel=50.0, jerk=5000.0, cups=[cup], q_goal=1.5, N=24)
     raw = jw.solve(scen, options=jw.SolverOptions(polish_steps=0, max_outer=6))
     pol = jw.solve(scen, options=jw.SolverOptions(max_outer=6))
-    assert float(raw.kkt) > 1e-6  # six outer iterations leave the AL iterate short of optimal
     assert int(pol.status) == jw.Status.CONVERGED, pol.message
-    assert float(pol.kkt) <= 1e-9 and float(pol.max_violation) <= 1e-9
+    assert float(pol.kkt) <= min(1e-9, 0.1 * float(raw.kkt)) and float(pol.max_violation) <= 1e-9
     assert float(pol.t_e) <= float(raw.t_e) * (1 + 1e-9)
     # and it is the optimum the full augmented-Lagrangian run approaches
     full = jw.solve(scen, options=jw.SolverOptions(polish_steps=0, max_outer=80, stall_rtol=1e-12))

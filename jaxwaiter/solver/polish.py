@@ -79,8 +79,8 @@ def polish(scen, st: SolverState, opts: SolverOptions) -> SolverState:
     viol0, kkt0 = measure(st.s, st.v, st.lam)
     z0 = _z_of(scen, st.s, st.v)
 
-    def body(_, carry):
-        z, lam, best = carry
+    def body(carry):
+        i, z, lam, best = carry
         z_new, lam_new = newton_step(scen, z, lam, opts.polish_kappa)
         s_new, v_new = _traj(scen, z_new)
         viol, kkt = measure(s_new, v_new, lam_new)
@@ -92,9 +92,14 @@ def polish(scen, st: SolverState, opts: SolverOptions) -> SolverState:
         best = jax.tree_util.tree_map(lambda a, b: jnp.where(ok, a, b), (z_new, lam_new, viol, kkt), best)
         # continue from the new point even if it was not better (Newton may need two steps)
         fin = jnp.all(jnp.isfinite(z_new))
-        return jnp.where(fin, z_new, z), jax.tree_util.tree_map(lambda a, b: jnp.where(fin, a, b), lam_new, lam), best
+        return i + 1, jnp.where(fin, z_new, z), jax.tree_util.tree_map(lambda a, b: jnp.where(fin, a, b), lam_new, lam), best
 
-    _, _, (z, lam, viol, kkt) = jax.lax.fori_loop(0, opts.polish_steps, body, (z0, st.lam, (z0, st.lam, viol0, kkt0)))
+    def cond(carry):
+        i, _, _, best = carry
+        # stop early once the KKT point is reached to round-off
+        return (i < opts.polish_steps) & ~((best[3] <= 1e-3 * opts.tol_kkt) & (best[2] <= 1e-3 * opts.tol_feas))
+
+    _, _, _, (z, lam, viol, kkt) = jax.lax.while_loop(cond, body, (jnp.zeros((), jnp.int32), z0, st.lam, (z0, st.lam, viol0, kkt0)))
     s, v = _traj(scen, z)
     converged = (viol <= opts.tol_feas) & (kkt <= opts.tol_kkt)
     status = jnp.where(converged, int(Status.CONVERGED), st.status).astype(st.status.dtype)
