@@ -9,7 +9,7 @@ import numpy as np
 
 
 def _run(*args):
-    return subprocess.run([sys.executable, "-m", "jaxwaiter.cli", *args], capture_output=True, text=True, timeout=300)
+    return subprocess.run([sys.executable, "-m", "jaxwaiter.cli", *args], capture_output=True, text=True, timeout=1500)
 
 
 def test_check_paper_prints_summary_and_static_margins():

@@ -260,7 +260,7 @@ def as_solution(scen, fill: float, res: SloshAwareResult, cup_index: int | None 
     from ..solver.al import Multipliers, SolverState
     from ..solver.al import constraints as rigid_constraints
     from ..solver.solution import Solution
-    from ..solver.solve import _postprocess
+    from ..solver.solve import postprocess
 
     ci = scen.n_cups - 1 if cup_index is None else int(cup_index)
     fs = filled_scenario(scen, ci, cup_model(cup, fill))
@@ -270,7 +270,7 @@ def as_solution(scen, fill: float, res: SloshAwareResult, cup_index: int | None 
     st = SolverState(s=res.s, v=res.v, lam=lam, rho=jnp.asarray(1.0), reg=jnp.asarray(0.0), outer=jnp.asarray(res.nit),
                      inner_total=jnp.asarray(0), violation=jnp.asarray(res.max_violation), kkt=jnp.asarray(math.nan),
                      status=jnp.asarray(0 if ok else 1), done=jnp.asarray(True), stall=jnp.asarray(0), still=jnp.asarray(0))
-    post = jax.jit(_postprocess, static_argnums=(2,))(fs, st, 10)
+    post = jax.jit(postprocess, static_argnums=(2,))(fs, st, 10)
     return fs, Solution(
         status=jnp.asarray(0 if ok else 1), multipliers=lam, kkt=jnp.asarray(math.nan), outer_iterations=jnp.asarray(res.nit),
         inner_iterations=jnp.asarray(0), rho=jnp.asarray(1.0), s=res.s, v=res.v, compile_time=0.0, solve_time=res.solve_time,
