@@ -88,7 +88,7 @@ def test_spill_detection_and_ballistic_landing():
     mo = motion.at_rest(3, acc=[12.0, 0.0, 0.0])
     mo = motion.ContainerMotion(mo.dt, mo.rot, mo.pos.at[:, 2].set(1.0), mo.vel.at[:, 0].set(0.5), mo.acc,
                                 mo.omega, mo.alpha, mo.gravity)
-    res = jax.jit(sph.simulate, static_argnums=(3, 4))(par, sy, mo, 40, 10)
+    res = jax.jit(sph.simulate, static_argnums=(3, 4))(par, sy, mo, 80, 10)  # 0.16 s: the water is over the rim
     st = res.state
     spilled = np.isfinite(np.asarray(st.spill_time))
     assert spilled.sum() > 0 and int(res.records.n_spilled[-1]) == spilled.sum()
