@@ -97,22 +97,32 @@ def _cmd_show(args) -> int:
     return 0
 
 
+def _scenario_with_n(args):
+    """The scenario of ``args.scenario`` with ``--N`` applied (None after printing an error)."""
+    from ._pytree import replace
+    from .scenario.scenario import load_scenario
+
+    scen = load_scenario(args.scenario)
+    if args.N is not None:
+        if args.N < 2:
+            print(f"jaxwaiter: error: --N = {args.N} is invalid: an integer >= 2", file=sys.stderr)
+            return None
+        scen = replace(scen, N=args.N)
+    return scen
+
+
 def _cmd_solve(args) -> int:
     import time
 
     from ._pytree import replace
     from .io import write_solution
     from .plots import paper_figures
-    from .scenario.scenario import load_scenario
     from .solver.options import SolverOptions
     from .solver.solve import solve
 
-    scen = load_scenario(args.scenario)
-    if args.N is not None:
-        if args.N < 2:
-            print(f"jaxwaiter: error: --N = {args.N} is invalid: an integer >= 2", file=sys.stderr)
-            return 2
-        scen = replace(scen, N=args.N)
+    scen = _scenario_with_n(args)
+    if scen is None:
+        return 2
     if args.path_following:
         scen = replace(scen, path_following=True)
     opts = SolverOptions(verbose=0 if args.quiet else 1, max_outer=args.max_outer)
@@ -151,18 +161,13 @@ def _cmd_sweep(args) -> int:
     import json
     import os
 
-    from ._pytree import replace
-    from .scenario.scenario import load_scenario
     from .solver.options import SolverOptions
     from .studies.plots import PAPER_T_E, crossing, plot_position_heatmap, plot_te_vs
     from .studies.sweep import parse_range, sweep
 
-    scen = load_scenario(args.scenario)
-    if args.N is not None:
-        if args.N < 2:
-            print(f"jaxwaiter: error: --N = {args.N} is invalid: an integer >= 2", file=sys.stderr)
-            return 2
-        scen = replace(scen, N=args.N)
+    scen = _scenario_with_n(args)
+    if scen is None:
+        return 2
     axes = {}
     if args.mu0:
         axes["mu0"] = parse_range(args.mu0, "--mu0")
