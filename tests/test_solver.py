@@ -118,7 +118,7 @@ def test_active_set_polish_reaches_the_kkt_point_of_the_augmented_lagrangian_ite
     pol = jw.solve(scen, options=jw.SolverOptions(max_outer=6))
     assert int(pol.status) == jw.Status.CONVERGED, pol.message
     assert float(pol.kkt) <= min(1e-9, 0.1 * float(raw.kkt)) and float(pol.max_violation) <= 1e-9
-    assert float(pol.t_e) <= float(raw.t_e) * (1 + 1e-9)
+    assert float(pol.t_e) <= float(raw.t_e) * (1 + 1e-6)  # raw may sit 1e-7 outside the constraints
     # and it is the optimum the full augmented-Lagrangian run approaches
     full = jw.solve(scen, options=jw.SolverOptions(polish_steps=0, max_outer=80, stall_rtol=1e-12))
     assert float(pol.t_e) == pytest.approx(float(full.t_e), rel=1e-5)
