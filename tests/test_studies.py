@@ -218,29 +218,46 @@ def test_projection_onto_admissible_layouts():
 
 
 SHARDED = r"""
-import json, sys
+import json, os, sys
 import numpy as np
 import jax
-import jaxwaiter as jw
-from jaxwaiter._pytree import replace
+from jaxwaiter.scenario.scenario import scenario_from_dict
 from jaxwaiter.studies.sweep import sweep
 assert len(jax.devices()) == 4, jax.devices()
-scen = replace(jw.load_scenario("paper"), N=int(sys.argv[1]))
-cases = json.loads(sys.argv[2])
-res = sweep(scen, cases, product=False, chunk_size=4, progress=False)
-print(json.dumps({"t_e": res.t_e.tolist(), "status": res.status.tolist()}))
+tmp = sys.argv[1]
+with open(os.path.join(tmp, "spinner.urdf"), "w") as fh:
+    fh.write(sys.argv[2])
+cup = {"position": [0.0, 0.0], "mass": 0.2, "footprint_radius": 0.03, "mu0": 0.4, "height": 0.05}
+scen = scenario_from_dict({"robot": {"file": os.path.join(tmp, "spinner.urdf"), "ee_link": "plate", "limits": {"qddd_max": [5000.0]}},
+                           "tray": {"extent": [-0.3, 0.3, -0.3, 0.3]}, "cups": [cup], "start": {"q": [0.0]}, "goal": {"q": [1.5]},
+                           "ocp": {"N": 16, "k": 0.0}}, base_dir=tmp)
+mus = np.linspace(0.3, 0.6, 8)
+one = sweep(scen, mu0=mus, chunk_size=4, devices=jax.devices()[:1], progress=False)
+four = sweep(scen, mu0=mus, chunk_size=4, progress=False)  # 4 cases a chunk, one per device
+print(json.dumps({"one": one.t_e.tolist(), "four": four.t_e.tolist(), "s1": one.status.tolist(), "s4": four.status.tolist()}))
 """
 
+SPINNER_URDF = """<robot name="spinner"><link name="base"/>
+  <link name="arm"><inertial><origin xyz="0.1 0 0"/><mass value="1.0"/>
+    <inertia ixx="0.001" iyy="0.001" izz="0.001" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="plate"/>
+  <joint name="yaw" type="revolute"><parent link="base"/><child link="arm"/><axis xyz="0 0 1"/>
+    <limit lower="-6" upper="6" effort="1000" velocity="50"/></joint>
+  <joint name="plate_fixed" type="fixed"><parent link="arm"/><child link="plate"/><origin xyz="0.2 0 0.05"/></joint>
+</robot>"""
 
-def test_sweep_shards_over_four_host_devices(scen, friction_sweep):
-    _, cases, res = friction_sweep
-    sub = {k: v[:4].tolist() for k, v in cases.items()}
+
+def test_sweep_shards_over_four_host_devices(tmp_path):
+    """A small one-joint problem (cheap to compile): the same sweep on one and on four host
+    devices, in one process with four devices."""
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4")
-    out = subprocess.run([sys.executable, "-c", SHARDED, str(N), json.dumps(sub)], capture_output=True, text=True, env=env, timeout=1500)
+    out = subprocess.run([sys.executable, "-c", SHARDED, str(tmp_path), SPINNER_URDF], capture_output=True, text=True, env=env,
+                         timeout=1500, check=False)
     assert out.returncode == 0, out.stderr[-3000:]
     got = json.loads(out.stdout.strip().splitlines()[-1])
-    np.testing.assert_allclose(got["t_e"], res.t_e[:4], rtol=1e-6)
-    assert got["status"] == list(res.status[:4])
+    assert all(s in OK for s in got["s1"]) and got["s4"] == got["s1"]
+    np.testing.assert_allclose(got["four"], got["one"], rtol=1e-9)
+    assert np.all(np.diff(got["one"]) <= 1e-9)  # more friction, never slower
 
 
 def test_cli_sweep_writes_rows_table_summary_and_figure(tmp_path, friction_sweep):

@@ -8,8 +8,9 @@ length). Parameter names are those of ``studies.params`` (``mu0``, ``x.cup1``, `
 Execution: the cases are cut into chunks of ``chunk_size`` (a multiple of the number of
 devices); a chunk is one compiled call that splits its batch over all local devices
 (``jax.shard_map`` on a one-axis mesh), and each device solves its block with
-``jax.vmap(solve_jax)`` (GPUs) or ``jax.lax.map`` (CPUs), so the same code runs on one CPU,
-one GPU, several GPUs or JAX's multi-host runtime. The last chunk is padded with copies of its
+``jax.vmap(solve_jax)`` (GPUs) or ``jax.lax.map`` (several CPU devices), so the same code runs
+on one GPU, several GPUs or JAX's multi-host runtime. On a single CPU device the chunk's cases
+go one by one through the compiled ``jaxwaiter.solve`` ('loop', see ``default_batching``). The last chunk is padded with copies of its
 last case, so every chunk reuses one compiled program. A case that fails (infeasible, NaN)
 carries its status in its row and does not spoil the rest of its batch: the solver keeps the
 last finite iterate per case and vmap keeps cases apart.
@@ -133,11 +134,14 @@ _BATCHED: dict[Any, Any] = {}
 
 
 def default_batching(devices=None) -> str:
-    """'vmap' on accelerators (one wide batch per step), 'map' on CPUs (cases one after
-    another inside one compiled program: XLA:CPU gains nothing from batching the solver's
-    stage-wise work and compiles the vmapped while-loops very slowly)."""
+    """'vmap' on accelerators (one wide batch per step); on CPUs 'loop' for one device (the
+    cases one after another through the compiled ``jaxwaiter.solve``: XLA:CPU gains nothing
+    from batching the solver's stage-wise work, and compiles the vmapped or lax.map-ped
+    whole solver very slowly, > 10 min on 2 cores) and 'map' under ``shard_map`` for several."""
     devices = devices or jax.devices()
-    return "map" if devices[0].platform == "cpu" else "vmap"
+    if devices[0].platform != "cpu":
+        return "vmap"
+    return "loop" if len(devices) == 1 else "map"
 
 
 def batched_solver(scen: Scenario, opts: SolverOptions, batch: int, devices=None, batching: str | None = None):
@@ -149,8 +153,8 @@ def batched_solver(scen: Scenario, opts: SolverOptions, batch: int, devices=None
     cases per device); each device runs its block with ``jax.vmap`` or ``jax.lax.map``."""
     devices = tuple(devices or jax.devices())
     batching = batching or default_batching(devices)
-    if batching not in ("vmap", "map"):
-        raise field_error("batching", batching, "'vmap' or 'map'")
+    if batching not in ("vmap", "map", "loop"):
+        raise field_error("batching", batching, "'vmap', 'map' or 'loop'")
     key = (jax.tree_util.tree_structure(scen), opts, batch, devices, batching)
     if key in _BATCHED:
         return _BATCHED[key]
@@ -170,7 +174,17 @@ def batched_solver(scen: Scenario, opts: SolverOptions, batch: int, devices=None
             return jax.vmap(one)(sc_batch)
         return jax.lax.map(one, sc_batch)
 
-    if len(devices) == 1:
+    if batching == "loop":
+        from ..solver.solve import solve
+
+        def fn(sc_batch):  # the host solver, compiled once per structure and shared with solve()
+            rows = []
+            for i in range(batch):
+                sol = solve(jax.tree_util.tree_map(lambda x: x[i], sc_batch), options=opts)
+                rows.append(dict(t_e=sol.t_e, status=sol.status, max_violation=sol.max_violation, kkt=sol.kkt,
+                                 iterations=sol.inner_iterations, node_margins=sol.node_margins, jerk_margins=sol.jerk_margins))
+            return jax.tree_util.tree_map(lambda *xs: jnp.stack([jnp.asarray(x) for x in xs]), *rows)
+    elif len(devices) == 1:
         fn = jax.jit(local)
     else:
         fn = jax.jit(jax.shard_map(local, mesh=mesh, in_specs=spec, out_specs=spec, check_vma=False))
