@@ -3,6 +3,10 @@
 import os
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
+# jaxlib 0.10.2 segfaulted twice here while serialising a large solver executable into the
+# persistent compilation cache (compilation_cache.put_executable_and_time); the tests run without
+# it (subprocesses and notebook kernels inherit this variable)
+os.environ.setdefault("JAXWAITER_CACHE_DIR", "off")
 
 import jax  # noqa: E402
 

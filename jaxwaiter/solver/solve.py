@@ -34,6 +34,8 @@ def enable_persistent_cache(path: str | None = None) -> str:
     ~/.cache/jaxwaiter/jax). Returns the directory."""
     global _CACHE_SET
     path = path or os.environ.get("JAXWAITER_CACHE_DIR") or os.path.join(os.path.expanduser("~"), ".cache", "jaxwaiter", "jax")
+    if path == "off":  # JAXWAITER_CACHE_DIR=off: no persistent cache (the test suite sets it)
+        return path
     if not _CACHE_SET:
         os.makedirs(path, exist_ok=True)
         jax.config.update("jax_compilation_cache_dir", path)
