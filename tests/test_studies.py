@@ -22,6 +22,7 @@ from jaxwaiter.studies.design import LayoutOptions, design_layout, layout_feasib
 from jaxwaiter.studies.params import get_params, with_params
 from jaxwaiter.studies.sensitivities import optimal_time_gradient
 from jaxwaiter.studies.sweep import make_cases, sweep
+from test_solver import SPINNER
 
 N = 30
 OK = (int(jw.Status.CONVERGED), int(jw.Status.ACCEPTABLE))
@@ -237,14 +238,8 @@ four = sweep(scen, mu0=mus, chunk_size=4, progress=False)  # 4 cases a chunk, on
 print(json.dumps({"one": one.t_e.tolist(), "four": four.t_e.tolist(), "s1": one.status.tolist(), "s4": four.status.tolist()}))
 """
 
-SPINNER_URDF = """<robot name="spinner"><link name="base"/>
-  <link name="arm"><inertial><origin xyz="0.1 0 0"/><mass value="1.0"/>
-    <inertia ixx="0.001" iyy="0.001" izz="0.001" ixy="0" ixz="0" iyz="0"/></inertial></link>
-  <link name="plate"/>
-  <joint name="yaw" type="revolute"><parent link="base"/><child link="arm"/><axis xyz="0 0 1"/>
-    <limit lower="-6" upper="6" effort="1000" velocity="50"/></joint>
-  <joint name="plate_fixed" type="fixed"><parent link="arm"/><child link="plate"/><origin xyz="0.2 0 0.05"/></joint>
-</robot>"""
+# the one-joint test arm of the solver tests (its speed limit raised, plate 0.2 m out)
+SPINNER_URDF = SPINNER.format(vel=50.0, radius=0.2)
 
 
 def test_sweep_shards_over_four_host_devices(tmp_path):
