@@ -1,11 +1,14 @@
 """Kinematics against C MuJoCo (mj_kinematics, mj_jac) and pytorch-kinematics, float64."""
 
+import importlib.util
+
 import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
 from conftest import random_state
+from isolated import run_oracle
 from mujoco_oracle import qpos_indices, robot_model
 
 import jaxwaiter as jw
@@ -124,45 +127,17 @@ def test_tray_point_velocity_and_acceleration_by_central_differences(robot_case)
         np.testing.assert_allclose(fm.alpha, (wp - wm) / (2 * h), atol=1e-6)
 
 
-def _pk_float64_urdf_origins(monkeypatch, pk, torch):
-    """pytorch-kinematics 0.10 parses URDF rpy as float32 (errors ~1e-8); parse in float64."""
-    import pytorch_kinematics.urdf as pk_urdf
-    from pytorch_kinematics import transforms as tf
-
-    def convert(origin):
-        if origin is None:
-            return tf.Transform3d(dtype=torch.float64)
-        rpy = torch.tensor(origin.rpy, dtype=torch.float64)
-        return tf.Transform3d(
-            rot=tf.quaternion_from_euler(rpy, "sxyz"),
-            pos=torch.tensor(origin.xyz, dtype=torch.float64),
-            dtype=torch.float64,
-        )
-
-    monkeypatch.setattr(pk_urdf, "_convert_transform", convert)
-    for fn in (pk.chain.Chain.__init__, pk.frame.Joint.__init__):
-        defaults = tuple(torch.float64 if d is torch.float32 else d for d in fn.__defaults__)
-        monkeypatch.setattr(fn, "__defaults__", defaults)
-
-
-def test_kinematics_against_pytorch_kinematics(robot_case, monkeypatch):
-    pk = pytest.importorskip("pytorch_kinematics")
-    torch = pytest.importorskip("torch")
-    _pk_float64_urdf_origins(monkeypatch, pk, torch)
+def test_kinematics_against_pytorch_kinematics(robot_case, tmp_path):
+    if importlib.util.find_spec("pytorch_kinematics") is None:
+        pytest.skip("pytorch-kinematics is not installed")
     name, ee, robot = robot_case
     urdf = robot_to_urdf(robot)
-    default = torch.get_default_dtype()
-    torch.set_default_dtype(torch.float64)
-    try:
-        chain = pk.build_serial_chain_from_urdf(urdf, "tray_frame")
-    finally:
-        torch.set_default_dtype(default)
-    assert chain.get_joint_parameter_names() == list(robot.joint_names)
     rng = np.random.default_rng(5)
     qs = np.stack([random_state(rng, robot)[0] for _ in range(N_STATES)])
-    tq = torch.tensor(qs, dtype=torch.float64)
-    mats = chain.forward_kinematics(tq).get_matrix().numpy()
-    jacs = chain.jacobian(tq).numpy()
+    # PyTorch runs in its own process (tests/isolated.py says why)
+    ref = run_oracle("pk_chain.py", urdf=urdf, ee="tray_frame", qs=qs)
+    assert list(ref["joint_names"]) == list(robot.joint_names)
+    mats, jacs = ref["mats"], ref["jacs"]
     for i, q in enumerate(qs):
         pose = jw.tray_pose(robot, jnp.asarray(q))
         np.testing.assert_allclose(pose.pos, mats[i, :3, 3], atol=1e-10)

@@ -267,6 +267,30 @@ def _print_progress(outer, inner, te, viol, stat, comp, rho, reg):
           f"rho {float(rho):.0e}  reg {float(reg):.0e}", flush=True)
 
 
+def _maybe_polish(scen: Scenario, st: SolverState, opts: SolverOptions) -> SolverState:
+    """Hand the iterate to the active-set Newton polish (``polish.py``) once its violation is
+    below ``opts.polish_handoff``, and always when the loop ends here (done or out of outer
+    iterations). A polish that reaches the KKT point ends the solve; one that does not is
+    dropped (the loop goes on from the augmented-Lagrangian iterate), except at the end, where
+    the polished iterate is never worse than the one it started from."""
+    if opts.polish_steps <= 0:
+        return st
+    from .polish import polish
+
+    last = st.done | (st.outer >= opts.max_outer)
+    broken = (st.status == int(Status.NAN)) | (st.status == int(Status.INFEASIBLE))
+    attempt = ~broken & (last | (st.violation < opts.polish_handoff))
+
+    def polished(st_):
+        p = polish(scen, st_, opts)
+        conv = p.status == int(Status.CONVERGED)
+        take = conv | last
+        p = p._replace(done=st_.done | conv)
+        return jax.tree_util.tree_map(lambda a_, b_: jnp.where(take, a_, b_), p, st_)
+
+    return jax.lax.cond(attempt, polished, lambda st_: st_, st)
+
+
 def run(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOptions) -> SolverState:
     """The outer augmented-Lagrangian loop from the iterate (s0, v0)."""
     n = n_dof(scen)
@@ -330,9 +354,10 @@ def run(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOptions) ->
             done=converged | infeasible | acceptable | ~finite, stall=stall, still=still,
         )
         # on NaN keep the last finite iterate
-        return jax.tree_util.tree_map(
+        new = jax.tree_util.tree_map(
             lambda a_, b_: jnp.where(finite, a_, b_), new, st._replace(status=status.astype(jnp.int32), done=jnp.ones((), bool))
         )
+        return _maybe_polish(scen, new, opts)
 
     def cond(st):
         return (st.outer < opts.max_outer) & ~st.done

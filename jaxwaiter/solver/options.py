@@ -50,6 +50,12 @@ class SolverOptions:
     polish_steps: int = 10
     """Most primal-dual active-set Newton steps on the KKT conditions after the augmented-
     Lagrangian loop (``polish.py``; it stops early at the KKT point); 0 switches it off."""
+    polish_handoff: float = 0.0
+    """Normalised violation below which every outer iteration tries the polish; a polish that
+    reaches the KKT point ends the solve early (``al._maybe_polish``). 0 (default) polishes
+    only once, when the loop ends. Measured on the paper scenario at N = 30: handoff 1e-3 or
+    1e-2 cut the outer iterations 13 -> 8 but the Newton steps only 453 -> 440 (the early inner
+    loops cost the steps), and the failed polish attempts made the solve 1.7x slower."""
     polish_kappa: float = 1.0
     """Scale of the active-set test lam_i + kappa c_i > 0 of the polish (normalised
     constraints; kappa = rho_max made the steps diverge on the paper scenario, 1 converges

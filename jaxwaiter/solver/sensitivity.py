@@ -177,18 +177,14 @@ def _zero_tangent(x):
 def optimum(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOptions) -> SolverState:
     """``al.run`` from (s0, v0, lam0, rho0), differentiable in ``scen`` through the optimality
     conditions at the solution (module doc); the start has no influence on the derivative."""
-    from .polish import polish
-
-    return polish(scen, run(scen, s0, v0, lam0, rho0, opts), opts)
+    return run(scen, s0, v0, lam0, rho0, opts)  # the polish runs inside the loop
 
 
 @optimum.defjvp
 def _optimum_jvp(opts, primals, tangents):
     scen, s0, v0, lam0, rho0 = primals
     dscen = tangents[0]
-    from .polish import polish
-
-    st = polish(scen, run(scen, s0, v0, lam0, rho0, opts), opts)
+    st = run(scen, s0, v0, lam0, rho0, opts)
     ds, dv, dlam = kkt_tangent(scen, st, dscen)
     dst = jax.tree_util.tree_map(_zero_tangent, st)
     dst = dst._replace(s=ds, v=dv, lam=dlam)

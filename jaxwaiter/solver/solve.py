@@ -52,9 +52,8 @@ def _initial(scen: Scenario, margin):
 
 
 def _solve_core(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOptions) -> SolverState:
-    from .polish import polish
-
-    return polish(scen, run(scen, s0, v0, lam0, rho0, opts), opts)
+    # the active-set polish runs inside the loop (``al._maybe_polish``)
+    return run(scen, s0, v0, lam0, rho0, opts)
 
 
 def postprocess(scen: Scenario, st: SolverState, fine_factor: int) -> dict:
