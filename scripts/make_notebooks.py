@@ -151,6 +151,25 @@ for i, nm in enumerate(scen.cup_names):
 ax.set_aspect("equal"); ax.set_xlabel("x, tray frame E [m]"); ax.set_ylabel("y [m]"); ax.legend()
 ax.set_title(f"layout: t_e {lay.t_e_before:.3f} s (dashed) -> {lay.t_e:.3f} s")
 fig.tight_layout(); fig.savefig(os.path.join(OUT, "layout_design.png"), dpi=110); plt.show()"""),
+    ("md", """## Verification in MuJoCo
+
+Both layouts' optimal motions replayed with free cups in C MuJoCo (`jw.verify`, CPU), at the
+optimiser's friction mu0 and slightly above it. Known limitation (issue 4's note): the optimum
+rides the slip limit and the simulated contact (16 footprint spheres, elliptic cones) couples
+sliding with twisting, so at exactly mu_sim = mu0 the cups creep; a few per cent more friction
+holds them. The design is verified when the designed layout holds wherever the paper's does."""),
+    ("code", """from jaxwaiter.verification.sweep import Sweep
+mu0 = float(np.asarray(scen.cups.mu0)[0])
+mus = (mu0, 1.05 * mu0, 1.10 * mu0)
+held = {}
+for label, sc, so in (("paper layout", scen, sol), ("designed layout", lay.scenario, lay.solution)):
+    ver = jw.verify(sc, so, sweep=Sweep(mu=mus))
+    slip = np.asarray(ver.slip_mm).max(axis=1)
+    held[label] = slip <= 1.0
+    for b, mu in enumerate(mus):
+        print(f"{label:16s} mu_sim {mu:.3f}: slip {slip[b]:7.2f} mm, tilt {np.asarray(ver.tilt_deg)[b].max():5.2f} deg, "
+              f"lift {np.asarray(ver.lift_mm)[b].max():5.2f} mm, fallen {bool(np.asarray(ver.fallen)[b].any())}")
+print("designed layout holds wherever the paper layout holds:", bool(np.all(held["designed layout"] >= held["paper layout"])))"""),
 ]
 
 NOTEBOOKS = {"01_paper_reproduction.ipynb": NB01, "02_sweeps.ipynb": NB02, "03_layout_design.ipynb": NB03}

@@ -7,6 +7,7 @@ import pytest
 
 import nbformat
 from nbclient import NotebookClient
+from nbclient.exceptions import DeadKernelError
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 NOTEBOOKS = sorted(glob.glob(os.path.join(ROOT, "notebooks", "*.ipynb")))
@@ -21,8 +22,15 @@ def test_there_are_notebooks():
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[os.path.basename(p) for p in NOTEBOOKS])
 def test_notebook_runs(path, tmp_path, monkeypatch):
     monkeypatch.setenv("JAXWAITER_QUICK", "1")
-    nb = nbformat.read(path, as_version=4)
-    # run in a scratch directory so that the outputs do not land in the checkout
-    NotebookClient(nb, timeout=1800, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}).execute()
+    # run in a scratch directory so that the outputs do not land in the checkout; a kernel that
+    # dies (the jaxlib segfault of README's known issue) gets one fresh kernel, nothing else does
+    for attempt in range(2):
+        nb = nbformat.read(path, as_version=4)
+        try:
+            NotebookClient(nb, timeout=1800, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}).execute()
+            break
+        except DeadKernelError:
+            if attempt:
+                raise
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if o.get("output_type") == "error"]
     assert not errors, errors
