@@ -108,6 +108,15 @@ def _scenario_with_n(args):
             print(f"jaxwaiter: error: --N = {args.N} is invalid: an integer >= 2", file=sys.stderr)
             return None
         scen = replace(scen, N=args.N)
+    coupling = getattr(args, "slip_twist_coupling", None)
+    if coupling is not None:
+        if not 0.0 <= coupling <= 1.0:
+            print(f"jaxwaiter: error: --slip-twist-coupling = {coupling} is invalid: a number in [0, 1] "
+                  "(0: the paper's separate slip and twist conditions, 1: conservative coupling)", file=sys.stderr)
+            return None
+        import jax.numpy as jnp
+
+        scen = replace(scen, slip_twist_coupling=jnp.asarray(float(coupling)))
     return scen
 
 
@@ -381,6 +390,8 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--N", type=int, default=None, help="override the number of intervals")
     v.add_argument("--max-outer", type=int, default=40, help="augmented-Lagrangian iteration limit")
     v.add_argument("--path-following", action="store_true", help="time-optimal along the straight joint-space line (the paper's baseline)")
+    v.add_argument("--slip-twist-coupling", type=float, default=None,
+                   help="c in [0, 1]: slip condition |f_t| + c |M_z| / ((2/3) r0) <= mu0 f_z (0 paper, 1 holds in MuJoCo at mu0)")
     v.add_argument("--quiet", action="store_true", help="no progress lines")
     v.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     v.add_argument("--fill", type=float, default=None, help="filling height (m) of the last cup: slosh-aware optimum (jaxwaiter.liquid)")

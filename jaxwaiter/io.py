@@ -98,7 +98,8 @@ def read_solution(path: str):
         raise field_error("solution", path, f"a solution.json with the fields {missing} (written by jaxwaiter >= 0.1; re-run the solve)")
     src = d["scenario_source"]
     scen = load_scenario(src, check_static=False)
-    scen = replace(scen, N=int(d["N"]), path_following=bool(d["path_following"]))
+    coupling = float(d["scenario_resolved"].get("ocp", {}).get("slip_twist_coupling", 0.0))
+    scen = replace(scen, N=int(d["N"]), path_following=bool(d["path_following"]), slip_twist_coupling=jnp.asarray(coupling))
     now = scenario_to_dict(scen)
     for key in ("cups", "start", "goal", "ocp"):
         if now[key] != d["scenario_resolved"][key]:

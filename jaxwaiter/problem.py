@@ -129,7 +129,7 @@ def node_constraints(scenario: Scenario, s):
     st = tau * _inv(robot.tau_max)
     parts = [q_hi, q_lo, sd - 1.0, -sd - 1.0, sa - 1.0, -sa - 1.0, st - 1.0, -st - 1.0]
     if scenario.n_cups:
-        m = contact_margins(wrench, scenario.cups)
+        m = contact_margins(wrench, scenario.cups, slip_twist_coupling=scenario.slip_twist_coupling)
         parts += [m.lift, m.slip, m.tip, m.twist]
     return jnp.concatenate(parts)
 

@@ -123,3 +123,36 @@ def test_gradient_defined_where_tangential_force_is_zero(gantry):
     # by symmetry the derivative of |f_t| at f_t = 0 is zero; only f_z's dependence on a_z remains
     np.testing.assert_allclose(g[:2], 0.0, atol=1e-12)
     assert g[2] < 0  # accelerating up presses the cup on: the margins improve
+
+
+@pytest.mark.parametrize("coupling", [0.0, 0.5, 1.0])
+def test_coupled_slip_condition_in_a_closed_form_spin(gantry, coupling):
+    """A cup off the axis of an accelerating spin: f_t = m alpha R, M_z = I_zz alpha; the slip
+    margin with coupling c is (m alpha R + c I_zz alpha / ((2/3) r0) - mu0 m g) / (m g), and the
+    twist margin does not depend on c."""
+    from jaxwaiter.dynamics.contact import contact_margins
+
+    mass, R, r0, mu0, alpha = 0.25, 0.2, 0.03, 0.6, 4.0
+    cups = _cup(position=(R, 0.0), mass=mass, r0=r0, mu0=mu0)
+    qdd = jnp.asarray([0.0, 0.0, 0.0, alpha])
+    w = jw.contact_wrenches_tray(gantry, cups, jnp.zeros(4), jnp.zeros(4), qdd)
+    m = contact_margins(w, cups, slip_twist_coupling=coupling)
+    izz = mass * r0**2 / 2
+    expect = (mass * alpha * R + coupling * izz * alpha / (2 / 3 * r0) - mu0 * mass * G) / (mass * G)
+    np.testing.assert_allclose(m.slip[0], expect, atol=1e-5)
+    np.testing.assert_allclose(m.twist[0], contact_margins(w, cups).twist[0], atol=1e-15)
+    # a scenario sets it under [ocp]; outside [0, 1] is an error that names the field
+    import os
+    import tomllib
+
+    from jaxwaiter.scenario.scenario import builtin_scenario_path, scenario_from_dict
+
+    path = builtin_scenario_path("paper")
+    with open(path, "rb") as fh:
+        data = tomllib.load(fh)
+    data.setdefault("ocp", {})["slip_twist_coupling"] = coupling
+    scen = scenario_from_dict(data, base_dir=os.path.dirname(path))
+    assert float(scen.slip_twist_coupling) == coupling
+    data["ocp"]["slip_twist_coupling"] = 1.5
+    with pytest.raises(ValueError, match="ocp.slip_twist_coupling"):
+        scenario_from_dict(data, base_dir=os.path.dirname(path))

@@ -145,37 +145,61 @@ def test_cpu_and_mjx_backends_agree(tmp_path):
 
 @pytest.fixture(scope="module")
 def paper30():
-    """The paper scenario solved at N = 30 (the CLI test's size: shared compile cache)."""
+    """The paper scenario at N = 30 with the coupled slip condition (slip_twist_coupling = 1),
+    solved and replayed over simulated friction mu_sim = f mu0 and time scalings 1 and 1.1."""
     from jaxwaiter.solver.options import SolverOptions
     from jaxwaiter.solver.solve import solve
 
-    scen = replace(load_scenario("paper"), N=30)
+    scen = replace(load_scenario("paper"), N=30, slip_twist_coupling=jnp.asarray(1.0))
     sol = solve(scen, options=SolverOptions(verbose=0, max_outer=40))
     assert int(sol.status) in (0, 4)
     mu0 = float(scen.cups.mu0[0])
-    factors = (0.85, 0.9, 0.95, 1.0, 1.02, 1.05, 1.1)
+    factors = (0.85, 0.9, 0.95, 0.98, 1.0, 1.02, 1.05)
     v = verify(scen, sol, sweep=Sweep(mu=tuple(mu0 * f for f in factors), scale=(1.0, 1.1)))
     return scen, sol, v, np.array(factors)
 
 
-def test_paper_optimum_holds_its_cups_with_a_5_percent_friction_margin(paper30):
+def _case(v, mu, scale):
+    (b,) = np.where(np.isclose(v.cases.scale, scale) & np.isclose(v.cases.mu[:, 0], mu))[0]
+    return b
+
+
+def test_paper_optimum_holds_its_cups_at_mu0(paper30):
+    """Issue 4's first check: at mu_sim = mu0 no cup slips more than 1 mm, tilts more than
+    1 deg or lifts (0.1 mm: the contact's soft bed)."""
     scen, _sol, v, _f = paper30
-    nominal = (np.isclose(v.cases.scale, 1.0)) & np.isclose(v.cases.mu[:, 0], 1.05 * float(scen.cups.mu0[0]))
-    (b,) = np.where(nominal)[0]
+    b = _case(v, float(scen.cups.mu0[0]), 1.0)
     assert np.all(v.slip_mm[b] < 1.0) and np.all(v.tilt_deg[b] < 1.0) and np.all(v.lift_mm[b] < 0.1), v.slip_mm[b]
+    assert not np.any(v.fallen[b])
 
 
 def test_paper_optimum_rides_the_friction_limit(paper30):
-    """Slip > 1 mm sets in within 5 % of mu0 (the optimum sits on the friction cone), the
-    trajectory played 10 % faster slips with that margin, and well below mu0 the cups slide."""
+    """The critical mu_sim (slip > 1 mm) lies within 15 % below mu0 (the optimum sits on the
+    friction limit), and the trajectory played 10 % faster slips at mu0."""
     scen, _sol, v, f = paper30
+    mu0 = float(scen.cups.mu0[0])
     base = np.isclose(v.cases.scale, 1.0)
-    slipped = np.max(v.slip_mm[base], axis=1) > 1.0
-    assert slipped[0] and slipped[1] and not slipped[-1]  # 0.85 and 0.9 mu0 slide; 1.1 mu0 holds
+    order = np.argsort(v.cases.mu[base, 0])
+    slipped = (np.max(v.slip_mm[base], axis=1) > 1.0)[order]
+    assert slipped[0], np.max(v.slip_mm[base], axis=1)  # 0.85 mu0 slides: the limit is within 15 %
     crit = f[np.where(~slipped)[0][0]]  # smallest factor that holds
-    assert 0.95 <= crit <= 1.05, (f, np.max(v.slip_mm[base], axis=1))
-    fast = np.isclose(v.cases.scale, 1.1) & np.isclose(v.cases.mu[:, 0], 1.05 * float(scen.cups.mu0[0]))
-    assert np.max(v.slip_mm[fast]) > 1.0
+    assert 0.85 < crit <= 1.0 and not np.any(slipped[f >= crit]), (f, np.max(v.slip_mm[base], axis=1)[order])
+    assert np.max(v.slip_mm[_case(v, mu0, 1.1)]) > 1.0
+
+
+def test_paper_conditions_alone_let_the_cups_creep_at_mu0(paper30):
+    """Why the coupling: with the paper's separate slip and twist conditions (coupling 0) the
+    optimum uses the full friction cone while also twisting, and MuJoCo's footprint (whose
+    friction couples both, like any real one) slides at mu_sim = mu0; 5 % more friction holds."""
+    from jaxwaiter.solver.solve import solve
+
+    scen, sol_c, _v, _f = paper30
+    paper = replace(scen, slip_twist_coupling=jnp.asarray(0.0))
+    sol = solve(paper)  # same structure: no new compile
+    assert float(sol.t_e) < float(sol_c.t_e) < 1.01 * float(sol.t_e)  # the coupling costs < 1 %
+    mu0 = float(scen.cups.mu0[0])
+    v = verify(paper, sol, sweep=Sweep(mu=(mu0, 1.05 * mu0)))
+    assert np.max(v.slip_mm[0]) > 1.0 and np.max(v.slip_mm[1]) < 1.0, v.slip_mm
 
 
 def test_mujoco_contact_wrench_matches_the_model_where_cups_stick(paper30):
@@ -183,9 +207,12 @@ def test_mujoco_contact_wrench_matches_the_model_where_cups_stick(paper30):
     assert np.all(v.slip_mm[v.wrench_case] < 1.0)
     assert np.all(v.force_rms < 0.05), v.force_rms  # RMS of |f_sim - f_model| within 5 % of m g
     assert np.all(v.moment_rms < 0.05), v.moment_rms  # and the moment within 5 % of m g r0
-    # the comparison is not trivial: the model's tangential force reaches mu0 f_z along the way
-    ft = np.linalg.norm(v.wrench_model[..., :2], axis=-1) / v.wrench_model[..., 2]
-    assert np.max(ft) > 0.95 * float(scen.cups.mu0[0])
+    # the comparison is not trivial: the model's coupled friction use (|f_t| + |M_z| / ((2/3) r0))
+    # reaches mu0 f_z along the way
+    w = v.wrench_model
+    r0 = np.asarray(scen.cups.footprint_radius)
+    use = (np.linalg.norm(w[..., :2], axis=-1) + np.abs(w[..., 5]) / (2 / 3 * r0)) / w[..., 2]
+    assert np.max(use) > 0.95 * float(scen.cups.mu0[0]), np.max(use)
 
 
 def test_sweep_parsing_and_bad_input():

@@ -28,7 +28,7 @@ class ContactMargins(NamedTuple):
     lift: Any
     """-f_z / (m g): non-lifting."""
     slip: Any
-    """(|f_t| - mu0 f_z) / (m g): non-slipping."""
+    """(|f_t| + c |M_z| / ((2/3) r0) - mu0 f_z) / (m g): non-slipping (c: slip_twist_coupling, 0 in the paper)."""
     tip: Any
     """(|(M_x, M_y)| - r0 f_z) / (m g r0): non-tipping."""
     twist: Any
@@ -47,14 +47,22 @@ def _smooth_norm(x, eps):
     return jnp.sqrt(jnp.sum(x * x, axis=-1) + eps * eps)
 
 
-def contact_margins(wrench_tray, cups: Cup, eps: float = 1e-6) -> ContactMargins:
-    """The four conditions (problem.md section 4) from wrenches [k, 6] in the tray frame."""
+def contact_margins(wrench_tray, cups: Cup, eps: float = 1e-6, slip_twist_coupling=0.0) -> ContactMargins:
+    """The four conditions (problem.md section 4) from wrenches [k, 6] in the tray frame.
+
+    ``slip_twist_coupling`` c in [0, 1] couples sliding and twisting in the slip condition:
+    |f_t| + c |M_z| / ((2/3) r0) <= mu0 f_z. c = 0 is the paper's (separate conditions); c = 1
+    is the straight line between pure sliding (mu0 f_z) and pure twisting ((2/3) mu0 r0 f_z),
+    which lies inside the true limit surface of any convex footprint (convexity), so it is
+    conservative. A real footprint lies between the two: with both at their separate limits it
+    slides (MuJoCo's footprint does at mu_sim = mu0, issue 4's note)."""
     f_t, f_z = wrench_tray[..., 0:2], wrench_tray[..., 2]
     m_t, m_z = wrench_tray[..., 3:5], wrench_tray[..., 5:6]
     fs = cups.mass * G_REF
     ms = fs * cups.footprint_radius
     lift = -f_z / fs
-    slip = (_smooth_norm(f_t, eps * fs) - cups.mu0 * f_z) / fs
+    slip = (_smooth_norm(f_t, eps * fs) + slip_twist_coupling * _smooth_norm(m_z, eps * ms) / (TWIST_FACTOR * cups.footprint_radius)
+            - cups.mu0 * f_z) / fs
     tip = (_smooth_norm(m_t, eps * ms) - cups.footprint_radius * f_z) / ms
     twist = (_smooth_norm(m_z, eps * ms) - TWIST_FACTOR * cups.mu0 * cups.footprint_radius * f_z) / ms
     return ContactMargins(lift, slip, tip, twist)

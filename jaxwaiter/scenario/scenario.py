@@ -39,6 +39,7 @@ to the scenario file. Unknown keys are errors.
     [ocp]
     N = 150                             # shooting intervals
     k = 1e-6                            # weight of the jerk term in J = t_e + k sum h u^T u
+    slip_twist_coupling = 0.0           # optional, c in [0, 1]: slip condition |f_t| + c |M_z| / ((2/3) r0) <= mu0 f_z
 
     [assumptions]                       # optional: field -> one-line reason, printed by check
     "cups.mu0" = "not published; ..."
@@ -68,7 +69,7 @@ _TOP_KEYS = {"name", "description", "robot", "tray", "cups", "start", "goal", "o
 _ROBOT_KEYS = {"file", "ee_link", "tray_offset", "coulomb_eps", "gravity", "limits"}
 _CUP_KEYS = {"name", "position", "mass", "footprint_radius", "mu0", "height", "com_height", "inertia"}
 _POSE_KEYS = {"q", "position", "cardan", "q_guess"}
-_OCP_KEYS = {"N", "k"}
+_OCP_KEYS = {"N", "k", "slip_twist_coupling"}
 _TRAY_KEYS = {"extent"}
 
 
@@ -91,6 +92,9 @@ class Scenario:
     """[] weight of the jerk term in the objective."""
     tray_extent: Any
     """[4] usable tray surface (x_min, x_max, y_min, y_max) in frame E (m)."""
+    slip_twist_coupling: Any = 0.0
+    """[] c in [0, 1] of the coupled slip condition |f_t| + c |M_z| / ((2/3) r0) <= mu0 f_z
+    (``dynamics.contact.contact_margins``): 0 the paper's separate conditions, 1 conservative."""
     N: int = static_field(default=150)
     """Number of shooting intervals."""
     cup_names: tuple = static_field(default=())
@@ -298,6 +302,11 @@ def scenario_from_dict(data: dict, base_dir: str = ".", source: str = "", check_
     if isinstance(k, bool) or not isinstance(k, (int, float)) or k < 0:
         raise field_error("ocp.k", k, "a number >= 0 (the paper uses 1e-6; 0 is pure time-optimal)")
 
+    coupling = ocp.get("slip_twist_coupling", 0.0)
+    if isinstance(coupling, bool) or not isinstance(coupling, (int, float)) or not 0.0 <= coupling <= 1.0:
+        raise field_error("ocp.slip_twist_coupling", coupling,
+                          "a number in [0, 1] (0: the paper's separate slip and twist conditions, 1: conservative coupling)")
+
     assumptions = data.get("assumptions", {})
     if not isinstance(assumptions, dict):
         raise field_error("assumptions", assumptions, "a table of field = reason strings")
@@ -309,6 +318,7 @@ def scenario_from_dict(data: dict, base_dir: str = ".", source: str = "", check_
         qe=jnp.asarray(qe),
         k=jnp.asarray(float(k)),
         tray_extent=jnp.asarray(extent),
+        slip_twist_coupling=jnp.asarray(float(coupling)),
         N=N,
         cup_names=tuple(names),
         name=str(data.get("name", os.path.splitext(os.path.basename(source))[0] if source else "scenario")),
@@ -402,7 +412,7 @@ def scenario_to_dict(scenario: Scenario) -> dict:
         "cups": cups,
         "start": {"q": shaped(scenario.q0)},
         "goal": {"q": shaped(scenario.qe)},
-        "ocp": {"N": scenario.N, "k": float(scenario.k)},
+        "ocp": {"N": scenario.N, "k": float(scenario.k), "slip_twist_coupling": float(scenario.slip_twist_coupling)},
         "assumptions": dict(scenario.assumptions),
     }
 
