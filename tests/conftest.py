@@ -37,3 +37,20 @@ def random_state(rng, robot, scale=1.0):
     qd = scale * rng.uniform(-2.0, 2.0, robot.n_joints)
     qdd = scale * rng.uniform(-6.0, 6.0, robot.n_joints)
     return q, qd, qdd
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _release_compiled_programs():
+    """Drop every compiled program after each test file, so a worker's memory does not grow
+    with the files it ran (a compiled solver holds hundreds of MB; CI has 24 GiB for two workers)."""
+    yield
+    import gc
+
+    from jaxwaiter.solver import solve as _solve
+    from jaxwaiter.studies import sensitivities as _sens
+    from jaxwaiter.studies import sweep as _sweep
+
+    for cache in (_solve._COMPILED, _sens._FNS, _sweep._BATCHED, _sweep._SCENARIOS):
+        cache.clear()
+    jax.clear_caches()
+    gc.collect()

@@ -176,10 +176,15 @@ def test_path_following_equals_point_to_point_for_one_joint(tmp_path):
     np.testing.assert_allclose(pf.q[-1], [1.5], atol=1e-6)
 
 
-def test_paper_point_to_point_beats_path_following_and_both_are_feasible():
+def test_paper_point_to_point_beats_path_following_and_both_are_feasible(request):
     """The paper's comparison at reduced size (N = 30): the PtP optimum is no slower than the
     time-optimal motion along the straight joint-space line, and friction is active."""
+    from isolated import in_fresh_process
+
     from jaxwaiter._pytree import replace
+
+    if in_fresh_process(request):  # tests/isolated.py says why
+        return
 
     scen = replace(jw.load_scenario("paper"), N=30)
     ptp = jw.solve(scen)
