@@ -101,8 +101,10 @@ def read_solution(path: str):
     coupling = float(d["scenario_resolved"].get("ocp", {}).get("slip_twist_coupling", 0.0))
     scen = replace(scen, N=int(d["N"]), path_following=bool(d["path_following"]), slip_twist_coupling=jnp.asarray(coupling))
     now = scenario_to_dict(scen)
+    stored = dict(d["scenario_resolved"])
+    stored["ocp"] = {"slip_twist_coupling": 0.0, **stored.get("ocp", {})}  # files written before the field existed
     for key in ("cups", "start", "goal", "ocp"):
-        if now[key] != d["scenario_resolved"][key]:
+        if now[key] != stored[key]:
             raise field_error(
                 "scenario_source", src,
                 f"the scenario the solution was computed for; its [{key}] differs from the one stored in {path} (re-run the solve)",
