@@ -150,7 +150,8 @@ for i, nm in enumerate(scen.cup_names):
     ax.plot(path[:, i, 0], path[:, i, 1], ".-", color=f"C{i}", lw=0.8)
 ax.set_aspect("equal"); ax.set_xlabel("x, tray frame E [m]"); ax.set_ylabel("y [m]"); ax.legend()
 ax.set_title(f"layout: t_e {lay.t_e_before:.3f} s (dashed) -> {lay.t_e:.3f} s")
-fig.tight_layout(); fig.savefig(os.path.join(OUT, "layout_design.png"), dpi=110); plt.show()"""),
+fig.tight_layout(); fig.savefig(os.path.join(OUT, "layout_design.png"), dpi=110); plt.close(fig)
+display(Image(filename=os.path.join(OUT, "layout_design.png"), width=480))"""),
     ("md", """## Verification in MuJoCo
 
 Both layouts' optimal motions replayed with free cups in C MuJoCo (`jw.verify`, CPU), at the
