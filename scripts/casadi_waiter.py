@@ -148,12 +148,15 @@ def solve_ipopt(scen, x_init=None, tol: float = 1e-10, hessian: str = "exact", p
         opti.subject_to(opti.bounded(-1, tau[j, :] * inv["tau_max"][j], 1))
     cups = scen.cups
     eps = 1e-6
+    coupling = float(scen.slip_twist_coupling)
     for c in range(k):
         m = float(cups.mass[c]); r0 = float(cups.footprint_radius[c]); mu = float(cups.mu0[c])
         fs, ms = m * G_REF, m * G_REF * r0
         w = wr[6 * c : 6 * c + 6, :]
         opti.subject_to(-w[2, :] / fs <= 0)
-        opti.subject_to((ca.sqrt(w[0, :] ** 2 + w[1, :] ** 2 + (eps * fs) ** 2) - mu * w[2, :]) / fs <= 0)
+        # same slip condition as jaxwaiter.dynamics.contact.contact_margins, coupling included
+        twist_use = ca.sqrt(w[5, :] ** 2 + (eps * ms) ** 2) / (2.0 / 3.0 * r0)
+        opti.subject_to((ca.sqrt(w[0, :] ** 2 + w[1, :] ** 2 + (eps * fs) ** 2) + coupling * twist_use - mu * w[2, :]) / fs <= 0)
         opti.subject_to((ca.sqrt(w[3, :] ** 2 + w[4, :] ** 2 + (eps * ms) ** 2) - r0 * w[2, :]) / ms <= 0)
         opti.subject_to((ca.sqrt(w[5, :] ** 2 + (eps * ms) ** 2) - 2.0 / 3.0 * mu * r0 * w[2, :]) / ms <= 0)
     opti.subject_to(T >= 1e-3)

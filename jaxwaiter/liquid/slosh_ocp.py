@@ -107,7 +107,7 @@ def constraints(scen, model: SloshModel, cup_index: int, margin, S, V, substeps:
         ph = joint_physical(scen, x)
         _, wrench = torques_and_wrenches(scen, ph.q, ph.qd, ph.qdd)
         wrench = wrench.at[cup_index].add(slosh_wrench(model, z, s))
-        m = contact_margins(wrench, scen.cups)
+        m = contact_margins(wrench, scen.cups, slip_twist_coupling=scen.slip_twist_coupling)
         return jnp.concatenate([m.lift, m.slip, m.tip, m.twist])
 
     cups = jax.vmap(cup_rows)(S, tr.z, tr.s)
@@ -170,7 +170,7 @@ def solve_slosh_aware(scen, fill: float, init, *, cup_index: int | None = None, 
         r_p = jnp.concatenate([xy, jnp.reshape(jnp.asarray(model.h_slosh, xy.dtype), (1,))])
         s_p = specific_force(fs.robot, ph.q, ph.qd, ph.qdd, r_p)
         wrench = wrench.at[ci].add(slosh_wrench(model, z, s_p))
-        m = contact_margins(wrench, fs.cups)
+        m = contact_margins(wrench, fs.cups, slip_twist_coupling=fs.slip_twist_coupling)
         return jnp.concatenate([node_constraints(fs, x)[: 8 * n], m.lift, m.slip, m.tip, m.twist])
 
     span = model.h_cup - model.fill
