@@ -1,12 +1,17 @@
 """Strict test configuration: float64, no implicit rank promotion."""
 
 import os
+import tempfile
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
-# jaxlib 0.10.2 segfaulted twice here while serialising a large solver executable into the
-# persistent compilation cache (compilation_cache.put_executable_and_time); the tests run without
-# it (subprocesses and notebook kernels inherit this variable)
-os.environ.setdefault("JAXWAITER_CACHE_DIR", "off")
+# One persistent compilation cache for the whole test session, in a fresh scratch directory
+# (never the user's ~/.cache, so every run compiles from nothing): the CLI subprocesses, the
+# notebook kernels and the fresh-process test load the solver programs that the in-process
+# tests compiled instead of compiling them again. Set before any worker or subprocess starts,
+# so they all inherit it; the process that made it removes it at the end.
+if "JAXWAITER_CACHE_DIR" not in os.environ:
+    os.environ["JAXWAITER_CACHE_DIR"] = tempfile.mkdtemp(prefix="jaxwaiter-test-cache-")
+    os.environ["JAXWAITER_TEST_CACHE_OWNER"] = str(os.getpid())
 
 import jax  # noqa: E402
 
@@ -17,6 +22,26 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 import jaxwaiter  # noqa: E402,F401
+
+
+def pytest_report_header(config):
+    from jaxwaiter.solver.solve import MAP_COUNT_NEEDED
+
+    try:
+        with open("/proc/sys/vm/max_map_count") as fh:
+            limit = int(fh.read())
+    except (OSError, ValueError):
+        return f"jaxwaiter compilation cache: {os.environ['JAXWAITER_CACHE_DIR']}"
+    note = "" if limit >= MAP_COUNT_NEEDED else f"  (below {MAP_COUNT_NEEDED}: XLA may abort after a few compiles; see README)"
+    return f"jaxwaiter compilation cache: {os.environ['JAXWAITER_CACHE_DIR']}; vm.max_map_count = {limit}{note}"
+
+
+def pytest_sessionfinish(session, exitstatus):
+    if os.environ.get("JAXWAITER_TEST_CACHE_OWNER") == str(os.getpid()):
+        import shutil
+
+        shutil.rmtree(os.environ["JAXWAITER_CACHE_DIR"], ignore_errors=True)
+
 
 ROBOTS = [("rx160", "tray"), ("ur5e", "tray"), ("panda", "tray")]
 

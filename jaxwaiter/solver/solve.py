@@ -27,12 +27,44 @@ from .status import Status
 
 _COMPILED: dict[Any, Any] = {}
 _CACHE_SET = False
+_MAP_COUNT_CHECKED = False
+
+MAP_COUNT_NEEDED = 262144
+"""vm.max_map_count that leaves room for about a dozen compiled solver programs in one process."""
+
+
+def check_map_count(path: str = "/proc/sys/vm/max_map_count") -> int | None:
+    """Warn (once per process) when Linux's per-process limit on memory mappings is too low for
+    several compiled solvers. XLA's CPU backend maps every compiled kernel separately: one solver
+    program adds 6,000 (one joint) to 22,000 (six joints, reverse-mode gradient) mappings, so the
+    default limit of 65,530 is reached by the third or fourth large program in one process, and
+    XLA then aborts the process (SIGABRT) inside the next compile. Returns the limit (None where
+    it cannot be read)."""
+    global _MAP_COUNT_CHECKED
+    try:
+        with open(path) as fh:
+            limit = int(fh.read().strip())
+    except (OSError, ValueError):
+        return None
+    if limit < MAP_COUNT_NEEDED and not _MAP_COUNT_CHECKED:
+        import warnings
+
+        warnings.warn(
+            f"vm.max_map_count = {limit} is below {MAP_COUNT_NEEDED}: each compiled solver maps 6,000-22,000 memory "
+            f"regions, so a process that compiles three or four solvers (solve, sweep, sensitivities, design) can be "
+            f"aborted by XLA inside a compile. Raise the limit: sudo sysctl -w vm.max_map_count=1048576",
+            RuntimeWarning,
+            stacklevel=3,
+        )
+    _MAP_COUNT_CHECKED = True
+    return limit
 
 
 def enable_persistent_cache(path: str | None = None) -> str:
     """Point JAX's persistent compilation cache at ``path`` (default: $JAXWAITER_CACHE_DIR or
     ~/.cache/jaxwaiter/jax). Returns the directory."""
     global _CACHE_SET
+    check_map_count()  # every entry point that compiles passes here
     path = path or os.environ.get("JAXWAITER_CACHE_DIR") or os.path.join(os.path.expanduser("~"), ".cache", "jaxwaiter", "jax")
     if path == "off":  # JAXWAITER_CACHE_DIR=off: no persistent cache (the test suite sets it)
         return path
