@@ -66,8 +66,10 @@ def random_state(rng, robot, scale=1.0):
 
 @pytest.fixture(autouse=True, scope="module")
 def _release_compiled_programs():
-    """Drop every compiled program after each test file, so a worker's memory does not grow
-    with the files it ran (a compiled solver holds hundreds of MB; CI has 24 GiB for two workers)."""
+    """Drop every compiled program after each test file, so that the worker's memory and memory
+    mappings do not grow with the files it ran (a compiled solver holds hundreds of MB and 6,000 to
+    22,000 mappings; README, "Memory mappings"). The next file loads what it needs again from the
+    session's persistent compilation cache."""
     yield
     import gc
 

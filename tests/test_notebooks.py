@@ -23,7 +23,7 @@ def test_there_are_notebooks():
 def test_notebook_runs(path, tmp_path, monkeypatch):
     monkeypatch.setenv("JAXWAITER_QUICK", "1")
     # run in a scratch directory so that the outputs do not land in the checkout; a kernel that
-    # dies (the jaxlib segfault of README's known issue) gets one fresh kernel, nothing else does
+    # dies gets one fresh kernel (insurance; README, "Memory mappings"), nothing else does
     for attempt in range(2):
         nb = nbformat.read(path, as_version=4)
         try:

@@ -61,7 +61,7 @@ def test_one_joint_jerk_and_speed_limits_match_the_closed_form(tmp_path):
 
 def test_short_move_without_cruise_matches_pure_jerk_profile(tmp_path):
     D, V, J = 0.2, 5.0, 40.0
-    scen = _spinner(tmp_path, vel=V, jerk=J, q_goal=D, N=40)
+    scen = _spinner(tmp_path, vel=V, jerk=J, q_goal=D, N=48)  # the structure of the test above: one compile
     sol = jw.solve(scen)
     t_star = 4.0 * (D / (2 * J)) ** (1.0 / 3.0)
     assert np.max(np.abs(np.asarray(sol.qd))) < V
@@ -148,7 +148,7 @@ def test_kkt_gradient_matches_central_differences_of_the_lagrangian(tmp_path):
 
 def test_warm_start_and_no_recompilation_for_new_numbers(tmp_path):
     cup = {"position": [0.0, 0.0], "mass": 0.2, "footprint_radius": 0.03, "mu0": 0.4, "height": 0.05}
-    scen = _spinner(tmp_path, radius=0.2, vel=50.0, jerk=5000.0, cups=[cup], q_goal=1.5, N=24)
+    scen = _spinner(tmp_path, radius=0.2, vel=50.0, jerk=5000.0, cups=[cup], q_goal=1.5, N=40)  # as the friction test
     first = jw.solve(scen)
     # same structure, other numbers: the compiled solver is reused
     from jaxwaiter._pytree import replace
@@ -167,24 +167,19 @@ def test_path_following_equals_point_to_point_for_one_joint(tmp_path):
     from jaxwaiter._pytree import replace
 
     cup = {"position": [0.0, 0.0], "mass": 0.2, "footprint_radius": 0.03, "mu0": 0.4, "height": 0.05}
-    scen = _spinner(tmp_path, radius=0.2, vel=50.0, jerk=5000.0, cups=[cup], q_goal=1.5, N=24)
+    scen = _spinner(tmp_path, radius=0.2, vel=50.0, jerk=5000.0, cups=[cup], q_goal=1.5, N=40)  # as the friction test
     ptp = jw.solve(scen)
     pf = jw.solve(replace(scen, path_following=True))
     assert pf.status in (jw.Status.CONVERGED, jw.Status.ACCEPTABLE), pf.message
-    assert np.shape(pf.s) == (25, 4) and np.shape(pf.q) == (25, 1)
+    assert np.shape(pf.s) == (41, 4) and np.shape(pf.q) == (41, 1)
     assert abs(float(pf.t_e) - float(ptp.t_e)) <= 1e-3 * float(ptp.t_e)
     np.testing.assert_allclose(pf.q[-1], [1.5], atol=1e-6)
 
 
-def test_paper_point_to_point_beats_path_following_and_both_are_feasible(request):
+def test_paper_point_to_point_beats_path_following_and_both_are_feasible():
     """The paper's comparison at reduced size (N = 30): the PtP optimum is no slower than the
     time-optimal motion along the straight joint-space line, and friction is active."""
-    from isolated import in_fresh_process
-
     from jaxwaiter._pytree import replace
-
-    if in_fresh_process(request):  # tests/isolated.py says why
-        return
 
     scen = replace(jw.load_scenario("paper"), N=30)
     ptp = jw.solve(scen)
