@@ -195,9 +195,18 @@ def test_reverse_mode_gradient_equals_forward_mode(scen):
     assert float(jax.grad(lag)(0.5)) == pytest.approx(float(jnp.sum(g.cups.mu0)), rel=0.02)
 
 
-def test_layout_design_is_faster_and_admissible(scen):
+def test_layout_design_is_faster_admissible_and_holds_its_cups_in_mujoco(scen):
+    """Issue 5's design check, with the coupled slip condition (slip_twist_coupling = 1, under
+    which the paper's optimum holds its cups in MuJoCo at mu0: test_verification): the designed
+    layout is inside the tray, its cups keep their distance, it is faster than the paper's
+    layout, and its optimum, replayed in C MuJoCo with free cups at mu_sim = mu0, neither slips
+    more than 1 mm, tilts more than 1 deg nor lifts (the thresholds of the verification tests)."""
+    from jaxwaiter.verification.api import verify
+    from jaxwaiter.verification.sweep import Sweep
+
+    coupled = replace(scen, slip_twist_coupling=jnp.asarray(1.0))  # a traced number: same programs
     opts = LayoutOptions(steps=4, learning_rate=0.01)
-    res = design_layout(scen, options=opts)
+    res = design_layout(coupled, options=opts)
     r0 = float(np.max(np.asarray(scen.cups.footprint_radius)))
     ext = np.asarray(scen.tray_extent)
     lo = np.array([[ext[0] + r0, ext[2] + r0]] * 2)
@@ -206,7 +215,12 @@ def test_layout_design_is_faster_and_admissible(scen):
     assert res.t_e < res.t_e_before * (1 - 1e-3)
     # the designed layout re-solved from scratch gives the reported time
     again = jw.solve(res.scenario)
+    assert int(again.status) in OK
     assert float(again.t_e) == pytest.approx(res.t_e, rel=1e-4)
+    mu0 = float(scen.cups.mu0[0])
+    v = verify(res.scenario, again, sweep=Sweep(mu=(mu0,)))
+    assert np.all(v.slip_mm[0] < 1.0) and np.all(v.tilt_deg[0] < 1.0) and np.all(v.lift_mm[0] < 0.1), (v.slip_mm, v.tilt_deg, v.lift_mm)
+    assert not np.any(v.fallen[0])
 
 
 def test_projection_onto_admissible_layouts():
