@@ -35,11 +35,53 @@ def test_bad_scenario_exits_2_with_a_message(tmp_path):
     assert "ee_link" in res.stderr and "nope" in res.stderr and "Traceback" not in res.stderr
 
 
+SPINNER_TOML = """
+[robot]
+file = "spinner.urdf"
+ee_link = "plate"
+[robot.limits]
+qddd_max = [5000.0]
+[tray]
+extent = [-0.3, 0.3, -0.3, 0.3]
+[[cups]]
+position = [0.0, 0.0]
+mass = 0.2
+footprint_radius = 0.03
+mu0 = 0.4
+height = 0.05
+[start]
+q = [0.0]
+[goal]
+q = [1.5]
+[ocp]
+N = 16
+k = 0.0
+"""
+
+
+def test_solve_prints_progress_from_inside_the_compiled_solver(tmp_path):
+    """Progress lines (outer iteration, t_e, violation, KKT) come from host callbacks inside the
+    compiled solver; such a program is never put in the persistent compilation cache, so this
+    runs on the cheap one-joint arm of the solver tests from a TOML file."""
+    from test_solver import SPINNER
+
+    (tmp_path / "spinner.urdf").write_text(SPINNER.format(vel=50.0, radius=0.2))
+    (tmp_path / "spinner.toml").write_text(SPINNER_TOML)
+    res = _run("solve", str(tmp_path / "spinner.toml"), "--out", str(tmp_path / "out"))
+    assert res.returncode == 0, res.stdout + res.stderr
+    lines = [ln for ln in res.stdout.splitlines() if ln.strip().startswith("outer")]
+    assert lines and all("t_e" in ln and "violation" in ln and "kkt" in ln for ln in lines), res.stdout
+    d = json.loads((tmp_path / "out" / "solution.json").read_text())
+    assert d["status"] in ("converged", "acceptable") and d["outer_iterations"] == len(lines)
+
+
 def test_solve_writes_solution_feedforward_and_figures(tmp_path):
     out = tmp_path / "paper"
-    res = _run("solve", "paper", "--N", "30", "--out", str(out))
+    # --quiet: the solver program of jw.solve (no progress callbacks), which the persistent
+    # compilation cache shares with the other tests of the paper scenario at N = 30
+    res = _run("solve", "paper", "--N", "30", "--quiet", "--out", str(out))
     assert res.returncode == 0, res.stdout + res.stderr
-    assert "outer" in res.stdout and "t_e" in res.stdout  # progress lines
+    assert "outer" not in res.stdout  # --quiet
     d = json.loads((out / "solution.json").read_text())
     assert d["status"] in ("converged", "acceptable")
     assert d["max_violation_nodes"] <= 1e-6
