@@ -185,14 +185,27 @@ def test_reverse_mode_gradient_equals_forward_mode(scen):
     for field, d in (("mu0", jnp.ones_like(scen.cups.mu0)), ("position", jnp.zeros_like(scen.cups.position).at[1, 1].set(1.0))):
         _, (dt, _) = _tangent(scen, _direction(scen, **{field: d}))
         assert float(jnp.sum(getattr(g.cups, field) * d)) == pytest.approx(float(dt), rel=1e-6, abs=1e-9)
-    # envelope theorem: d J* / d mu0 = d L / d mu0 at fixed (z*, lambda*), J* ~ t_e* (k = 1e-6)
+    # envelope theorem: d J* / d mu0 = d L / d mu0 at fixed (z*, lambda*), against central
+    # differences of re-solved optima. J* is the objective, t_e* plus the jerk regulariser
+    # (k / N) sum |v|^2 / t_e^5, which is 2.3 % of J* here and has its own slope: d J* / d mu0
+    # = -0.679 while d t_e* / d mu0 = -0.632 (measured), so the envelope is compared with J*.
+    from jaxwaiter.problem import objective
     from jaxwaiter.solver.al import lagrangian
 
     def lag(mu):
         sc = with_params(scen, {"mu0": mu})
         return lagrangian(sc, sol.s, sol.v, sol.multipliers)
 
-    assert float(jax.grad(lag)(0.5)) == pytest.approx(float(jnp.sum(g.cups.mu0)), rel=0.02)
+    def j_star(mu):
+        sc = with_params(scen, {"mu0": mu})
+        s_ = jw.solve(sc)
+        assert int(s_.status) in OK
+        return float(objective(sc, s_.s, s_.v))
+
+    h = 0.01
+    fd_j = (j_star(0.5 + h) - j_star(0.5 - h)) / (2 * h)
+    assert float(jax.grad(lag)(0.5)) == pytest.approx(fd_j, rel=1e-3)
+    assert abs(fd_j - float(jnp.sum(g.cups.mu0))) > 0.03 * abs(fd_j)  # J* and t_e* slopes do differ
 
 
 def test_layout_design_is_faster_admissible_and_holds_its_cups_in_mujoco(scen):
@@ -213,10 +226,12 @@ def test_layout_design_is_faster_admissible_and_holds_its_cups_in_mujoco(scen):
     hi = np.array([[ext[1] - r0, ext[3] - r0]] * 2)
     assert layout_feasible(res.positions, lo, hi, 2 * r0 + opts.clearance)
     assert res.t_e < res.t_e_before * (1 - 1e-3)
-    # the designed layout re-solved from scratch gives the reported time
+    # the designed layout re-solved from scratch gives the reported time (to 5e-4: a solve that
+    # stops 'acceptable' can sit a few 1e-4 above the optimum; measured 1.4e-4 once, without
+    # the coupling)
     again = jw.solve(res.scenario)
     assert int(again.status) in OK
-    assert float(again.t_e) == pytest.approx(res.t_e, rel=1e-4)
+    assert float(again.t_e) == pytest.approx(res.t_e, rel=5e-4)
     mu0 = float(scen.cups.mu0[0])
     v = verify(res.scenario, again, sweep=Sweep(mu=(mu0,)))
     assert np.all(v.slip_mm[0] < 1.0) and np.all(v.tilt_deg[0] < 1.0) and np.all(v.lift_mm[0] < 0.1), (v.slip_mm, v.tilt_deg, v.lift_mm)
