@@ -81,7 +81,8 @@ def test_solve_writes_solution_feedforward_and_figures(tmp_path):
     # compilation cache shares with the other tests of the paper scenario at N = 30
     res = _run("solve", "paper", "--N", "30", "--quiet", "--out", str(out))
     assert res.returncode == 0, res.stdout + res.stderr
-    assert "outer" not in res.stdout  # --quiet
+    assert not any(ln.strip().startswith("outer") for ln in res.stdout.splitlines())  # --quiet: no progress lines
+    assert "Newton steps" in res.stdout  # the summary
     d = json.loads((out / "solution.json").read_text())
     assert d["status"] in ("converged", "acceptable")
     assert d["max_violation_nodes"] <= 1e-6
