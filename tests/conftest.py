@@ -6,7 +6,7 @@ import tempfile
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 # One persistent compilation cache for the whole test session, in a fresh scratch directory
 # (never the user's ~/.cache, so every run compiles from nothing): the CLI subprocesses, the
-# notebook kernels and the fresh-process test load the solver programs that the in-process
+# notebook kernels and later test files load the solver programs that the in-process
 # tests compiled instead of compiling them again. Set before any worker or subprocess starts,
 # so they all inherit it; the process that made it removes it at the end.
 if "JAXWAITER_CACHE_DIR" not in os.environ:
@@ -25,14 +25,11 @@ import jaxwaiter  # noqa: E402,F401
 
 
 def pytest_report_header(config):
-    from jaxwaiter.solver.solve import MAP_COUNT_NEEDED
+    from jaxwaiter.solver.solve import MAP_COUNT_NEEDED, check_map_count
 
-    try:
-        with open("/proc/sys/vm/max_map_count") as fh:
-            limit = int(fh.read())
-    except (OSError, ValueError):
-        return f"jaxwaiter compilation cache: {os.environ['JAXWAITER_CACHE_DIR']}"
-    note = "" if limit >= MAP_COUNT_NEEDED else f"  (below {MAP_COUNT_NEEDED}: XLA may abort after a few compiles; see README)"
+    limit = check_map_count()  # also warns when it is too low
+    low = limit is not None and limit < MAP_COUNT_NEEDED
+    note = f"  (below {MAP_COUNT_NEEDED}: XLA may abort after a few compiles; see README)" if low else ""
     return f"jaxwaiter compilation cache: {os.environ['JAXWAITER_CACHE_DIR']}; vm.max_map_count = {limit}{note}"
 
 

@@ -66,7 +66,7 @@ def enable_persistent_cache(path: str | None = None) -> str:
     global _CACHE_SET
     check_map_count()  # every entry point that compiles passes here
     path = path or os.environ.get("JAXWAITER_CACHE_DIR") or os.path.join(os.path.expanduser("~"), ".cache", "jaxwaiter", "jax")
-    if path == "off":  # JAXWAITER_CACHE_DIR=off: no persistent cache (the test suite sets it)
+    if path == "off":  # JAXWAITER_CACHE_DIR=off: no persistent cache
         return path
     if not _CACHE_SET:
         os.makedirs(path, exist_ok=True)
