@@ -134,7 +134,7 @@ def _cmd_solve(args) -> int:
         return 2
     if args.path_following:
         scen = replace(scen, path_following=True)
-    opts = SolverOptions(verbose=0 if args.quiet else 1, max_outer=args.max_outer)
+    opts = SolverOptions(verbose=0 if args.quiet else 1, method=args.method, max_outer=args.max_outer, ip_max_iterations=args.max_iterations)
     mode = "path following on the joint-space line q0 -> qe" if scen.path_following else "point to point"
     print(f"solving {scen.name} ({mode}): {scen.robot.n_joints} joints, {scen.n_cups} cups, N = {scen.N} (first call compiles)", flush=True)
     t0 = time.perf_counter()
@@ -156,7 +156,8 @@ def _cmd_solve(args) -> int:
     print(
         f"\nstatus      {sol.message}\n"
         f"t_e         {float(sol.t_e):.6f} s\n"
-        f"iterations  {int(sol.outer_iterations)} outer, {int(sol.inner_iterations)} Newton steps\n"
+        + (f"iterations  {int(sol.inner_iterations)} interior-point Newton steps\n" if opts.method == "ip" else
+           f"iterations  {int(sol.outer_iterations)} outer, {int(sol.inner_iterations)} Newton steps\n") +
         f"violation   {float(sol.max_violation):.2e} at the nodes, {float(sol.max_violation_fine):.2e} on the {10}x finer grid\n"
         f"kkt         {float(sol.kkt):.2e}\n"
         f"time        {float(sol.solve_time):.2f} s solve, {float(sol.compile_time):.1f} s compile, {wall:.1f} s in all\n"
@@ -195,7 +196,7 @@ def _cmd_sweep(args) -> int:
     print(f"sweep {scen.name}: {n_cases} cases over {', '.join(axes)} (N = {scen.N}, chunks of {args.chunk_size}); "
           f"rows -> {os.path.join(args.out, 'rows.jsonl')}", flush=True)
     res = sweep(scen, axes, product=not args.zip, out=args.out, chunk_size=args.chunk_size,
-                options=SolverOptions(max_outer=args.max_outer), progress=not args.quiet)
+                options=SolverOptions(method=args.method, max_outer=args.max_outer, ip_max_iterations=args.max_iterations), progress=not args.quiet)
     table = res.table()
     print(table)
     with open(os.path.join(args.out, "table.txt"), "w") as fh:
@@ -388,7 +389,9 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("scenario", help="built-in name (paper) or scenario TOML file")
     v.add_argument("--out", required=True, help="output directory")
     v.add_argument("--N", type=int, default=None, help="override the number of intervals")
-    v.add_argument("--max-outer", type=int, default=40, help="augmented-Lagrangian iteration limit")
+    v.add_argument("--method", choices=("ip", "al"), default="ip", help="interior point (default) or augmented Lagrangian")
+    v.add_argument("--max-iterations", type=int, default=200, help="interior-point iteration limit")
+    v.add_argument("--max-outer", type=int, default=40, help="augmented-Lagrangian outer iteration limit (--method al)")
     v.add_argument("--path-following", action="store_true", help="time-optimal along the straight joint-space line (the paper's baseline)")
     v.add_argument("--slip-twist-coupling", type=float, default=None,
                    help="c in [0, 1]: slip condition |f_t| + c |M_z| / ((2/3) r0) <= mu0 f_z (0 paper, 1 holds in MuJoCo at mu0)")
@@ -405,7 +408,9 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--zip", action="store_true", help="pair the axes element by element instead of the Cartesian product")
     w.add_argument("--N", type=int, default=None, help="override the number of intervals")
     w.add_argument("--chunk-size", type=int, default=64, help="cases per compiled batch (written to disk after each)")
-    w.add_argument("--max-outer", type=int, default=40, help="augmented-Lagrangian iteration limit")
+    w.add_argument("--method", choices=("ip", "al"), default="ip", help="interior point (default) or augmented Lagrangian")
+    w.add_argument("--max-iterations", type=int, default=200, help="interior-point iteration limit")
+    w.add_argument("--max-outer", type=int, default=40, help="augmented-Lagrangian outer iteration limit (--method al)")
     w.add_argument("--no-plots", dest="plots", action="store_false", help="skip the PNG figures")
     w.add_argument("--quiet", action="store_true", help="no progress bar")
     w.set_defaults(func=_cmd_sweep)

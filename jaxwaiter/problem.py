@@ -118,9 +118,16 @@ def torques_and_wrenches(scenario: Scenario, q, qd, qdd):
 
 def node_constraints(scenario: Scenario, s):
     """[8n + 4k] normalised node constraints at node state s [3n+1] (see module doc)."""
-    robot = scenario.robot
     ph = joint_physical(scenario, s)
     tau, wrench = torques_and_wrenches(scenario, ph.q, ph.qd, ph.qdd)
+    return node_constraints_from(scenario, ph, tau, wrench)
+
+
+def node_constraints_from(scenario: Scenario, ph: Physical, tau, wrench):
+    """The node constraint rows from the joint motion ``ph``, the motor torques ``tau`` [n] and
+    the cup wrenches ``wrench`` [k, 6] (tray frame) of ``torques_and_wrenches``: cheap, so that
+    derivatives can treat the Newton-Euler part separately (``solver/ip.py``)."""
+    robot = scenario.robot
     rng = jnp.where(jnp.isfinite(robot.q_max - robot.q_min), robot.q_max - robot.q_min, 1.0)
     q_hi = jnp.where(jnp.isfinite(robot.q_max), (ph.q - robot.q_max) / rng, -1.0)
     q_lo = jnp.where(jnp.isfinite(robot.q_min), (robot.q_min - ph.q) / rng, -1.0)

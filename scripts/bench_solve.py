@@ -27,21 +27,32 @@ def main() -> None:
     ap.add_argument("--out", default="bench_solve.json")
     ap.add_argument("--ipopt-tol", type=float, default=1e-10)
     ap.add_argument("--skip-ipopt", action="store_true")
+    ap.add_argument("--methods", default="ip,al", help="jaxwaiter methods to time, the first is the one compared (ip, al)")
+    ap.add_argument("--N", type=int, default=None, help="override the number of intervals")
     args = ap.parse_args()
 
     scen = jw.load_scenario(args.scenario)
-    t0 = time.perf_counter()
-    first = jw.solve(scen)
-    first_wall = time.perf_counter() - t0
-    warm = []
-    for _ in range(args.warm):
+    if args.N:
+        from jaxwaiter._pytree import replace
+
+        scen = replace(scen, N=args.N)
+    res = {"scenario": args.scenario, "N": scen.N}
+    methods = [m for m in args.methods.split(",") if m]
+    for method in methods:
+        opts = jw.SolverOptions(method=method)
         t0 = time.perf_counter()
-        sol = jw.solve(scen)
-        warm.append(time.perf_counter() - t0)
-    res = {
-        "scenario": args.scenario,
-        "N": scen.N,
-        "jaxwaiter": {
+        first = jw.solve(scen, options=opts)
+        first_wall = time.perf_counter() - t0
+        warm = []
+        for _ in range(args.warm):
+            t0 = time.perf_counter()
+            sol = jw.solve(scen, options=opts)
+            warm.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        ws = jw.solve(scen, options=opts, init=sol)  # warm-started from its own optimum
+        warm_started = time.perf_counter() - t0
+        res["jaxwaiter" if method == methods[0] else f"jaxwaiter_{method}"] = {
+            "method": method,
             "status": jw.Status(int(sol.status)).name,
             "t_e": float(sol.t_e),
             "compile_s": float(first.compile_time),
@@ -52,8 +63,13 @@ def main() -> None:
             "newton_steps": int(sol.inner_iterations),
             "max_violation": float(sol.max_violation),
             "kkt": float(sol.kkt),
-        },
-    }
+            "warm_started_from_own_optimum_s": warm_started,
+            "warm_started_newton_steps": int(ws.inner_iterations),
+            "warm_started_t_e": float(ws.t_e),
+        }
+        if method == methods[0]:
+            best = sol
+    sol = best
     if not args.skip_ipopt:
         from casadi_waiter import solve_ipopt
 
@@ -74,14 +90,16 @@ def main() -> None:
         res["ipopt_from_jaxwaiter_solution"] = {k: v for k, v in ip_warm.items() if k != "q"}
         res["t_e_relative_difference"] = (float(sol.t_e) - ip["t_e"]) / ip["t_e"]
         res["speed_ratio_ipopt_over_jaxwaiter_warm"] = ip["solve_time_s"] / statistics.median(warm)
-    print(f"{'':28s}{'t_e (s)':>12s}{'solve (s)':>12s}{'iters':>8s}{'status':>16s}")
-    j = res["jaxwaiter"]
-    print(f"{'jaxwaiter (warm median)':28s}{j['t_e']:12.6f}{j['warm_median_s']:12.3f}{j['newton_steps']:8d}{j['status']:>16s}")
-    print(f"{'jaxwaiter compile':28s}{'':12s}{j['compile_s']:12.1f}")
+    print(f"{'':32s}{'t_e (s)':>12s}{'solve (s)':>12s}{'iters':>8s}{'status':>16s}")
+    for key in [k for k in res if k.startswith("jaxwaiter")]:
+        j = res[key]
+        print(f"{'jaxwaiter ' + j['method'] + ' (warm median)':32s}{j['t_e']:12.6f}{j['warm_median_s']:12.3f}{j['newton_steps']:8d}{j['status']:>16s}")
+        print(f"{'jaxwaiter ' + j['method'] + ' from own optimum':32s}{j['warm_started_t_e']:12.6f}{j['warm_started_from_own_optimum_s']:12.3f}{j['warm_started_newton_steps']:8d}")
+        print(f"{'jaxwaiter ' + j['method'] + ' compile':32s}{'':12s}{j['compile_s']:12.1f}")
     if "ipopt" in res:
         for key, label in (("ipopt", "CasADi+Ipopt (cold)"), ("ipopt_from_jaxwaiter_solution", "CasADi+Ipopt (from jw)")):
             i = res[key]
-            print(f"{label:28s}{i['t_e']:12.6f}{i['solve_time_s']:12.3f}{i['iterations']:8d}{str(i['return_status'])[:15]:>16s}")
+            print(f"{label:32s}{i['t_e']:12.6f}{i['solve_time_s']:12.3f}{i['iterations']:8d}{str(i['return_status'])[:15]:>16s}")
         print(f"relative t_e difference (jaxwaiter - ipopt) / ipopt: {res['t_e_relative_difference']:+.2e}")
         print(f"speed ratio ipopt / jaxwaiter warm: {res['speed_ratio_ipopt_over_jaxwaiter_warm']:.2f}")
     with open(args.out, "w") as fh:

@@ -60,7 +60,7 @@ k = 0.0
 
 
 def test_solve_prints_progress_from_inside_the_compiled_solver(tmp_path):
-    """Progress lines (outer iteration, t_e, violation, KKT) come from host callbacks inside the
+    """Progress lines (iteration, t_e, violation, KKT) come from host callbacks inside the
     compiled solver; such a program is never put in the persistent compilation cache, so this
     runs on the cheap one-joint arm of the solver tests from a TOML file."""
     from test_solver import SPINNER
@@ -69,7 +69,7 @@ def test_solve_prints_progress_from_inside_the_compiled_solver(tmp_path):
     (tmp_path / "spinner.toml").write_text(SPINNER_TOML)
     res = _run("solve", str(tmp_path / "spinner.toml"), "--out", str(tmp_path / "out"))
     assert res.returncode == 0, res.stdout + res.stderr
-    lines = [ln for ln in res.stdout.splitlines() if ln.strip().startswith("outer")]
+    lines = [ln for ln in res.stdout.splitlines() if ln.strip().startswith("iter ")]  # one per interior-point iteration
     assert lines and all("t_e" in ln and "violation" in ln and "kkt" in ln for ln in lines), res.stdout
     d = json.loads((tmp_path / "out" / "solution.json").read_text())
     assert d["status"] in ("converged", "acceptable") and d["outer_iterations"] == len(lines)
@@ -81,7 +81,7 @@ def test_solve_writes_solution_feedforward_and_figures(tmp_path):
     # compilation cache shares with the other tests of the paper scenario at N = 30
     res = _run("solve", "paper", "--N", "30", "--quiet", "--out", str(out))
     assert res.returncode == 0, res.stdout + res.stderr
-    assert not any(ln.strip().startswith("outer") for ln in res.stdout.splitlines())  # --quiet: no progress lines
+    assert not any(ln.strip().startswith(("iter ", "outer ")) for ln in res.stdout.splitlines())  # --quiet: no progress lines
     assert "Newton steps" in res.stdout  # the summary
     d = json.loads((out / "solution.json").read_text())
     assert d["status"] in ("converged", "acceptable")

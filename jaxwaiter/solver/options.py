@@ -64,6 +64,28 @@ class SolverOptions:
     """Inner Hessian: 'gauss_newton' (rho J^T J on the active set, PSD), 'exact_psd' (exact
     per-node Hessian of the merit, projected onto the PSD cone) or 'exact' (exact, indefinite
     parts handled by the Levenberg-Marquardt damping)."""
+    method: str = "ip"
+    """'al': augmented Lagrangian (``al.py``); 'ip': primal-dual interior point (``ip.py``)."""
+    ip_max_iterations: int = 200
+    """Most interior-point iterations."""
+    ip_mu_init: float = 1e-4
+    """Initial barrier parameter of the interior-point method."""
+    ip_mu_warm: float = 1e-7
+    """Initial barrier parameter of a warm start (``init=previous_solution``)."""
+    ip_mu_min: float = 1e-12
+    """Smallest barrier parameter."""
+    ip_kappa_eps: float = 10.0
+    """The barrier parameter falls once the barrier problem's error is below this times mu."""
+    ip_kappa_mu: float = 0.2
+    """Linear factor of the barrier update mu <- max(mu_min, min(kappa_mu mu, mu^1.5))."""
+    ip_rho_terminal: float = 1e6
+    """Penalty on the (linear) terminal residual in the interior-point merit."""
+    ip_reg_init: float = 1e-6
+    """Initial Levenberg-Marquardt damping of the interior-point steps."""
+    ip_reg_min: float = 1e-10
+    """Smallest damping of the interior-point steps."""
+    ip_reg_tries: int = 8
+    """Damping increases (x10) tried within one interior-point iteration before it gives up."""
     verbose: int = 0
     """Progress printed from inside the compiled solver: 0 none, 1 every outer iteration
     (t_e, violation, KKT), 2 also every inner step."""

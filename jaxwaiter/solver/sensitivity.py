@@ -38,7 +38,8 @@ import numpy as np
 
 from ..problem import interval_constraints, n_dof, node_constraints, smoothing_residual, start_state, terminal_residual
 from ..scenario.scenario import Scenario
-from .al import Multipliers, SolverState, constraints, lagrangian, run
+from .al import Multipliers, SolverState, constraints, lagrangian
+from .driver import run
 from .init import rollout
 from .options import SolverOptions
 
@@ -175,7 +176,7 @@ def _zero_tangent(x):
 
 @partial(jax.custom_jvp, nondiff_argnums=(5,))
 def optimum(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOptions) -> SolverState:
-    """``al.run`` from (s0, v0, lam0, rho0), differentiable in ``scen`` through the optimality
+    """``driver.run`` (the chosen method) from (s0, v0, lam0, rho0), differentiable in ``scen`` through the optimality
     conditions at the solution (module doc); the start has no influence on the derivative."""
     return run(scen, s0, v0, lam0, rho0, opts)  # the polish runs inside the loop
 

@@ -19,7 +19,8 @@ import numpy as np
 
 from ..problem import constraint_names, interpolate, joint_physical, n_dof, node_constraints, objective, start_state, torques_and_wrenches
 from ..scenario.scenario import Scenario, load_scenario
-from .al import Multipliers, SolverState, constraints, run, violation
+from .al import Multipliers, SolverState, constraints, violation
+from .driver import run
 from .init import initial_guess, rollout
 from .options import SolverOptions
 from .solution import Solution

@@ -1,0 +1,375 @@
+"""Primal-dual interior-point multiple-shooting solver with a Riccati-structured Newton step.
+
+The default initial guess is strictly feasible (every constraint <= -init_margin), and the
+shooting dynamics are linear (normalised time), so the method keeps every iterate strictly
+inside the inequalities and on the dynamics: a feasible primal-dual barrier method. Per
+iteration:
+
+1. per node and interval, by autodiff: constraint values c, Jacobians J and (``hessian =
+   'exact'``) the Hessian of z^T c, the duals' weighted curvature;
+2. the Newton step of the barrier problem  min J - mu sum log(-c) + lam_T^T r + rho_T/2 |r|^2
+   (r: the terminal residual, linear in the state) with the primal-dual Hessian
+   H = grad^2 J + sum z_i grad^2 c_i + J^T diag(z / -c) J, solved by the Riccati recursion of
+   ``riccati.py`` (t_e a constant state), with Levenberg-Marquardt damping raised within the
+   iteration until the step is finite and a descent direction;
+3. a parallel backtracking line search on the barrier merit that keeps every slack -c above
+   1 % of its value (fraction to the boundary, nonlinear constraints evaluated exactly);
+4. the dual step z + alpha_z dz (fraction to the boundary) and Ipopt's safeguard
+   z in [mu / (kappa w), kappa mu / w];
+5. Ipopt's monotone barrier rule: once the barrier problem's error is below 10 mu,
+   mu <- max(mu_min, min(0.2 mu, mu^1.5)) and the terminal multiplier takes its AL update.
+
+The state is the augmented Lagrangian's ``SolverState`` (``lam`` = the duals z and the
+terminal multiplier, ``rho`` = rho_T, ``outer`` = ``inner_total`` = iterations), so the
+post-processing, the polish, the sensitivities and the warm start are shared.
+
+Shapes as in ``jaxwaiter.problem``: S [N+1, ns] (ns = 3n+1), V [N, n].
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from ..problem import (
+    control_scale,
+    integrator_matrices,
+    interval_constraints,
+    joint_physical,
+    n_dof,
+    node_constraints,
+    node_constraints_from,
+    smoothing_residual,
+    start_state,
+    terminal_residual,
+    torques_and_wrenches,
+)
+from ..scenario.scenario import Scenario
+from .al import Multipliers, SolverState, constraints, defects, kkt_residual, violation
+from .init import rollout
+from .options import SolverOptions
+from .riccati import QuadraticModel, solve_step
+from .status import Status
+
+FRACTION_TO_BOUNDARY = 0.99
+"""A step keeps every slack -c and every dual z above 1 - this of its value."""
+KAPPA_SIGMA = 1e10
+"""Ipopt's safeguard of the duals: z in [mu / (kappa w), kappa mu / w]."""
+
+
+class IPExtra(NamedTuple):
+    """Interior-point bookkeeping carried next to the shared ``SolverState``."""
+
+    mu: Any
+    """Barrier parameter."""
+    it: Any
+    """Iterations (derivative evaluations)."""
+
+
+class _Derivs(NamedTuple):
+    c_node: Any  # [N+1, m]
+    j_node: Any  # [N+1, m, ns]
+    h_node: Any  # [N+1, ns, ns] Hessian of z^T c (zeros for Gauss-Newton)
+    c_int: Any  # [N, 2n]
+    j_int: Any  # [N, 2n, ns+n]
+    h_int: Any  # [N, ns+n, ns+n] Hessian of the smoothing term + z^T c
+    g_obj_int: Any  # [N, ns+n] gradient of the smoothing term
+
+
+def _value_jac_whess(cfun, x, z, exact: bool):
+    """c(x), its Jacobian, and the Hessian of z^T c (zeros unless ``exact``), from one
+    forward-over-reverse pass."""
+    if not exact:
+        return cfun(x), jax.jacfwd(cfun)(x), jnp.zeros((x.shape[0], x.shape[0]), x.dtype)
+
+    def f(y):
+        c, pull = jax.vjp(cfun, y)
+        out = (c, pull(z)[0])
+        return out, out
+
+    (jac, hz), (c, _) = jax.jacfwd(f, has_aux=True)(x)
+    return c, jac, 0.5 * (hz + hz.T)
+
+
+def node_derivatives(scen: Scenario, x, z):
+    """(c, J, Hessian of z^T c) of the node constraints at node state x [ns], exploiting that
+    the torques and cup wrenches Y = [tau, wrench] are linear in qdd (Newton-Euler: M(q) qdd +
+    h(q, qd); friction depends on qd only): the Hessian of ybar^T Y in p = (q, qd, qdd) has zero
+    (qd, qdd) and (qdd, qdd) blocks, so forward-over-reverse needs 2n tangents instead of 3n + 1,
+    and the cheap rest (limits, contact margins) is differentiated separately. The chain rule
+    through p(x) = (q, q' / t_e, q'' / t_e^2):
+
+        grad^2 (z^T c) = T^T H_u T + P^T H_p P + grad^2 (g_p^T p(x)),   T = [I; J_Y P]
+
+    (H_u: Hessian of the cheap rows in (x, Y); P = dp/dx; g_p = J_Y^T ybar). Point to point
+    only; equal to ``_value_jac_whess`` on ``node_constraints`` (tests/test_ip.py)."""
+    robot = scen.robot
+    n, k = robot.n_joints, scen.n_cups
+    ns = x.shape[0]
+
+    def p_of(xx):
+        ph = joint_physical(scen, xx)
+        return jnp.concatenate([ph.q, ph.qd, ph.qdd])
+
+    def y_of(p):
+        tau, wrench = torques_and_wrenches(scen, p[:n], p[n : 2 * n], p[2 * n :])
+        return jnp.concatenate([tau, wrench.reshape(-1)])
+
+    def rows(u):
+        ph = joint_physical(scen, u[:ns])
+        return node_constraints_from(scen, ph, u[ns : ns + n], u[ns + n :].reshape(k, 6))
+
+    p = p_of(x)
+    y, y_lin = jax.linearize(y_of, p)
+    c, j_u, h_u = _value_jac_whess(rows, jnp.concatenate([x, y]), z, True)
+    ybar = j_u[:, ns:].T @ z
+    gfun = jax.grad(lambda pp: jnp.dot(ybar, y_of(pp)))
+    eye = jnp.eye(3 * n, dtype=x.dtype)
+    # columns of the Hessian of ybar^T Y along q and qd (2n forward-over-reverse tangents)
+    g_p, cols = jax.vmap(lambda tv: jax.jvp(gfun, (p,), (tv,)), out_axes=(None, 0))(eye[: 2 * n])
+    h_p = jnp.zeros((3 * n, 3 * n), x.dtype).at[:, : 2 * n].set(cols.T).at[: 2 * n, 2 * n :].set(cols[:, 2 * n :])
+    j_y = jax.vmap(y_lin, out_axes=1)(eye)  # [ny, 3n], forward mode only
+    pmat = jax.jacfwd(p_of)(x)
+    tmat = jnp.concatenate([jnp.eye(ns, dtype=x.dtype), j_y @ pmat], axis=0)
+    h = tmat.T @ h_u @ tmat + pmat.T @ h_p @ pmat + jax.hessian(lambda xx: jnp.dot(g_p, p_of(xx)))(x)
+    return c, j_u @ tmat, 0.5 * (h + h.T)
+
+
+def _derivatives(scen: Scenario, s, v, z_node, z_int, exact: bool) -> _Derivs:
+    n = n_dof(scen)
+    ns = 3 * n + 1
+    if exact and not scen.path_following and scen.robot.n_joints > 1:
+        c_n, j_n, h_n = jax.vmap(lambda x, z: node_derivatives(scen, x, z))(s, z_node)
+    else:
+        c_n, j_n, h_n = jax.vmap(lambda x, z: _value_jac_whess(lambda y: node_constraints(scen, y), x, z, exact))(s, z_node)
+
+    def int_one(xu, z):
+        def cfun(y):
+            return interval_constraints(scen, y[:ns], y[ns:])
+
+        def obj(y):
+            r = smoothing_residual(scen, y[:ns], y[ns:])
+            return jnp.sum(r * r)
+
+        c, jac, hz = _value_jac_whess(cfun, xu, z, True)  # cheap: always exact
+        g_obj = jax.grad(obj)(xu)
+        h_obj = jax.hessian(obj)(xu)
+        return c, jac, hz + h_obj, g_obj
+
+    xu = jnp.concatenate([s[:-1], v], axis=1)
+    c_i, j_i, h_i, g_i = jax.vmap(int_one)(xu, z_int)
+    return _Derivs(c_n, j_n, h_n, c_i, j_i, h_i, g_i)
+
+
+def _model(scen: Scenario, s, d: _Derivs, z_node, z_int, lam_t, rho_t, mu) -> QuadraticModel:
+    """Quadratic model of the barrier merit (primal-dual Hessian, barrier gradient)."""
+    n = n_dof(scen)
+    ns = 3 * n + 1
+    w_n, w_i = -d.c_node, -d.c_int
+    sig_n, sig_i = z_node / w_n, z_int / w_i
+    h_n = d.h_node + jnp.einsum("kmi,km,kmj->kij", d.j_node, sig_n, d.j_node)
+    g_n = jnp.einsum("kmi,km->ki", d.j_node, mu / w_n)
+    h_i = d.h_int + jnp.einsum("kmi,km,kmj->kij", d.j_int, sig_i, d.j_int)
+    g_i = d.g_obj_int + jnp.einsum("kmi,km->ki", d.j_int, mu / w_i)
+    rt = terminal_residual(scen, s[-1])
+    jt = jax.jacfwd(lambda y: terminal_residual(scen, y))(s[-1])
+    h_t, g_t = rho_t * jt.T @ jt, jt.T @ (lam_t + rho_t * rt)
+    h_ss = h_n.at[:-1].add(h_i[:, :ns, :ns]).at[-1].add(h_t)
+    g_s = g_n.at[:-1].add(g_i[:, :ns]).at[-1].add(g_t)
+    g_s = g_s.at[0, 3 * n].add(1.0)  # the objective's t_e
+    return QuadraticModel(h_ss, h_i[:, :ns, ns:], h_i[:, ns:, ns:], g_s, g_i[:, ns:])
+
+
+def barrier_merit(scen: Scenario, s, v, lam_t, rho_t, mu, w_ref_node=None, w_ref_int=None):
+    """J - mu sum log(-c) + lam_T^T r + rho_T/2 |r|^2; inf outside the interior, or where a slack
+    fell below 1 - FRACTION_TO_BOUNDARY of its reference value."""
+    n = n_dof(scen)
+    c = constraints(scen, s, v)
+    te = s[0, 3 * n]
+    r = jax.vmap(lambda x, u: smoothing_residual(scen, x, u))(s[:-1], v)
+    val = te + jnp.sum(r * r)
+    w_n, w_i = -c.node, -c.interval
+    ok = jnp.all(w_n > 0.0) & jnp.all(w_i > 0.0)
+    if w_ref_node is not None:
+        floor = 1.0 - FRACTION_TO_BOUNDARY
+        ok = ok & jnp.all(w_n >= floor * w_ref_node) & jnp.all(w_i >= floor * w_ref_int)
+    safe_n, safe_i = jnp.where(w_n > 0.0, w_n, 1.0), jnp.where(w_i > 0.0, w_i, 1.0)
+    val = val - mu * (jnp.sum(jnp.log(safe_n)) + jnp.sum(jnp.log(safe_i)))
+    val = val + jnp.sum(lam_t * c.terminal) + 0.5 * rho_t * jnp.sum(c.terminal * c.terminal)
+    return jnp.where(ok & jnp.isfinite(val), val, jnp.inf), c
+
+
+def _max_step(x, dx, tau=FRACTION_TO_BOUNDARY):
+    """Largest alpha in (0, 1] with x + alpha dx >= (1 - tau) x (x > 0)."""
+    ratio = jnp.where(dx < 0.0, -tau * x / jnp.where(dx < 0.0, dx, -1.0), jnp.inf)
+    return jnp.minimum(1.0, jnp.min(ratio))
+
+
+def interior_start(scen: Scenario, s, v, n_grid: int = 24):
+    """A strictly interior iterate near (s, v): unchanged where every constraint is < 0 (the
+    default initial guess), else the same normalised path slowed down, t_e * (1 + f) for the
+    smallest f on a grid from 1e-4 to 1 that puts every constraint below zero (a previous
+    optimum, whose active constraints are 0). Joint-position rows do not move with t_e; where no
+    factor works the start is returned as it is (``interior_point`` then reports INFEASIBLE)."""
+    n = n_dof(scen)
+    y0 = start_state(scen)
+    te = s[0, 3 * n]
+
+    def worst(f):
+        c = constraints(scen, rollout(y0, te * f, v, scen.N), v)
+        return jnp.maximum(jnp.max(c.node), jnp.max(c.interval))
+
+    factors = jnp.concatenate([jnp.ones(1, s.dtype), 1.0 + jnp.geomspace(1e-4, 1.0, n_grid - 1).astype(s.dtype)])
+    vals = jax.vmap(worst)(factors)
+    ok = vals < 0.0
+    f = jnp.where(jnp.any(ok), factors[jnp.argmax(ok)], 1.0)
+    return jnp.where(f == 1.0, s, rollout(y0, te * f, v, scen.N)), v
+
+
+def _print_progress(it, te, viol, stat, comp, gap, mu, reg, alpha):
+    print(f"  iter {int(it):4d}  t_e {float(te):.6f} s  violation {float(viol):.2e}  "
+          f"kkt {float(max(stat, comp)):.2e} (stationarity {float(stat):.1e}, gap {float(gap):.1e})  "
+          f"mu {float(mu):.0e}  reg {float(reg):.0e}  step {float(alpha):.2f}", flush=True)
+
+
+class _Carry(NamedTuple):
+    st: SolverState
+    mu: Any
+    best: SolverState
+
+
+def interior_point(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOptions) -> SolverState:
+    """The interior-point loop from the strictly feasible iterate (s0, v0); ``lam0`` are
+    starting duals (raised to mu / w where smaller) and ``rho0`` is ignored (rho_T is
+    ``opts.ip_rho_terminal``)."""
+    n = n_dof(scen)
+    dtype = s0.dtype
+    a, b = integrator_matrices(n, scen.N, dtype=dtype)
+    y0 = start_state(scen)
+    alphas = 0.5 ** jnp.arange(opts.n_alpha, dtype=dtype)
+    exact = opts.hessian != "gauss_newton"
+    rho_t = jnp.asarray(opts.ip_rho_terminal, dtype)
+    # a warm start (multipliers of a previous optimum) begins near the end of the barrier path
+    warm = jnp.any(lam0.node > 0.0) | jnp.any(lam0.interval > 0.0)
+    mu0 = jnp.where(warm, opts.ip_mu_warm, opts.ip_mu_init).astype(dtype)
+    mu_min = jnp.asarray(opts.ip_mu_min, dtype)
+
+    c0 = constraints(scen, s0, v0)
+    w0n, w0i = jnp.maximum(-c0.node, 1e-12), jnp.maximum(-c0.interval, 1e-12)
+    z0 = Multipliers(jnp.maximum(lam0.node, mu0 / w0n), jnp.maximum(lam0.interval, mu0 / w0i), lam0.terminal)
+    interior = jnp.all(c0.node < 0.0) & jnp.all(c0.interval < 0.0)
+    st0 = SolverState(
+        s=s0, v=v0, lam=z0, rho=rho_t, reg=jnp.asarray(opts.ip_reg_init, dtype),
+        outer=jnp.zeros((), jnp.int32), inner_total=jnp.zeros((), jnp.int32),
+        violation=violation(c0), kkt=jnp.asarray(jnp.inf, dtype),
+        status=jnp.asarray(int(Status.MAX_ITERATIONS), jnp.int32),
+        done=~interior, stall=jnp.zeros((), jnp.int32), still=jnp.zeros((), jnp.int32),
+    )
+    st0 = st0._replace(status=jnp.where(interior, st0.status, int(Status.INFEASIBLE)).astype(jnp.int32))
+
+    def body(carry: _Carry) -> _Carry:
+        st, mu = carry.st, carry.mu
+        s, v, z = st.s, st.v, st.lam
+        d = _derivatives(scen, s, v, z.node, z.interval, exact)
+        model = _model(scen, s, d, z.node, z.interval, z.terminal, rho_t, mu)
+        dfc = defects(scen, s, v)
+        te = s[0, 3 * n]
+        scale_v = jnp.square(te**3 * control_scale(scen))
+        m0, _ = barrier_merit(scen, s, v, z.terminal, rho_t, mu)
+        w_n, w_i = -d.c_node, -d.c_int
+
+        def attempt(reg):
+            stp = solve_step(model, a, b, dfc, y0 - s[0, : 3 * n], 3 * n, reg / scale_v, jnp.reshape(reg / te**2, (1,)))
+            slope = jnp.sum(model.g_s * stp.ds) + jnp.sum(model.g_v * stp.dv)
+            finite = jnp.all(jnp.isfinite(stp.ds)) & jnp.all(jnp.isfinite(stp.dv)) & jnp.isfinite(slope)
+            ds = jnp.where(finite, stp.ds, 0.0)
+            dv = jnp.where(finite, stp.dv, 0.0)
+            a_max = jnp.minimum(1.0, 0.3 * te / jnp.maximum(jnp.abs(ds[0, 3 * n]), 1e-300))
+            al_try = a_max * alphas
+
+            def trial(al):
+                return barrier_merit(scen, s + al * ds, v + al * dv, z.terminal, rho_t, mu, w_n, w_i)[0]
+
+            vals = jax.vmap(trial)(al_try)
+            ok = (vals <= m0 + opts.armijo * al_try * slope) & jnp.isfinite(vals) & finite & (slope < 0.0)
+            idx = jnp.argmax(ok)
+            return jnp.any(ok), jnp.where(jnp.any(ok), al_try[idx], 0.0), a_max, ds, dv
+
+        def retry_cond(x):
+            k, reg, acc = x[0], x[1], x[2]
+            return ~acc & (k < opts.ip_reg_tries)
+
+        def retry_body(x):
+            k, reg = x[0], x[1]
+            reg = jnp.where(k == 0, reg, jnp.maximum(reg * 10.0, 1e-8))
+            acc, al, a_max, ds, dv = attempt(reg)
+            return k + 1, reg, acc, al, a_max, ds, dv
+
+        zeros_s, zeros_v = jnp.zeros_like(s), jnp.zeros_like(v)
+        k, reg, acc, al, a_max, ds, dv = jax.lax.while_loop(
+            retry_cond, retry_body, (jnp.zeros((), jnp.int32), st.reg, jnp.zeros((), bool), jnp.zeros((), dtype),
+                                     jnp.ones((), dtype), zeros_s, zeros_v)
+        )
+        s_new = rollout(y0, (s + al * ds)[0, 3 * n], v + al * dv, scen.N)
+        v_new = v + al * dv
+        # dual step: z + dz = mu / w + sigma J dx (linearised complementarity)
+        xu_d = jnp.concatenate([ds[:-1], dv], axis=1)
+        dz_n = mu / w_n - z.node + (z.node / w_n) * jnp.einsum("kmi,ki->km", d.j_node, ds)
+        dz_i = mu / w_i - z.interval + (z.interval / w_i) * jnp.einsum("kmi,ki->km", d.j_int, xu_d)
+        az = jnp.minimum(_max_step(z.node, dz_n), _max_step(z.interval, dz_i))
+        az = jnp.where(acc, az, 0.0)
+        c_new = constraints(scen, s_new, v_new)
+        wn_new, wi_new = jnp.maximum(-c_new.node, 1e-300), jnp.maximum(-c_new.interval, 1e-300)
+        zn = jnp.clip(z.node + az * dz_n, mu / (KAPPA_SIGMA * wn_new), KAPPA_SIGMA * mu / wn_new)
+        zi = jnp.clip(z.interval + az * dz_i, mu / (KAPPA_SIGMA * wi_new), KAPPA_SIGMA * mu / wi_new)
+        # the damping is an inertia correction: raised only when no step was found (above),
+        # lowered after every accepted one (short steps come from the boundary, not the model)
+        reg_new = jnp.where(acc & (k <= 1), reg / 3.0, jnp.where(acc, reg, reg * 10.0))
+        reg_new = jnp.clip(reg_new, opts.ip_reg_min, 1e12)
+        lam_eff = z.terminal + rho_t * c_new.terminal
+        lam_new = Multipliers(zn, zi, z.terminal)
+        stat, _ = kkt_residual(scen, s_new, v_new, Multipliers(zn, zi, lam_eff))
+        comp_mu = jnp.maximum(jnp.max(jnp.abs(zn * wn_new - mu)), jnp.max(jnp.abs(zi * wi_new - mu)))
+        comp0 = jnp.maximum(jnp.max(zn * wn_new), jnp.max(zi * wi_new))
+        # the objective's distance to the optimum is bounded by the duality gap sum z w, not
+        # by its largest term: with ~10^4 constraints, max z w = 1e-7 can leave 1e-3 in t_e
+        gap = jnp.sum(zn * wn_new) + jnp.sum(zi * wi_new)
+        viol = violation(c_new)
+        kkt = jnp.maximum(stat, comp0)
+        # barrier update (Ipopt's monotone rule) and the terminal multiplier's AL update
+        sub_done = jnp.maximum(stat, comp_mu) <= opts.ip_kappa_eps * mu
+        mu_new = jnp.where(sub_done, jnp.maximum(mu_min, jnp.minimum(opts.ip_kappa_mu * mu, mu**1.5)), mu)
+        lam_new = lam_new._replace(terminal=jnp.where(sub_done, lam_eff, z.terminal))
+        finite = jnp.all(jnp.isfinite(s_new)) & jnp.all(jnp.isfinite(v_new)) & jnp.isfinite(kkt) & jnp.isfinite(viol)
+        converged = finite & (viol <= opts.tol_feas) & (kkt <= opts.tol_kkt) & (gap <= opts.tol_kkt * jnp.maximum(1.0, s_new[0, 3 * n]))
+        stuck = ~acc & (reg >= 1e11)
+        status = jnp.where(~finite, int(Status.NAN), jnp.where(converged, int(Status.CONVERGED), int(Status.MAX_ITERATIONS)))
+        if opts.verbose:
+            jax.debug.callback(_print_progress, st.outer + 1, s_new[0, 3 * n], viol, stat, comp0, gap, mu, reg, al)
+        new = SolverState(
+            s=s_new, v=v_new, lam=Multipliers(zn, zi, lam_new.terminal), rho=rho_t, reg=reg_new,
+            outer=st.outer + 1, inner_total=st.inner_total + 1, violation=viol, kkt=kkt,
+            status=status.astype(jnp.int32), done=converged | ~finite | stuck, stall=k, still=st.still,
+        )
+        new = jax.tree_util.tree_map(
+            lambda a_, b_: jnp.where(finite, a_, b_), new, st._replace(status=jnp.asarray(int(Status.NAN), jnp.int32), done=jnp.ones((), bool))
+        )
+        # keep the best feasible iterate seen (lowest KKT residual at a small barrier parameter)
+        better = finite & (viol <= opts.tol_feas) & (kkt <= carry.best.kkt)
+        best = jax.tree_util.tree_map(lambda a_, b_: jnp.where(better, a_, b_), new, carry.best)
+        return _Carry(new, jnp.where(finite, mu_new, mu), best)
+
+    def cond(carry: _Carry):
+        return (carry.st.outer < opts.ip_max_iterations) & ~carry.st.done
+
+    out = jax.lax.while_loop(cond, body, _Carry(st0, mu0, st0))
+    st = out.st
+    # at the iteration cap, hand back the best feasible iterate if the last one is worse
+    use_best = ~st.done & (out.best.kkt < st.kkt)
+    st = jax.tree_util.tree_map(lambda a_, b_: jnp.where(use_best, a_, b_), out.best._replace(outer=st.outer, inner_total=st.inner_total, status=st.status, done=st.done), st)
+    return st
+
+
+__all__ = ["barrier_merit", "interior_point", "interior_start"]

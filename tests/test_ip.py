@@ -1,0 +1,50 @@
+"""The interior-point solver's building blocks: the structured node derivatives against plain
+autodiff, and the interior start of a warm start."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import jaxwaiter as jw
+from jaxwaiter._pytree import replace
+from jaxwaiter.problem import node_constraints
+from jaxwaiter.solver.al import constraints
+from jaxwaiter.solver.init import initial_guess
+from jaxwaiter.solver.ip import _value_jac_whess, interior_start, node_derivatives
+
+
+def test_structured_node_hessian_equals_plain_forward_over_reverse():
+    """node_derivatives assumes the torques and cup wrenches are linear in qdd; a bug in that
+    split (or a nonlinear qdd term) shows up against plain autodiff of node_constraints."""
+    scen = replace(jw.load_scenario("paper"), N=8)
+    rng = np.random.default_rng(7)
+    n = scen.robot.n_joints
+    q = np.asarray(scen.q0) + rng.uniform(-0.5, 0.5, n)
+    te = 1.3
+    x = jnp.asarray(np.concatenate([q, te * rng.uniform(-1.5, 1.5, n), te**2 * rng.uniform(-8, 8, n), [te]]))
+    m = node_constraints(scen, x).shape[0]
+    z = jnp.asarray(rng.uniform(0.0, 2.0, m))
+    c1, j1, h1 = jax.jit(lambda sc, xx, zz: node_derivatives(sc, xx, zz))(scen, x, z)
+    c0, j0, h0 = jax.jit(lambda sc, xx, zz: _value_jac_whess(lambda y: node_constraints(sc, y), xx, zz, True))(scen, x, z)
+    np.testing.assert_allclose(c1, c0, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(j1, j0, rtol=1e-9, atol=1e-9 * float(jnp.max(jnp.abs(j0))))
+    np.testing.assert_allclose(h1, h0, rtol=1e-8, atol=1e-9 * float(jnp.max(jnp.abs(h0))))
+    assert float(jnp.max(jnp.abs(h0[2 * n : 3 * n, 2 * n : 3 * n]))) > 1e-6  # the margins' curvature in qdd is there
+
+
+def test_interior_start_moves_a_boundary_point_inside_by_slowing_it_down():
+    scen = replace(jw.load_scenario("paper"), N=8)
+    g = initial_guess(scen)
+    n = scen.robot.n_joints
+    # speed the guess up until some constraint is violated, as an optimum sits on its boundary
+    from jaxwaiter.solver.init import rollout
+    from jaxwaiter.problem import start_state
+
+    fast = rollout(start_state(scen), g.s[0, 3 * n] * 0.6, g.v, scen.N)
+    c = constraints(scen, fast, g.v)
+    assert max(float(jnp.max(c.node)), float(jnp.max(c.interval))) > 0.0
+    s, v = jax.jit(interior_start)(scen, fast, g.v)
+    c = constraints(scen, s, v)
+    assert float(jnp.max(c.node)) < 0.0 and float(jnp.max(c.interval)) < 0.0
+    assert g.s[0, 3 * n] * 0.6 < float(s[0, 3 * n]) <= g.s[0, 3 * n] * 1.2
+    np.testing.assert_array_equal(v, g.v)
