@@ -72,7 +72,8 @@ def test_solve_prints_progress_from_inside_the_compiled_solver(tmp_path):
     lines = [ln for ln in res.stdout.splitlines() if ln.strip().startswith("iter ")]  # one per interior-point iteration
     assert lines and all("t_e" in ln and "violation" in ln and "kkt" in ln for ln in lines), res.stdout
     d = json.loads((tmp_path / "out" / "solution.json").read_text())
-    assert d["status"] in ("converged", "acceptable") and d["outer_iterations"] == len(lines)
+    # one line per evaluated iterate: the start, one per step, and the converged point
+    assert d["status"] == "converged" and d["outer_iterations"] == len(lines) - 1
 
 
 def test_solve_writes_solution_feedforward_and_figures(tmp_path):

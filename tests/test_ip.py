@@ -10,7 +10,8 @@ from jaxwaiter._pytree import replace
 from jaxwaiter.problem import node_constraints
 from jaxwaiter.solver.al import constraints
 from jaxwaiter.solver.init import initial_guess
-from jaxwaiter.solver.ip import _value_jac_whess, interior_start, node_derivatives
+from jaxwaiter.solver.al import Multipliers, kkt_residual
+from jaxwaiter.solver.ip import _derivatives, _value_jac_whess, interior_start, node_derivatives, stationarity
 
 
 def test_structured_node_hessian_equals_plain_forward_over_reverse():
@@ -48,3 +49,22 @@ def test_interior_start_moves_a_boundary_point_inside_by_slowing_it_down():
     assert float(jnp.max(c.node)) < 0.0 and float(jnp.max(c.interval)) < 0.0
     assert g.s[0, 3 * n] * 0.6 < float(s[0, 3 * n]) <= g.s[0, 3 * n] * 1.2
     np.testing.assert_array_equal(v, g.v)
+
+
+def test_adjoint_stationarity_equals_autodiff_through_the_rollout():
+    """The interior point's stationarity (per-stage gradients + adjoint of the roll-out) is the
+    quantity al.kkt_residual gets by reverse mode through the whole Lagrangian."""
+    scen = replace(jw.load_scenario("paper"), N=8)
+    g = initial_guess(scen)
+    rng = np.random.default_rng(11)
+    c = constraints(scen, g.s, g.v)
+    lam = Multipliers(jnp.asarray(rng.uniform(0, 1, c.node.shape)), jnp.asarray(rng.uniform(0, 1, c.interval.shape)),
+                      jnp.asarray(rng.normal(size=c.terminal.shape)))
+
+    def both(sc, s, v, lam):
+        d = _derivatives(sc, s, v, lam.node, lam.interval, True)
+        return stationarity(sc, s, d, lam.node, lam.interval, lam.terminal), kkt_residual(sc, s, v, lam)[0]
+
+    mine, ref = jax.jit(both)(scen, g.s, g.v, lam)
+    assert float(ref) > 1e-3
+    np.testing.assert_allclose(float(mine), float(ref), rtol=1e-10)

@@ -47,7 +47,7 @@ from ..problem import (
     torques_and_wrenches,
 )
 from ..scenario.scenario import Scenario
-from .al import Multipliers, SolverState, constraints, defects, kkt_residual, violation
+from .al import Multipliers, SolverState, constraints, defects, violation
 from .init import rollout
 from .options import SolverOptions
 from .riccati import QuadraticModel, solve_step
@@ -228,10 +228,32 @@ def interior_start(scen: Scenario, s, v, n_grid: int = 24):
     return jnp.where(f == 1.0, s, rollout(y0, te * f, v, scen.N)), v
 
 
-def _print_progress(it, te, viol, stat, comp, gap, mu, reg, alpha):
+def _print_progress(it, te, viol, stat, comp, gap, mu, reg):
     print(f"  iter {int(it):4d}  t_e {float(te):.6f} s  violation {float(viol):.2e}  "
           f"kkt {float(max(stat, comp)):.2e} (stationarity {float(stat):.1e}, gap {float(gap):.1e})  "
-          f"mu {float(mu):.0e}  reg {float(reg):.0e}  step {float(alpha):.2f}", flush=True)
+          f"mu {float(mu):.0e}  reg {float(reg):.0e}", flush=True)
+
+
+def stationarity(scen: Scenario, s, d: _Derivs, z_node, z_int, lam_terminal):
+    """Scaled stationarity of the Lagrangian J + z^T c + lam^T r with the dynamics eliminated,
+    from the per-stage gradients and the adjoint of the (linear) roll-out: the quantity of
+    ``al.kkt_residual`` without a second reverse pass through the dynamics."""
+    n = n_dof(scen)
+    ns = 3 * n + 1
+    a, b = integrator_matrices(n, scen.N, dtype=s.dtype)
+    g_s = jnp.einsum("kmi,km->ki", d.j_node, z_node)
+    g_i = d.g_obj_int + jnp.einsum("kmi,km->ki", d.j_int, z_int)
+    jt = jax.jacfwd(lambda y: terminal_residual(scen, y))(s[-1])
+    g_s = g_s.at[:-1].add(g_i[:, :ns]).at[-1].add(jt.T @ lam_terminal).at[0, 3 * n].add(1.0)
+
+    def back(p_next, xs):
+        gs_k, gv_k = xs
+        return gs_k + a.T @ p_next, gv_k + b.T @ p_next
+
+    p0, g_v = jax.lax.scan(back, g_s[-1], (g_s[:-1], g_i[:, ns:]), reverse=True)
+    te = s[0, 3 * n]
+    v_scale = te**3 * control_scale(scen)
+    return jnp.maximum(jnp.max(jnp.abs(g_v * v_scale[None, :])), jnp.abs(p0[3 * n] * te)) / jnp.maximum(1.0, te)
 
 
 class _Carry(NamedTuple):
@@ -272,13 +294,34 @@ def interior_point(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: Solver
     def body(carry: _Carry) -> _Carry:
         st, mu = carry.st, carry.mu
         s, v, z = st.s, st.v, st.lam
-        d = _derivatives(scen, s, v, z.node, z.interval, exact)
-        model = _model(scen, s, d, z.node, z.interval, z.terminal, rho_t, mu)
-        dfc = defects(scen, s, v)
         te = s[0, 3 * n]
-        scale_v = jnp.square(te**3 * control_scale(scen))
-        m0, _ = barrier_merit(scen, s, v, z.terminal, rho_t, mu)
+        d = _derivatives(scen, s, v, z.node, z.interval, exact)
         w_n, w_i = -d.c_node, -d.c_int
+        # optimality of the current iterate, from the derivatives just computed
+        r_t = terminal_residual(scen, s[-1])
+        lam_eff = z.terminal + rho_t * r_t
+        stat = stationarity(scen, s, d, z.node, z.interval, lam_eff)
+        comp0 = jnp.maximum(jnp.max(z.node * w_n), jnp.max(z.interval * w_i))
+        comp_mu = jnp.maximum(jnp.max(jnp.abs(z.node * w_n - mu)), jnp.max(jnp.abs(z.interval * w_i - mu)))
+        # the objective's distance to the optimum is bounded by the duality gap sum z w, not
+        # by its largest term: with ~10^4 constraints, max z w = 1e-7 can leave 1e-3 in t_e
+        gap = jnp.sum(z.node * w_n) + jnp.sum(z.interval * w_i)
+        viol = jnp.maximum(jnp.maximum(jnp.max(jnp.maximum(d.c_node, 0.0)), jnp.max(jnp.maximum(d.c_int, 0.0))), jnp.max(jnp.abs(r_t)))
+        kkt = jnp.maximum(stat, comp0)
+        converged = (viol <= opts.tol_feas) & (kkt <= opts.tol_kkt) & (gap <= opts.tol_kkt * jnp.maximum(1.0, te))
+        # barrier update (Ipopt's monotone rule) and the terminal multiplier's AL update
+        # (the floor: stationarity stops near 1e-8 from round-off, and mu must still fall to
+        # close the duality gap)
+        sub_done = jnp.maximum(stat, comp_mu) <= jnp.maximum(opts.ip_kappa_eps * mu, 0.1 * opts.tol_kkt)
+        mu = jnp.where(sub_done, jnp.maximum(mu_min, jnp.minimum(opts.ip_kappa_mu * mu, mu**1.5)), mu)
+        lam_t = jnp.where(sub_done, lam_eff, z.terminal)
+        if opts.verbose:
+            jax.debug.callback(_print_progress, st.outer, te, viol, stat, comp0, gap, mu, st.reg)
+
+        model = _model(scen, s, d, z.node, z.interval, lam_t, rho_t, mu)
+        dfc = defects(scen, s, v)
+        scale_v = jnp.square(te**3 * control_scale(scen))
+        m0, _ = barrier_merit(scen, s, v, lam_t, rho_t, mu)
 
         def attempt(reg):
             stp = solve_step(model, a, b, dfc, y0 - s[0, : 3 * n], 3 * n, reg / scale_v, jnp.reshape(reg / te**2, (1,)))
@@ -290,7 +333,7 @@ def interior_point(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: Solver
             al_try = a_max * alphas
 
             def trial(al):
-                return barrier_merit(scen, s + al * ds, v + al * dv, z.terminal, rho_t, mu, w_n, w_i)[0]
+                return barrier_merit(scen, s + al * ds, v + al * dv, lam_t, rho_t, mu, w_n, w_i)[0]
 
             vals = jax.vmap(trial)(al_try)
             ok = (vals <= m0 + opts.armijo * al_try * slope) & jnp.isfinite(vals) & finite & (slope < 0.0)
@@ -328,48 +371,32 @@ def interior_point(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: Solver
         # lowered after every accepted one (short steps come from the boundary, not the model)
         reg_new = jnp.where(acc & (k <= 1), reg / 3.0, jnp.where(acc, reg, reg * 10.0))
         reg_new = jnp.clip(reg_new, opts.ip_reg_min, 1e12)
-        lam_eff = z.terminal + rho_t * c_new.terminal
-        lam_new = Multipliers(zn, zi, z.terminal)
-        stat, _ = kkt_residual(scen, s_new, v_new, Multipliers(zn, zi, lam_eff))
-        comp_mu = jnp.maximum(jnp.max(jnp.abs(zn * wn_new - mu)), jnp.max(jnp.abs(zi * wi_new - mu)))
-        comp0 = jnp.maximum(jnp.max(zn * wn_new), jnp.max(zi * wi_new))
-        # the objective's distance to the optimum is bounded by the duality gap sum z w, not
-        # by its largest term: with ~10^4 constraints, max z w = 1e-7 can leave 1e-3 in t_e
-        gap = jnp.sum(zn * wn_new) + jnp.sum(zi * wi_new)
-        viol = violation(c_new)
-        kkt = jnp.maximum(stat, comp0)
-        # barrier update (Ipopt's monotone rule) and the terminal multiplier's AL update
-        sub_done = jnp.maximum(stat, comp_mu) <= opts.ip_kappa_eps * mu
-        mu_new = jnp.where(sub_done, jnp.maximum(mu_min, jnp.minimum(opts.ip_kappa_mu * mu, mu**1.5)), mu)
-        lam_new = lam_new._replace(terminal=jnp.where(sub_done, lam_eff, z.terminal))
-        finite = jnp.all(jnp.isfinite(s_new)) & jnp.all(jnp.isfinite(v_new)) & jnp.isfinite(kkt) & jnp.isfinite(viol)
-        converged = finite & (viol <= opts.tol_feas) & (kkt <= opts.tol_kkt) & (gap <= opts.tol_kkt * jnp.maximum(1.0, s_new[0, 3 * n]))
+        finite = jnp.all(jnp.isfinite(s_new)) & jnp.all(jnp.isfinite(v_new)) & jnp.all(jnp.isfinite(zn)) & jnp.all(jnp.isfinite(zi))
         stuck = ~acc & (reg >= 1e11)
-        status = jnp.where(~finite, int(Status.NAN), jnp.where(converged, int(Status.CONVERGED), int(Status.MAX_ITERATIONS)))
-        if opts.verbose:
-            jax.debug.callback(_print_progress, st.outer + 1, s_new[0, 3 * n], viol, stat, comp0, gap, mu, reg, al)
-        new = SolverState(
-            s=s_new, v=v_new, lam=Multipliers(zn, zi, lam_new.terminal), rho=rho_t, reg=reg_new,
+        # ``violation`` and ``kkt`` describe the last iterate whose derivatives were evaluated
+        here = st._replace(violation=viol, kkt=kkt)
+        stepped = SolverState(
+            s=s_new, v=v_new, lam=Multipliers(zn, zi, lam_t), rho=rho_t, reg=reg_new,
             outer=st.outer + 1, inner_total=st.inner_total + 1, violation=viol, kkt=kkt,
-            status=status.astype(jnp.int32), done=converged | ~finite | stuck, stall=k, still=st.still,
+            status=jnp.asarray(int(Status.MAX_ITERATIONS), jnp.int32), done=stuck, stall=k, still=st.still,
         )
-        new = jax.tree_util.tree_map(
-            lambda a_, b_: jnp.where(finite, a_, b_), new, st._replace(status=jnp.asarray(int(Status.NAN), jnp.int32), done=jnp.ones((), bool))
-        )
-        # keep the best feasible iterate seen (lowest KKT residual at a small barrier parameter)
-        better = finite & (viol <= opts.tol_feas) & (kkt <= carry.best.kkt)
-        best = jax.tree_util.tree_map(lambda a_, b_: jnp.where(better, a_, b_), new, carry.best)
-        return _Carry(new, jnp.where(finite, mu_new, mu), best)
+        nan = here._replace(status=jnp.asarray(int(Status.NAN), jnp.int32), done=jnp.ones((), bool))
+        conv = here._replace(status=jnp.asarray(int(Status.CONVERGED), jnp.int32), done=jnp.ones((), bool))
+        new = jax.tree_util.tree_map(lambda c_, n_, s_: jnp.where(converged, c_, jnp.where(finite, s_, n_)), conv, nan, stepped)
+        # keep the best feasible evaluated iterate (lowest KKT residual)
+        better = (viol <= opts.tol_feas) & (kkt <= carry.best.kkt)
+        best = jax.tree_util.tree_map(lambda a_, b_: jnp.where(better, a_, b_), here, carry.best)
+        return _Carry(new, mu, best)
 
     def cond(carry: _Carry):
         return (carry.st.outer < opts.ip_max_iterations) & ~carry.st.done
 
     out = jax.lax.while_loop(cond, body, _Carry(st0, mu0, st0))
     st = out.st
-    # at the iteration cap, hand back the best feasible iterate if the last one is worse
-    use_best = ~st.done & (out.best.kkt < st.kkt)
-    st = jax.tree_util.tree_map(lambda a_, b_: jnp.where(use_best, a_, b_), out.best._replace(outer=st.outer, inner_total=st.inner_total, status=st.status, done=st.done), st)
-    return st
+    # at the iteration cap, hand back the best feasible evaluated iterate, if there is one
+    use_best = ~st.done & jnp.isfinite(out.best.kkt)
+    keep = dict(outer=st.outer, inner_total=st.inner_total, status=st.status, done=st.done)
+    return jax.tree_util.tree_map(lambda a_, b_: jnp.where(use_best, a_, b_), out.best._replace(**keep), st)
 
 
 __all__ = ["barrier_merit", "interior_point", "interior_start"]
