@@ -89,7 +89,7 @@ def main() -> None:
         res["ipopt"] = {k: v for k, v in ip.items() if k != "q"}
         res["ipopt_from_jaxwaiter_solution"] = {k: v for k, v in ip_warm.items() if k != "q"}
         res["t_e_relative_difference"] = (float(sol.t_e) - ip["t_e"]) / ip["t_e"]
-        res["speed_ratio_ipopt_over_jaxwaiter_warm"] = ip["solve_time_s"] / statistics.median(warm)
+        res["speed_ratio_ipopt_over_jaxwaiter_warm"] = ip["solve_time_s"] / res["jaxwaiter"]["warm_median_s"]
     print(f"{'':32s}{'t_e (s)':>12s}{'solve (s)':>12s}{'iters':>8s}{'status':>16s}")
     for key in [k for k in res if k.startswith("jaxwaiter")]:
         j = res[key]

@@ -12,7 +12,7 @@ iteration:
    H = grad^2 J + sum z_i grad^2 c_i + J^T diag(z / -c) J, solved by the Riccati recursion of
    ``riccati.py`` (t_e a constant state), with Levenberg-Marquardt damping raised within the
    iteration until the step is finite and a descent direction;
-3. a parallel backtracking line search on the barrier merit that keeps every slack -c above
+3. a backtracking line search on the barrier merit that keeps every slack -c above
    1 % of its value (fraction to the boundary, nonlinear constraints evaluated exactly);
 4. the dual step z + alpha_z dz (fraction to the boundary) and Ipopt's safeguard
    z in [mu / (kappa w), kappa mu / w];
@@ -270,7 +270,6 @@ def interior_point(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: Solver
     dtype = s0.dtype
     a, b = integrator_matrices(n, scen.N, dtype=dtype)
     y0 = start_state(scen)
-    alphas = 0.5 ** jnp.arange(opts.n_alpha, dtype=dtype)
     exact = opts.hessian != "gauss_newton"
     rho_t = jnp.asarray(opts.ip_rho_terminal, dtype)
     # a warm start (multipliers of a previous optimum) begins near the end of the barrier path
@@ -330,15 +329,23 @@ def interior_point(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: Solver
             ds = jnp.where(finite, stp.ds, 0.0)
             dv = jnp.where(finite, stp.dv, 0.0)
             a_max = jnp.minimum(1.0, 0.3 * te / jnp.maximum(jnp.abs(ds[0, 3 * n]), 1e-300))
-            al_try = a_max * alphas
+            descent = finite & (slope < 0.0)
 
-            def trial(al):
-                return barrier_merit(scen, s + al * ds, v + al * dv, lam_t, rho_t, mu, w_n, w_i)[0]
+            # sequential backtracking (most iterations take the first or second trial; a
+            # parallel search over all n_alpha lengths cost a third of the solve time)
+            def ls_cond(x):
+                j, ok = x
+                return ~ok & (j < opts.n_alpha) & descent
 
-            vals = jax.vmap(trial)(al_try)
-            ok = (vals <= m0 + opts.armijo * al_try * slope) & jnp.isfinite(vals) & finite & (slope < 0.0)
-            idx = jnp.argmax(ok)
-            return jnp.any(ok), jnp.where(jnp.any(ok), al_try[idx], 0.0), a_max, ds, dv
+            def ls_body(x):
+                j, _ = x
+                al = a_max * 0.5**j
+                val = barrier_merit(scen, s + al * ds, v + al * dv, lam_t, rho_t, mu, w_n, w_i)[0]
+                ok = (val <= m0 + opts.armijo * al * slope) & jnp.isfinite(val)
+                return jnp.where(ok, j, j + 1), ok
+
+            j, ok = jax.lax.while_loop(ls_cond, ls_body, (jnp.zeros((), jnp.int32), jnp.zeros((), bool)))
+            return ok, jnp.where(ok, a_max * 0.5**j, 0.0), a_max, ds, dv
 
         def retry_cond(x):
             k, reg, acc = x[0], x[1], x[2]
@@ -374,7 +381,8 @@ def interior_point(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: Solver
         finite = jnp.all(jnp.isfinite(s_new)) & jnp.all(jnp.isfinite(v_new)) & jnp.all(jnp.isfinite(zn)) & jnp.all(jnp.isfinite(zi))
         stuck = ~acc & (reg >= 1e11)
         # ``violation`` and ``kkt`` describe the last iterate whose derivatives were evaluated
-        here = st._replace(violation=viol, kkt=kkt)
+        # (with the terminal multiplier lam_T + rho_T r that the stationarity above used)
+        here = st._replace(violation=viol, kkt=kkt, lam=z._replace(terminal=lam_eff))
         stepped = SolverState(
             s=s_new, v=v_new, lam=Multipliers(zn, zi, lam_t), rho=rho_t, reg=reg_new,
             outer=st.outer + 1, inner_total=st.inner_total + 1, violation=viol, kkt=kkt,
