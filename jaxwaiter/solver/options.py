@@ -40,7 +40,8 @@ class SolverOptions:
     armijo: float = 1e-4
     """Sufficient-decrease constant of the line search."""
     n_alpha: int = 12
-    """Step lengths tried in parallel: 1, 1/2, ..., 2^-(n_alpha-1)."""
+    """Step lengths 1, 1/2, ..., 2^-(n_alpha-1) of the line search ('al': all tried in
+    parallel; 'ip': one after another until one is accepted)."""
     t_min: float = 1e-3
     """Smallest admissible final time (s)."""
     init_margin: float = 0.1
@@ -63,9 +64,12 @@ class SolverOptions:
     hessian: str = "exact"
     """Inner Hessian: 'gauss_newton' (rho J^T J on the active set, PSD), 'exact_psd' (exact
     per-node Hessian of the merit, projected onto the PSD cone) or 'exact' (exact, indefinite
-    parts handled by the Levenberg-Marquardt damping)."""
+    parts handled by the Levenberg-Marquardt damping). The interior point uses the exact
+    primal-dual Hessian unless 'gauss_newton' (measured on the paper scenario at N = 30: the
+    Gauss-Newton variant does not converge in 200 iterations; exact: 49)."""
     method: str = "ip"
-    """'al': augmented Lagrangian (``al.py``); 'ip': primal-dual interior point (``ip.py``)."""
+    """'ip': primal-dual interior point (``ip.py``, default); 'al': augmented Lagrangian
+    (``al.py``, ten times the Newton steps on the paper scenario, then the active-set polish)."""
     ip_max_iterations: int = 200
     """Most interior-point iterations."""
     ip_mu_init: float = 1e-4
