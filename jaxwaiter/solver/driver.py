@@ -24,8 +24,8 @@ def run(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOptions) ->
     from .ip import interior_point, interior_start
 
     s0, v0 = interior_start(scen, s0, v0)
-    # no polish after the interior point: it converges on its own, and the polish's dense KKT
-    # solves and second Hessian assembly would add about a third to the compile time
+    # no polish after the interior point: it converges on its own, and the polish (a second
+    # Hessian assembly and dense KKT solves) would lengthen the compile
     return interior_point(scen, s0, v0, lam0, rho0, opts)
 
 
