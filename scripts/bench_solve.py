@@ -68,8 +68,8 @@ def main() -> None:
             "warm_started_t_e": float(ws.t_e),
         }
         if method == methods[0]:
-            best = sol
-    sol = best
+            compared = sol  # the solution Ipopt is compared with and warm-started from
+    sol = compared
     if not args.skip_ipopt:
         from casadi_waiter import solve_ipopt
 

@@ -188,6 +188,14 @@ def quadratic_model(scen: Scenario, s, v, lam: Multipliers, rho, hessian: str = 
     return QuadraticModel(h_ss, h_int[:, :ns, ns:], h_int[:, ns:, ns:], g_s, g_int[:, ns:])
 
 
+def scaled_stationarity(scen: Scenario, grad_v, grad_te, te):
+    """Largest gradient component of the reduced Lagrangian times its variable's typical size
+    (jerk: t_e^3 x the jerk scale; t_e: t_e), over max(1, t_e): the stationarity measure of
+    both solvers."""
+    v_scale = te**3 * control_scale(scen)
+    return jnp.maximum(jnp.max(jnp.abs(grad_v * v_scale[None, :])), jnp.abs(grad_te * te)) / jnp.maximum(1.0, te)
+
+
 def kkt_residual(scen: Scenario, s, v, lam: Multipliers):
     """Scaled stationarity of the Lagrangian with the dynamics eliminated (autodiff through
     the exact roll-out), and complementarity max |lam_i c_i|. Returns (stationarity, comp)."""
@@ -201,8 +209,7 @@ def kkt_residual(scen: Scenario, s, v, lam: Multipliers):
         return lagrangian(scen, ss, vv, lam)
 
     gv, gt = jax.grad(lag)((v, te))
-    v_scale = te**3 * control_scale(scen)
-    stat = jnp.maximum(jnp.max(jnp.abs(gv * v_scale[None, :])), jnp.abs(gt * te)) / jnp.maximum(1.0, te)
+    stat = scaled_stationarity(scen, gv, gt, te)
     c = constraints(scen, s, v)
     comp = jnp.maximum(jnp.max(jnp.abs(lam.node * c.node)), jnp.max(jnp.abs(lam.interval * c.interval)))
     return stat, comp

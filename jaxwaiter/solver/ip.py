@@ -41,14 +41,15 @@ from ..problem import (
     n_dof,
     node_constraints,
     node_constraints_from,
+    objective,
     smoothing_residual,
     start_state,
     terminal_residual,
     torques_and_wrenches,
 )
 from ..scenario.scenario import Scenario
-from .al import Multipliers, SolverState, constraints, defects, violation
-from .init import rollout
+from .al import Constraints, Multipliers, SolverState, constraints, defects, scaled_stationarity, violation
+from .init import max_constraint, rollout
 from .options import SolverOptions
 from .riccati import QuadraticModel, solve_step
 from .status import Status
@@ -57,15 +58,6 @@ FRACTION_TO_BOUNDARY = 0.99
 """A step keeps every slack -c and every dual z above 1 - this of its value."""
 KAPPA_SIGMA = 1e10
 """Ipopt's safeguard of the duals: z in [mu / (kappa w), kappa mu / w]."""
-
-
-class IPExtra(NamedTuple):
-    """Interior-point bookkeeping carried next to the shared ``SolverState``."""
-
-    mu: Any
-    """Barrier parameter."""
-    it: Any
-    """Iterations (derivative evaluations)."""
 
 
 class _Derivs(NamedTuple):
@@ -185,11 +177,8 @@ def _model(scen: Scenario, s, d: _Derivs, z_node, z_int, lam_t, rho_t, mu) -> Qu
 def barrier_merit(scen: Scenario, s, v, lam_t, rho_t, mu, w_ref_node=None, w_ref_int=None):
     """J - mu sum log(-c) + lam_T^T r + rho_T/2 |r|^2; inf outside the interior, or where a slack
     fell below 1 - FRACTION_TO_BOUNDARY of its reference value."""
-    n = n_dof(scen)
     c = constraints(scen, s, v)
-    te = s[0, 3 * n]
-    r = jax.vmap(lambda x, u: smoothing_residual(scen, x, u))(s[:-1], v)
-    val = te + jnp.sum(r * r)
+    val = objective(scen, s, v)
     w_n, w_i = -c.node, -c.interval
     ok = jnp.all(w_n > 0.0) & jnp.all(w_i > 0.0)
     if w_ref_node is not None:
@@ -218,8 +207,7 @@ def interior_start(scen: Scenario, s, v, n_grid: int = 24):
     te = s[0, 3 * n]
 
     def worst(f):
-        c = constraints(scen, rollout(y0, te * f, v, scen.N), v)
-        return jnp.maximum(jnp.max(c.node), jnp.max(c.interval))
+        return max_constraint(scen, rollout(y0, te * f, v, scen.N), v)[0]
 
     factors = jnp.concatenate([jnp.ones(1, s.dtype), 1.0 + jnp.geomspace(1e-4, 1.0, n_grid - 1).astype(s.dtype)])
     vals = jax.vmap(worst)(factors)
@@ -251,9 +239,7 @@ def stationarity(scen: Scenario, s, d: _Derivs, z_node, z_int, lam_terminal):
         return gs_k + a.T @ p_next, gv_k + b.T @ p_next
 
     p0, g_v = jax.lax.scan(back, g_s[-1], (g_s[:-1], g_i[:, ns:]), reverse=True)
-    te = s[0, 3 * n]
-    v_scale = te**3 * control_scale(scen)
-    return jnp.maximum(jnp.max(jnp.abs(g_v * v_scale[None, :])), jnp.abs(p0[3 * n] * te)) / jnp.maximum(1.0, te)
+    return scaled_stationarity(scen, g_v, p0[3 * n], s[0, 3 * n])
 
 
 class _Carry(NamedTuple):
@@ -305,7 +291,7 @@ def interior_point(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: Solver
         # the objective's distance to the optimum is bounded by the duality gap sum z w, not
         # by its largest term: with ~10^4 constraints, max z w = 1e-7 can leave 1e-3 in t_e
         gap = jnp.sum(z.node * w_n) + jnp.sum(z.interval * w_i)
-        viol = jnp.maximum(jnp.maximum(jnp.max(jnp.maximum(d.c_node, 0.0)), jnp.max(jnp.maximum(d.c_int, 0.0))), jnp.max(jnp.abs(r_t)))
+        viol = violation(Constraints(d.c_node, d.c_int, r_t))
         kkt = jnp.maximum(stat, comp0)
         converged = (viol <= opts.tol_feas) & (kkt <= opts.tol_kkt) & (gap <= opts.tol_kkt * jnp.maximum(1.0, te))
         # barrier update (Ipopt's monotone rule) and the terminal multiplier's AL update
@@ -386,7 +372,7 @@ def interior_point(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: Solver
         stepped = SolverState(
             s=s_new, v=v_new, lam=Multipliers(zn, zi, lam_t), rho=rho_t, reg=reg_new,
             outer=st.outer + 1, inner_total=st.inner_total + 1, violation=viol, kkt=kkt,
-            status=jnp.asarray(int(Status.MAX_ITERATIONS), jnp.int32), done=stuck, stall=k, still=st.still,
+            status=jnp.asarray(int(Status.MAX_ITERATIONS), jnp.int32), done=stuck, stall=st.stall, still=st.still,
         )
         nan = here._replace(status=jnp.asarray(int(Status.NAN), jnp.int32), done=jnp.ones((), bool))
         conv = here._replace(status=jnp.asarray(int(Status.CONVERGED), jnp.int32), done=jnp.ones((), bool))
