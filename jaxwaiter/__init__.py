@@ -21,7 +21,6 @@ from .dynamics.kinematics import (  # noqa: E402
     tray_point_motion,
     tray_pose,
 )
-from ._xla import compiler_options, jit  # noqa: E402
 from .errors import JaxwaiterError, ModelError, ScenarioError  # noqa: E402
 from .model.cup import Cup, make_cup, stack_cups  # noqa: E402
 from .model.loader import load_robot  # noqa: E402
@@ -50,13 +49,11 @@ __all__ = [
     "SolverOptions",
     "Status",
     "ScenarioError",
-    "compiler_options",
     "contact_margins",
     "contact_wrenches_tray",
     "ee_pose",
     "inverse_dynamics",
     "inverse_dynamics_with_objects",
-    "jit",
     "joint_friction",
     "link_poses",
     "load_robot",

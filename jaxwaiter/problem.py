@@ -26,8 +26,8 @@ import jax
 import jax.numpy as jnp
 
 from .dynamics.contact import contact_margins
-from .dynamics.inverse_dynamics import joint_friction
-from .dynamics.newton_euler import rnea_with_cups
+from .dynamics.inverse_dynamics import _link_spatial_inertias, backward_pass, cup_wrenches_from_motion, joint_friction
+from .dynamics.kinematics import link_motion
 from .scenario.scenario import Scenario
 
 NODE_GROUPS = ("q_max", "q_min", "qd_pos", "qd_neg", "qdd_pos", "qdd_neg", "tau_pos", "tau_neg")
@@ -104,11 +104,16 @@ def physical(s, n: int) -> Physical:
 
 def torques_and_wrenches(scenario: Scenario, q, qd, qdd):
     """Motor torques [n] (cups rigidly attached) and cup wrenches [k, 6] in the tray frame,
-    sharing one Newton-Euler pass (in components: ``dynamics/newton_euler.py``, the hot path
-    that the solver differentiates twice at every node)."""
-    robot = scenario.robot
-    tau, wrench = rnea_with_cups(robot, scenario.cups if scenario.n_cups else None, q, qd, qdd)
-    return tau + robot.armature * qdd + joint_friction(robot, qd), wrench
+    sharing one Newton-Euler forward pass."""
+    robot, cups = scenario.robot, scenario.cups
+    g6 = jnp.concatenate([jnp.zeros(3), -robot.gravity])
+    lm = link_motion(robot, q, qd, qdd, base_acc=g6)
+    inert = _link_spatial_inertias(robot, lm.poses, cups if scenario.n_cups else None)
+    tau = backward_pass(robot, lm, inert) + robot.armature * qdd + joint_friction(robot, qd)
+    if not scenario.n_cups:
+        return tau, jnp.zeros((0, 6), dtype=tau.dtype)
+    force, moment, rt = cup_wrenches_from_motion(robot, lm, cups)
+    return tau, jnp.concatenate([force @ rt, moment @ rt], axis=-1)
 
 
 def node_constraints(scenario: Scenario, s):

@@ -16,7 +16,6 @@ import jax.numpy as jnp
 
 import jaxwaiter as jw
 from jaxwaiter._pytree import replace
-from jaxwaiter._xla import jit as xla_jit
 from jaxwaiter.problem import integrator_matrices, n_dof, node_constraints
 from jaxwaiter.solver import al, ip
 from jaxwaiter.solver.init import initial_guess
@@ -25,7 +24,7 @@ from jaxwaiter.solver.riccati import solve_step
 
 def _time(fn, *args, repeats: int = 7) -> dict:
     t0 = time.perf_counter()
-    exe = xla_jit(fn).lower(*args).compile()
+    exe = jax.jit(fn).lower(*args).compile()
     compile_s = time.perf_counter() - t0
     jax.block_until_ready(exe(*args))
     runs = []
@@ -46,12 +45,12 @@ def main() -> None:
     if args.N:
         scen = replace(scen, N=args.N)
     n = n_dof(scen)
-    g = xla_jit(initial_guess)(scen)
+    g = jax.jit(initial_guess)(scen)
     s, v = g.s, g.v
     c = al.constraints(scen, s, v)
     z_node, z_int = jnp.full(c.node.shape, 0.01), jnp.full(c.interval.shape, 0.01)
     lam_t = jnp.zeros(c.terminal.shape)
-    d = xla_jit(lambda sc, s_, v_: ip._derivatives(sc, s_, v_, z_node, z_int, True))(scen, s, v)
+    d = jax.jit(lambda sc, s_, v_: ip._derivatives(sc, s_, v_, z_node, z_int, True))(scen, s, v)
     model = ip._model(scen, s, d, z_node, z_int, lam_t, 1e6, 1e-4)
     a, b = integrator_matrices(n, scen.N)
     dfc = al.defects(scen, s, v)

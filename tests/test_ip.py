@@ -25,8 +25,8 @@ def test_structured_node_hessian_equals_plain_forward_over_reverse():
     x = jnp.asarray(np.concatenate([q, te * rng.uniform(-1.5, 1.5, n), te**2 * rng.uniform(-8, 8, n), [te]]))
     m = node_constraints(scen, x).shape[0]
     z = jnp.asarray(rng.uniform(0.0, 2.0, m))
-    c1, j1, h1 = jw.jit(lambda sc, xx, zz: node_derivatives(sc, xx, zz))(scen, x, z)
-    c0, j0, h0 = jw.jit(lambda sc, xx, zz: _value_jac_whess(lambda y: node_constraints(sc, y), xx, zz, True))(scen, x, z)
+    c1, j1, h1 = jax.jit(lambda sc, xx, zz: node_derivatives(sc, xx, zz))(scen, x, z)
+    c0, j0, h0 = jax.jit(lambda sc, xx, zz: _value_jac_whess(lambda y: node_constraints(sc, y), xx, zz, True))(scen, x, z)
     np.testing.assert_allclose(c1, c0, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(j1, j0, rtol=1e-9, atol=1e-9 * float(jnp.max(jnp.abs(j0))))
     np.testing.assert_allclose(h1, h0, rtol=1e-8, atol=1e-9 * float(jnp.max(jnp.abs(h0))))
@@ -44,7 +44,7 @@ def test_interior_start_moves_a_boundary_point_inside_by_slowing_it_down():
     fast = rollout(start_state(scen), g.s[0, 3 * n] * 0.6, g.v, scen.N)
     c = constraints(scen, fast, g.v)
     assert max(float(jnp.max(c.node)), float(jnp.max(c.interval))) > 0.0
-    s, v = jw.jit(interior_start)(scen, fast, g.v)
+    s, v = jax.jit(interior_start)(scen, fast, g.v)
     c = constraints(scen, s, v)
     assert float(jnp.max(c.node)) < 0.0 and float(jnp.max(c.interval)) < 0.0
     assert g.s[0, 3 * n] * 0.6 < float(s[0, 3 * n]) <= g.s[0, 3 * n] * 1.2
@@ -65,6 +65,6 @@ def test_adjoint_stationarity_equals_autodiff_through_the_rollout():
         d = _derivatives(sc, s, v, lam.node, lam.interval, True)
         return stationarity(sc, s, d, lam.node, lam.interval, lam.terminal), kkt_residual(sc, s, v, lam)[0]
 
-    mine, ref = jw.jit(both)(scen, g.s, g.v, lam)
+    mine, ref = jax.jit(both)(scen, g.s, g.v, lam)
     assert float(ref) > 1e-3
     np.testing.assert_allclose(float(mine), float(ref), rtol=1e-10)

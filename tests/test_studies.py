@@ -127,7 +127,7 @@ def test_moving_a_cup_toward_the_rotation_axis_does_not_slow_the_motion(scen):
     assert t[0] > t[-1] * 1.01, t  # 12 cm nearer the axis is clearly faster
 
 
-@jw.jit
+@jax.jit
 def _tangent(sc, d):
     """Forward mode through the optimality conditions: (t_e, q) and their derivatives along d.
     ``jw.solve`` on traced numbers takes the pure path."""

@@ -32,7 +32,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._pytree import replace
-from .._xla import jit as xla_jit
 from ..dynamics.contact import contact_margins
 from ..problem import (
     control_scale,
@@ -193,7 +192,7 @@ def solve_slosh_aware(scen, fill: float, init, *, cup_index: int | None = None, 
         s, _ = unpack(w)
         return terminal_residual(fs, s[-1])
 
-    @xla_jit
+    @jax.jit
     def ineq_and_jac(w):
         # stage-wise Jacobians chained with the (linear) roll-out and the slosh sensitivities:
         # no reverse pass through the whole trajectory
@@ -220,8 +219,8 @@ def solve_slosh_aware(scen, fill: float, init, *, cup_index: int | None = None, 
             cache[key] = (np.asarray(c), np.asarray(j))
         return cache[key][which]
 
-    fj = xla_jit(jax.value_and_grad(f))
-    ej, ejac = xla_jit(eq), xla_jit(jax.jacfwd(eq))
+    fj = jax.jit(jax.value_and_grad(f))
+    ej, ejac = jax.jit(eq), jax.jit(jax.jacfwd(eq))
     w0 = np.concatenate([np.asarray(init.v).ravel() / np.tile(np.asarray(vs), N), [1.0]])
     t0 = time.perf_counter()
     res = minimize(
@@ -271,7 +270,7 @@ def as_solution(scen, fill: float, res: SloshAwareResult, cup_index: int | None 
     st = SolverState(s=res.s, v=res.v, lam=lam, rho=jnp.asarray(1.0), reg=jnp.asarray(0.0), outer=jnp.asarray(res.nit),
                      inner_total=jnp.asarray(0), violation=jnp.asarray(res.max_violation), kkt=jnp.asarray(math.nan),
                      status=jnp.asarray(0 if ok else 1), done=jnp.asarray(True), stall=jnp.asarray(0), still=jnp.asarray(0))
-    post = xla_jit(postprocess, static_argnums=(2,))(fs, st, 10)
+    post = jax.jit(postprocess, static_argnums=(2,))(fs, st, 10)
     return fs, Solution(
         status=jnp.asarray(0 if ok else 1), multipliers=lam, kkt=jnp.asarray(math.nan), outer_iterations=jnp.asarray(res.nit),
         inner_iterations=jnp.asarray(0), rho=jnp.asarray(1.0), s=res.s, v=res.v, compile_time=0.0, solve_time=res.solve_time,

@@ -6,10 +6,6 @@ reasons). This module is the same computation without any host step, so it compo
 (sensitivities of the optimum, see ``sensitivity.py``). ``solve`` calls it when it is given
 traced numbers.
 
-Compile it with ``jaxwaiter.jit`` (``jax.jit`` plus ``jaxwaiter.compiler_options()``), not
-plain ``jax.jit``: on the CPU the default XLA fusion emitters make the Hessian program of the
-component-form Newton-Euler some 1000 times slower (``jaxwaiter/_xla.py``).
-
 Statuses are decided inside the function: INFEASIBLE where the default initial guess finds
 no slow motion that meets the constraints (a cup that slips at rest, say), NAN where the
 iterate stopped being finite (the last finite iterate is kept), and CONVERGED is downgraded to

@@ -176,13 +176,8 @@ def _model(scen: Scenario, s, d: _Derivs, z_node, z_int, lam_t, rho_t, mu) -> Qu
 
 def barrier_merit(scen: Scenario, s, v, lam_t, rho_t, mu, w_ref_node=None, w_ref_int=None):
     """J - mu sum log(-c) + lam_T^T r + rho_T/2 |r|^2; inf outside the interior, or where a slack
-    fell below 1 - FRACTION_TO_BOUNDARY of its reference value. Returns (merit, constraints)."""
+    fell below 1 - FRACTION_TO_BOUNDARY of its reference value."""
     c = constraints(scen, s, v)
-    return _merit_of(scen, s, v, c, lam_t, rho_t, mu, w_ref_node, w_ref_int), c
-
-
-def _merit_of(scen: Scenario, s, v, c: Constraints, lam_t, rho_t, mu, w_ref_node=None, w_ref_int=None):
-    """``barrier_merit`` from constraint values already computed."""
     val = objective(scen, s, v)
     w_n, w_i = -c.node, -c.interval
     ok = jnp.all(w_n > 0.0) & jnp.all(w_i > 0.0)
@@ -192,7 +187,7 @@ def _merit_of(scen: Scenario, s, v, c: Constraints, lam_t, rho_t, mu, w_ref_node
     safe_n, safe_i = jnp.where(w_n > 0.0, w_n, 1.0), jnp.where(w_i > 0.0, w_i, 1.0)
     val = val - mu * (jnp.sum(jnp.log(safe_n)) + jnp.sum(jnp.log(safe_i)))
     val = val + jnp.sum(lam_t * c.terminal) + 0.5 * rho_t * jnp.sum(c.terminal * c.terminal)
-    return jnp.where(ok & jnp.isfinite(val), val, jnp.inf)
+    return jnp.where(ok & jnp.isfinite(val), val, jnp.inf), c
 
 
 def _max_step(x, dx, tau=FRACTION_TO_BOUNDARY):
@@ -311,8 +306,7 @@ def interior_point(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: Solver
         model = _model(scen, s, d, z.node, z.interval, lam_t, rho_t, mu)
         dfc = defects(scen, s, v)
         scale_v = jnp.square(te**3 * control_scale(scen))
-        c_here = Constraints(d.c_node, d.c_int, r_t)
-        m0 = _merit_of(scen, s, v, c_here, lam_t, rho_t, mu)
+        m0, _ = barrier_merit(scen, s, v, lam_t, rho_t, mu)
 
         def attempt(reg):
             stp = solve_step(model, a, b, dfc, y0 - s[0, : 3 * n], 3 * n, reg / scale_v, jnp.reshape(reg / te**2, (1,)))
@@ -326,19 +320,18 @@ def interior_point(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: Solver
             # sequential backtracking (most iterations take the first or second trial; a
             # parallel search over all n_alpha lengths cost a third of the solve time)
             def ls_cond(x):
-                j, ok = x[0], x[1]
+                j, ok = x
                 return ~ok & (j < opts.n_alpha) & descent
 
             def ls_body(x):
-                j = x[0]
+                j, _ = x
                 al = a_max * 0.5**j
-                val, c_try = barrier_merit(scen, s + al * ds, v + al * dv, lam_t, rho_t, mu, w_n, w_i)
+                val = barrier_merit(scen, s + al * ds, v + al * dv, lam_t, rho_t, mu, w_n, w_i)[0]
                 ok = (val <= m0 + opts.armijo * al * slope) & jnp.isfinite(val)
-                return jnp.where(ok, j, j + 1), ok, c_try
+                return jnp.where(ok, j, j + 1), ok
 
-            # the accepted trial's constraints serve the dual update (no further evaluation)
-            j, ok, c_try = jax.lax.while_loop(ls_cond, ls_body, (jnp.zeros((), jnp.int32), jnp.zeros((), bool), c_here))
-            return ok, jnp.where(ok, a_max * 0.5**j, 0.0), a_max, ds, dv, jax.tree_util.tree_map(lambda a_, b_: jnp.where(ok, a_, b_), c_try, c_here)
+            j, ok = jax.lax.while_loop(ls_cond, ls_body, (jnp.zeros((), jnp.int32), jnp.zeros((), bool)))
+            return ok, jnp.where(ok, a_max * 0.5**j, 0.0), a_max, ds, dv
 
         def retry_cond(x):
             k, reg, acc = x[0], x[1], x[2]
@@ -347,13 +340,13 @@ def interior_point(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: Solver
         def retry_body(x):
             k, reg = x[0], x[1]
             reg = jnp.where(k == 0, reg, jnp.maximum(reg * 10.0, 1e-8))
-            acc, al, a_max, ds, dv, c_acc = attempt(reg)
-            return k + 1, reg, acc, al, a_max, ds, dv, c_acc
+            acc, al, a_max, ds, dv = attempt(reg)
+            return k + 1, reg, acc, al, a_max, ds, dv
 
         zeros_s, zeros_v = jnp.zeros_like(s), jnp.zeros_like(v)
-        k, reg, acc, al, a_max, ds, dv, c_new = jax.lax.while_loop(
+        k, reg, acc, al, a_max, ds, dv = jax.lax.while_loop(
             retry_cond, retry_body, (jnp.zeros((), jnp.int32), st.reg, jnp.zeros((), bool), jnp.zeros((), dtype),
-                                     jnp.ones((), dtype), zeros_s, zeros_v, c_here)
+                                     jnp.ones((), dtype), zeros_s, zeros_v)
         )
         s_new = rollout(y0, (s + al * ds)[0, 3 * n], v + al * dv, scen.N)
         v_new = v + al * dv
@@ -363,6 +356,7 @@ def interior_point(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: Solver
         dz_i = mu / w_i - z.interval + (z.interval / w_i) * jnp.einsum("kmi,ki->km", d.j_int, xu_d)
         az = jnp.minimum(_max_step(z.node, dz_n), _max_step(z.interval, dz_i))
         az = jnp.where(acc, az, 0.0)
+        c_new = constraints(scen, s_new, v_new)
         wn_new, wi_new = jnp.maximum(-c_new.node, 1e-300), jnp.maximum(-c_new.interval, 1e-300)
         zn = jnp.clip(z.node + az * dz_n, mu / (KAPPA_SIGMA * wn_new), KAPPA_SIGMA * mu / wn_new)
         zi = jnp.clip(z.interval + az * dz_i, mu / (KAPPA_SIGMA * wi_new), KAPPA_SIGMA * mu / wi_new)

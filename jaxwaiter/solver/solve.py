@@ -17,7 +17,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._xla import jit as xla_jit
 from ..problem import constraint_names, interpolate, joint_physical, n_dof, node_constraints, objective, start_state, torques_and_wrenches
 from ..scenario.scenario import Scenario, load_scenario
 from .al import Multipliers, SolverState, constraints, violation
@@ -138,7 +137,7 @@ def _compiled(name: str, fn, static: tuple, *args):
     if key in _COMPILED:
         return _COMPILED[key], 0.0
     t0 = time.perf_counter()
-    exe = xla_jit(lambda *a: fn(*a, *static)).lower(*args).compile()
+    exe = jax.jit(lambda *a: fn(*a, *static)).lower(*args).compile()
     _COMPILED[key] = exe
     return exe, time.perf_counter() - t0
 

@@ -18,7 +18,6 @@ from typing import Any
 
 import jax
 
-from .._xla import jit as xla_jit
 from ..scenario.scenario import Scenario
 from ..solver.functional import WarmStart, default_start, solve_jax, warm_start_from
 from ..solver.options import SolverOptions
@@ -37,9 +36,9 @@ def _functions(scen: Scenario, opts: SolverOptions):
             return sol.t_e, sol
 
         _FNS[key] = (
-            xla_jit(lambda sc: default_start(sc, opts)),
-            xla_jit(warm_start_from),
-            xla_jit(jax.value_and_grad(te, has_aux=True)),
+            jax.jit(lambda sc: default_start(sc, opts)),
+            jax.jit(warm_start_from),
+            jax.jit(jax.value_and_grad(te, has_aux=True)),
         )
     return _FNS[key]
 

@@ -36,7 +36,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._xla import jit as xla_jit
 from ..errors import field_error
 from ..problem import constraint_names
 from ..scenario.scenario import Scenario
@@ -186,9 +185,9 @@ def batched_solver(scen: Scenario, opts: SolverOptions, batch: int, devices=None
                                  iterations=sol.inner_iterations, node_margins=sol.node_margins, jerk_margins=sol.jerk_margins))
             return jax.tree_util.tree_map(lambda *xs: jnp.stack([jnp.asarray(x) for x in xs]), *rows)
     elif len(devices) == 1:
-        fn = xla_jit(local)
+        fn = jax.jit(local)
     else:
-        fn = xla_jit(jax.shard_map(local, mesh=mesh, in_specs=spec, out_specs=spec, check_vma=False))
+        fn = jax.jit(jax.shard_map(local, mesh=mesh, in_specs=spec, out_specs=spec, check_vma=False))
     _BATCHED[key] = (fn, shard)
     return fn, shard
 
@@ -200,7 +199,7 @@ def batched_scenarios(scen: Scenario, names: tuple):
     """Compiled ``params [B] -> scenarios [B]`` (``with_params`` under vmap; small, per name set)."""
     key = (jax.tree_util.tree_structure(scen), names)
     if key not in _SCENARIOS:
-        _SCENARIOS[key] = xla_jit(jax.vmap(lambda sc, p: with_params(sc, p), in_axes=(None, 0)))
+        _SCENARIOS[key] = jax.jit(jax.vmap(lambda sc, p: with_params(sc, p), in_axes=(None, 0)))
     return _SCENARIOS[key]
 
 
