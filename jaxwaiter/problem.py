@@ -26,7 +26,8 @@ import jax
 import jax.numpy as jnp
 
 from .dynamics.contact import contact_margins
-from .dynamics.inverse_dynamics import joint_friction
+from .dynamics.inverse_dynamics import _link_spatial_inertias, backward_pass, cup_wrenches_from_motion, joint_friction
+from .dynamics.kinematics import link_motion
 from .dynamics.newton_euler import rnea_with_cups
 from .scenario.scenario import Scenario
 
@@ -102,19 +103,37 @@ def physical(s, n: int) -> Physical:
     return Physical(s[:n], s[n : 2 * n] / te, s[2 * n : 3 * n] / (te * te), te)
 
 
-def torques_and_wrenches(scenario: Scenario, q, qd, qdd):
+NEWTON_EULER_FORMS = ("components", "arrays")
+"""How the OCP evaluates the Newton-Euler pass (same numbers, different programs):
+'components' (``dynamics/newton_euler.py``: the solver's default, its Jacobians and Hessians at
+the nodes are 3x faster) or 'arrays' (``dynamics/inverse_dynamics.py``: the sensitivity rule
+uses it, whose third-order program from the component form needs over 16 GB to compile)."""
+
+
+def torques_and_wrenches(scenario: Scenario, q, qd, qdd, newton_euler: str = "components"):
     """Motor torques [n] (cups rigidly attached) and cup wrenches [k, 6] in the tray frame,
-    sharing one Newton-Euler pass (in components: ``dynamics/newton_euler.py``, the hot path
-    that the solver differentiates twice at every node)."""
-    robot = scenario.robot
-    tau, wrench = rnea_with_cups(robot, scenario.cups if scenario.n_cups else None, q, qd, qdd)
-    return tau + robot.armature * qdd + joint_friction(robot, qd), wrench
+    sharing one Newton-Euler pass; ``newton_euler`` picks its form (``NEWTON_EULER_FORMS``)."""
+    robot, cups = scenario.robot, scenario.cups
+    if newton_euler == "components":
+        tau, wrench = rnea_with_cups(robot, cups if scenario.n_cups else None, q, qd, qdd)
+        return tau + robot.armature * qdd + joint_friction(robot, qd), wrench
+    if newton_euler != "arrays":
+        raise ValueError(f"newton_euler={newton_euler!r}: expected one of {NEWTON_EULER_FORMS}")
+    g6 = jnp.concatenate([jnp.zeros(3), -robot.gravity])
+    lm = link_motion(robot, q, qd, qdd, base_acc=g6)
+    inert = _link_spatial_inertias(robot, lm.poses, cups if scenario.n_cups else None)
+    tau = backward_pass(robot, lm, inert) + robot.armature * qdd + joint_friction(robot, qd)
+    if not scenario.n_cups:
+        return tau, jnp.zeros((0, 6), dtype=tau.dtype)
+    force, moment, rt = cup_wrenches_from_motion(robot, lm, cups)
+    return tau, jnp.concatenate([force @ rt, moment @ rt], axis=-1)
 
 
-def node_constraints(scenario: Scenario, s):
-    """[8n + 4k] normalised node constraints at node state s [3n+1] (see module doc)."""
+def node_constraints(scenario: Scenario, s, newton_euler: str = "components"):
+    """[8n + 4k] normalised node constraints at node state s [3n+1] (see module doc);
+    ``newton_euler``: the form of the dynamics (``NEWTON_EULER_FORMS``)."""
     ph = joint_physical(scenario, s)
-    tau, wrench = torques_and_wrenches(scenario, ph.q, ph.qd, ph.qdd)
+    tau, wrench = torques_and_wrenches(scenario, ph.q, ph.qd, ph.qdd, newton_euler)
     return node_constraints_from(scenario, ph, tau, wrench)
 
 

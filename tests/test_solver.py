@@ -168,6 +168,30 @@ def test_warm_start_and_no_recompilation_for_new_numbers(tmp_path):
     assert abs(float(warm.t_e) - float(second.t_e)) <= 1e-4 * float(second.t_e)
 
 
+def test_warm_start_from_a_neighbour_that_cannot_start_the_interior_point_falls_back():
+    """Paper scenario, N = 30: the optimum at mu0 = 0.5 slips at mu0 = 0.49 and slowing it down
+    makes slip worse (the tray is tilted against the inertia), so the interior point cannot
+    start there. The solve must not report INFEASIBLE: it starts from the default guess, says
+    so, and finds the cold optimum. From its own optimum the warm start takes fewer steps."""
+    from jaxwaiter._pytree import replace
+    from jaxwaiter.studies.params import with_params
+
+    scen = replace(jw.load_scenario("paper"), N=30)
+    sol = jw.solve(scen)
+    assert sol.status == jw.Status.CONVERGED, sol.message
+    own = jw.solve(scen, init=sol)
+    assert own.status == jw.Status.CONVERGED and "default initial guess" not in own.message
+    assert int(own.inner_iterations) < int(sol.inner_iterations) // 2
+    assert abs(float(own.t_e) - float(sol.t_e)) <= 1e-6 * float(sol.t_e)
+    tighter = with_params(scen, {"mu0": 0.49})
+    cold = jw.solve(tighter)
+    warm = jw.solve(tighter, init=sol)
+    assert warm.status == jw.Status.CONVERGED, warm.message
+    assert "default initial guess" in warm.message
+    assert abs(float(warm.t_e) - float(cold.t_e)) <= 1e-7 * float(cold.t_e)
+    assert float(warm.t_e) > float(sol.t_e)  # less friction, slower
+
+
 def test_path_following_equals_point_to_point_for_one_joint(tmp_path):
     """With one joint the straight line is the only path: both formulations agree."""
     from jaxwaiter._pytree import replace

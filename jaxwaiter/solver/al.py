@@ -74,9 +74,9 @@ def _ineq_psi(c, lam, rho):
     return (jnp.square(jnp.maximum(0.0, lam + rho * c)) - lam * lam) / (2.0 * rho)
 
 
-def constraints(scen: Scenario, s, v) -> Constraints:
-    """All constraint values of the iterate (S, V)."""
-    cn = jax.vmap(lambda x: node_constraints(scen, x))(s)
+def constraints(scen: Scenario, s, v, newton_euler: str = "components") -> Constraints:
+    """All constraint values of the iterate (S, V) (``newton_euler``: ``problem.NEWTON_EULER_FORMS``)."""
+    cn = jax.vmap(lambda x: node_constraints(scen, x, newton_euler))(s)
     ci = jax.vmap(lambda x, u: interval_constraints(scen, x, u))(s[:-1], v)
     return Constraints(cn, ci, terminal_residual(scen, s[-1]))
 
@@ -105,9 +105,9 @@ def merit(scen: Scenario, s, v, lam: Multipliers, rho):
     return val
 
 
-def lagrangian(scen: Scenario, s, v, lam: Multipliers):
+def lagrangian(scen: Scenario, s, v, lam: Multipliers, newton_euler: str = "components"):
     """Lagrangian J + lam^T c (dynamics eliminated by the caller)."""
-    c = constraints(scen, s, v)
+    c = constraints(scen, s, v, newton_euler)
     return (
         objective(scen, s, v)
         + jnp.sum(lam.node * c.node)

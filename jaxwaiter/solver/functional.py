@@ -53,6 +53,21 @@ def default_start(scen: Scenario, opts: SolverOptions) -> tuple[WarmStart, Any]:
     return WarmStart(g.s, g.v, lam, jnp.asarray(opts.rho_init, g.s.dtype)), g.feasible
 
 
+def warm_start_usable(scen: Scenario, warm: WarmStart, opts: SolverOptions):
+    """[] bool: whether the chosen method can start from ``warm``. Always for 'al'; the interior
+    point needs the start, or the same path slowed down (``ip.interior_start``), strictly inside
+    every constraint. A previous optimum of a *different* scenario often is not (tighter
+    friction, a cup moved outward: slowing a tilted-tray optimum down makes slip worse); the
+    solvers then start from the default guess instead of reporting INFEASIBLE."""
+    if opts.method != "ip":
+        return jnp.asarray(True)
+    from .init import max_constraint
+    from .ip import interior_start
+
+    s, v = interior_start(scen, warm.s, warm.v)
+    return max_constraint(scen, s, v)[0] < 0.0
+
+
 def warm_start_from(scen: Scenario, sol: Solution) -> WarmStart:
     """Warm start from a previous solution of a problem with the same structure: its controls,
     final time, multipliers and penalty, rolled out from this scenario's start."""
@@ -68,8 +83,9 @@ def solve_jax(scen: Scenario, options: SolverOptions | None = None, init: Soluti
       scen: the scenario; its numbers may be traced (vmap over a batch of scenarios, grad
         with respect to masses, positions, friction, limits).
       options: ``SolverOptions`` (static).
-      init: None (default quintic start), a previous ``Solution`` or a ``WarmStart`` of the
-        same structure.
+      init: None (default quintic start), a previous ``Solution`` (the default start where
+        the method cannot start from it, ``warm_start_usable``) or a ``WarmStart`` of the same
+        structure (used as given).
     Returns a ``Solution`` whose ``t_e``, ``q``, ``qd``, ... are differentiable with respect to
     the scenario's numbers through the optimality conditions (``sensitivity.optimum``).
     """
@@ -79,8 +95,16 @@ def solve_jax(scen: Scenario, options: SolverOptions | None = None, init: Soluti
     if init is None:
         warm, feasible = default_start(scen, opts)
     else:
-        warm = warm_start_from(scen, init) if isinstance(init, Solution) else init
         feasible = jnp.asarray(True)
+        if isinstance(init, Solution):
+            # an unusable previous solution (``warm_start_usable``) falls back to the default guess
+            warm = warm_start_from(scen, init)
+            cold, cold_feasible = default_start(scen, opts)
+            usable = warm_start_usable(scen, warm, opts)
+            warm = jax.tree_util.tree_map(lambda w, c: jnp.where(usable, w, c), warm, cold)
+            feasible = usable | cold_feasible
+        else:
+            warm = init  # a WarmStart is used as given (check it with ``warm_start_usable``)
     warm = jax.lax.stop_gradient(warm)  # the optimum does not depend on where the search began
     st: SolverState = optimum(scen, warm.s, warm.v, warm.lam, warm.rho, opts)
     post = postprocess(scen, st, opts.fine_factor)
@@ -106,4 +130,4 @@ def solve_jax(scen: Scenario, options: SolverOptions | None = None, init: Soluti
     )
 
 
-__all__ = ["WarmStart", "default_start", "solve_jax", "warm_start_from"]
+__all__ = ["warm_start_usable", "WarmStart", "default_start", "solve_jax", "warm_start_from"]

@@ -270,7 +270,14 @@ def interior_point(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: Solver
 
     c0 = constraints(scen, s0, v0)
     w0n, w0i = jnp.maximum(-c0.node, 1e-12), jnp.maximum(-c0.interval, 1e-12)
-    z0 = Multipliers(jnp.maximum(lam0.node, mu0 / w0n), jnp.maximum(lam0.interval, mu0 / w0i), lam0.terminal)
+    # duals: mu0 / w (on the central path) where none are given; a warm start keeps its own
+    # (clipped to the band the dual update keeps them in): at a previous optimum the active
+    # constraints have w ~ 1e-11, where mu0 / w = 1e4 would be far off the true multipliers
+    def dual_start(lam, w):
+        z_c = mu0 / w
+        return jnp.where(lam > 0.0, jnp.clip(lam, z_c / KAPPA_SIGMA, KAPPA_SIGMA * z_c), z_c)
+
+    z0 = Multipliers(dual_start(lam0.node, w0n), dual_start(lam0.interval, w0i), lam0.terminal)
     interior = jnp.all(c0.node < 0.0) & jnp.all(c0.interval < 0.0)
     st0 = SolverState(
         s=s0, v=v0, lam=z0, rho=rho_t, reg=jnp.asarray(opts.ip_reg_init, dtype),

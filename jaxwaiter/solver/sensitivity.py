@@ -46,6 +46,12 @@ from .options import SolverOptions
 ACTIVE_REL = 1e-6
 """A multiplier above this fraction of the largest multiplier marks an active constraint."""
 
+NEWTON_EULER = "arrays"
+"""The form of the Newton-Euler pass in the tangent rule (``problem.NEWTON_EULER_FORMS``; same
+numbers as the solver's 'components'). Reverse mode transposes the rule, which differentiates
+the node constraints three times: from the component form that program took over 16 GB to
+compile (paper, N = 30), from the array form 3.9 GB and 100 s."""
+
 
 def _z_of(scen: Scenario, s, v):
     n = n_dof(scen)
@@ -61,7 +67,7 @@ def _traj(scen: Scenario, z):
 
 def _all_constraints(scen: Scenario, z):
     s, v = _traj(scen, z)
-    c = constraints(scen, s, v)
+    c = constraints(scen, s, v, NEWTON_EULER)
     return jnp.concatenate([c.node.ravel(), c.interval.ravel(), c.terminal])
 
 
@@ -71,7 +77,7 @@ def _flat_lam(lam: Multipliers):
 
 def _reduced_lagrangian(scen: Scenario, z, lam: Multipliers):
     s, v = _traj(scen, z)
-    return lagrangian(scen, s, v, lam)
+    return lagrangian(scen, s, v, lam, NEWTON_EULER)
 
 
 def reduced_hessian(scen: Scenario, z, lam: Multipliers):
@@ -84,7 +90,7 @@ def reduced_hessian(scen: Scenario, z, lam: Multipliers):
     m_v = jnp.eye(N * n + 1, dtype=z.dtype)[:-1].reshape(N, n, N * n + 1)  # [N, n, nz]
 
     def node_l(x, ln):
-        return jnp.sum(ln * node_constraints(scen, x))
+        return jnp.sum(ln * node_constraints(scen, x, NEWTON_EULER))
 
     def int_l(xu, li):
         x, u = xu[:ns], xu[ns:]
@@ -110,7 +116,7 @@ def constraint_jacobian(scen: Scenario, z):
     s, v = _traj(scen, z)
     m_s = jax.jacfwd(lambda zz: _traj(scen, zz)[0])(z)
     m_v = jnp.eye(N * n + 1, dtype=z.dtype)[:-1].reshape(N, n, N * n + 1)
-    j_node = jax.vmap(jax.jacfwd(lambda x: node_constraints(scen, x)))(s)  # [N+1, mn, ns]
+    j_node = jax.vmap(jax.jacfwd(lambda x: node_constraints(scen, x, NEWTON_EULER)))(s)  # [N+1, mn, ns]
     j_int = jax.vmap(jax.jacfwd(lambda xu: interval_constraints(scen, xu[:ns], xu[ns:])))(jnp.concatenate([s[:-1], v], axis=1))
     j_term = jax.jacfwd(lambda x: terminal_residual(scen, x))(s[-1])
     m_xu = jnp.concatenate([m_s[:-1], m_v], axis=1)
@@ -192,4 +198,4 @@ def _optimum_jvp(opts, primals, tangents):
     return st, dst
 
 
-__all__ = ["ACTIVE_REL", "active_selection", "constraint_jacobian", "kkt_tangent", "optimum", "reduced_hessian"]
+__all__ = ["ACTIVE_REL", "NEWTON_EULER", "active_selection", "constraint_jacobian", "kkt_tangent", "optimum", "reduced_hessian"]

@@ -18,9 +18,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._xla import jit as xla_jit
-from ..problem import constraint_names, interpolate, joint_physical, n_dof, node_constraints, objective, start_state, torques_and_wrenches
+from ..problem import (
+    constraint_names, interpolate, interval_constraints, joint_physical, n_dof, node_constraints_from, objective, start_state,
+    terminal_residual, torques_and_wrenches,
+)
 from ..scenario.scenario import Scenario, load_scenario
-from .al import Multipliers, SolverState, constraints, violation
+from .al import Constraints, Multipliers, SolverState, constraints, violation
 from .driver import run
 from .init import initial_guess, rollout
 from .options import SolverOptions
@@ -90,18 +93,34 @@ def _solve_core(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOpt
     return run(scen, s0, v0, lam0, rho0, opts)
 
 
+def _warm_usable(scen: Scenario, s0, v0, opts: SolverOptions):
+    from .functional import WarmStart, warm_start_usable
+
+    return warm_start_usable(scen, WarmStart(s0, v0, None, None), opts)
+
+
 def postprocess(scen: Scenario, st: SolverState, fine_factor: int) -> dict:
     """Physical trajectory, torques, wrenches, margins, fine-grid violation and KKT residual of a
     solver state (pure JAX; shared by ``solve`` and ``functional.solve_jax``)."""
     n, N = n_dof(scen), scen.N
     s, v = st.s, st.v
-    ph = jax.vmap(lambda x: joint_physical(scen, x))(s)
     te = s[0, 3 * n]
-    tau, wrench = jax.vmap(lambda q, qd, qdd: torques_and_wrenches(scen, q, qd, qdd))(ph.q, ph.qd, ph.qdd)
-    c = constraints(scen, s, v)
     thetas = (jnp.arange(1, fine_factor) / fine_factor).astype(s.dtype)
     fine_s = jax.vmap(lambda x, u: jax.vmap(lambda th: interpolate(x, u, th, N))(thetas))(s[:-1], v)
-    fine_c = jax.vmap(jax.vmap(lambda x: node_constraints(scen, x)))(fine_s)
+
+    def at_state(x):
+        # one Newton-Euler pass per state gives the torques, wrenches and node constraints
+        ph_x = joint_physical(scen, x)
+        tau_x, wrench_x = torques_and_wrenches(scen, ph_x.q, ph_x.qd, ph_x.qdd)
+        return ph_x, tau_x, wrench_x, node_constraints_from(scen, ph_x, tau_x, wrench_x)
+
+    # the nodes and the fine grid between them in one batch
+    ph_all, tau_all, wrench_all, c_all = jax.vmap(at_state)(jnp.concatenate([s, fine_s.reshape(-1, s.shape[1])]))
+    ph = jax.tree_util.tree_map(lambda a: a[: N + 1], ph_all)
+    tau, wrench = tau_all[: N + 1], wrench_all[: N + 1]
+    ci = jax.vmap(lambda x, u: interval_constraints(scen, x, u))(s[:-1], v)
+    c = Constraints(c_all[: N + 1], ci, terminal_residual(scen, s[-1]))
+    fine_c = c_all[N + 1 :]
     viol = violation(c)
     fine_viol = jnp.maximum(viol, jnp.max(jnp.maximum(fine_c, 0.0)))
     from .al import kkt_residual
@@ -150,7 +169,9 @@ def solve(scenario_or_problem: Any, *, options: SolverOptions | None = None, ini
       scenario_or_problem: a ``Scenario`` (or a built-in name / TOML path).
       options: ``SolverOptions`` (defaults if None).
       init: a previous ``Solution`` of a problem with the same structure: warm start from its
-        iterate, multipliers and penalty.
+        iterate, multipliers and penalty. Where the interior-point method cannot start from it
+        (not strictly feasible for this scenario even slowed down), the default initial guess
+        is used and ``solution.reason`` says so.
     Returns a ``Solution``; check ``solution.status`` / ``solution.message``.
 
     Called with traced numbers (inside ``jax.jit``, ``jax.vmap``, ``jax.grad``), it runs the
@@ -172,6 +193,22 @@ def solve(scenario_or_problem: Any, *, options: SolverOptions | None = None, ini
     opts = options or SolverOptions()
     compile_time = 0.0
     reason = ""
+    warm_fallback = False  # init given but unusable (functional.warm_start_usable)
+    if init is not None:
+        n = n_dof(scen)
+        if np.shape(init.s) != (scen.N + 1, 3 * n + 1):
+            raise ValueError(f"init has state shape {np.shape(init.s)}; this scenario needs {(scen.N + 1, 3 * n + 1)}")
+        # re-impose the start state and roll out: a consistent warm start
+        y0 = start_state(scen)
+        s0 = rollout(y0, init.s[0, 3 * n], init.v, scen.N)
+        v0, lam0, rho0 = init.v, init.multipliers, jnp.asarray(init.rho)
+        feasible = True
+        if opts.method == "ip":
+            exe, ct = _compiled("warm_check", _warm_usable, (opts,), scen, s0, v0)
+            compile_time += ct
+            if not bool(exe(scen, s0, v0)):
+                init = None  # not strictly feasible even slowed down: start from the default guess
+                warm_fallback = True
     if init is None:
         exe, ct = _compiled("init", _initial, (opts.init_margin,), scen)
         compile_time += ct
@@ -186,15 +223,6 @@ def solve(scenario_or_problem: Any, *, options: SolverOptions | None = None, ini
                 f"stays at {float(guess.max_constraint):+.3g} > -{opts.init_margin} even at t_e = 200 s; "
                 f"a cup that slips or tips at rest, or a torque limit below the static load, does this"
             )
-    else:
-        n = n_dof(scen)
-        if np.shape(init.s) != (scen.N + 1, 3 * n + 1):
-            raise ValueError(f"init has state shape {np.shape(init.s)}; this scenario needs {(scen.N + 1, 3 * n + 1)}")
-        # re-impose the start state and roll out: a consistent warm start
-        y0 = start_state(scen)
-        s0 = rollout(y0, init.s[0, 3 * n], init.v, scen.N)
-        v0, lam0, rho0 = init.v, init.multipliers, jnp.asarray(init.rho)
-        feasible = True
 
     if feasible:
         exe, ct = _compiled("solve", _solve_core, (opts,), scen, s0, v0, lam0, rho0)
@@ -220,6 +248,9 @@ def solve(scenario_or_problem: Any, *, options: SolverOptions | None = None, ini
         status, reason = int(Status.MAX_ITERATIONS), "converged flag overridden: violation above tol_feas"
     if status == int(Status.MAX_ITERATIONS) and float(post["max_violation"]) > opts.tol_feas:
         reason = reason or f"largest violation {float(post['max_violation']):.2e} > tol_feas {opts.tol_feas:g}"
+    if warm_fallback:
+        note = "the warm start is not strictly feasible here (not even slowed down): solved from the default initial guess"
+        reason = f"{reason}; {note}" if reason else note
     kkt = jnp.maximum(post["stationarity"], post["complementarity"])
     return Solution(
         status=jnp.asarray(status),

@@ -20,7 +20,7 @@ import jax
 
 from .._xla import jit as xla_jit
 from ..scenario.scenario import Scenario
-from ..solver.functional import WarmStart, default_start, solve_jax, warm_start_from
+from ..solver.functional import WarmStart, default_start, solve_jax, warm_start_from, warm_start_usable
 from ..solver.options import SolverOptions
 from ..solver.solution import Solution
 from ..solver.solve import enable_persistent_cache
@@ -40,13 +40,14 @@ def _functions(scen: Scenario, opts: SolverOptions):
             xla_jit(lambda sc: default_start(sc, opts)),
             xla_jit(warm_start_from),
             xla_jit(jax.value_and_grad(te, has_aux=True)),
+            xla_jit(lambda sc, w: warm_start_usable(sc, w, opts)),
         )
     return _FNS[key]
 
 
 def optimal_time_gradient(scen: Scenario, options: SolverOptions | None = None, init: Solution | None = None):
     """(solution, d t_e*/d scenario) of one scenario; ``init`` warm-starts from a solution of the
-    same structure. The gradient is meaningful where the solution's status is converged or
+    same structure (the default guess where the interior point cannot start from it). The gradient is meaningful where the solution's status is converged or
     acceptable (check ``solution.status``); where the default start is infeasible the status
     says so."""
     from ..solver.status import Status
@@ -54,11 +55,10 @@ def optimal_time_gradient(scen: Scenario, options: SolverOptions | None = None, 
 
     enable_persistent_cache()
     opts = options or SolverOptions()
-    start, warm_from, vg = _functions(scen, opts)
-    if init is None:
+    start, warm_from, vg, usable = _functions(scen, opts)
+    warm, feasible = (warm_from(scen, init), True) if init is not None else (None, False)
+    if warm is None or not bool(usable(scen, warm)):  # no or an unusable warm start: the default guess
         warm, feasible = start(scen)
-    else:
-        warm, feasible = warm_from(scen, init), True
     (_, sol), grad = vg(scen, warm)
     if not bool(feasible):
         sol = type(sol)(**{**sol.__dict__, "status": jnp.asarray(int(Status.INFEASIBLE))})
