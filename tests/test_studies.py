@@ -207,6 +207,16 @@ def test_reverse_mode_gradient_equals_forward_mode(scen):
     assert float(jax.grad(lag)(0.5)) == pytest.approx(fd_j, rel=1e-3)
     assert abs(fd_j - float(jnp.sum(g.cups.mu0))) > 0.03 * abs(fd_j)  # J* and t_e* slopes do differ
 
+    # warm-started from this optimum, a scenario with less friction (where the interior point
+    # cannot start from it: it slips, slowed down too) falls back to the default start and
+    # gives the cold solve's optimum and gradient, not INFEASIBLE
+    tighter = with_params(scen, {"mu0": 0.49})
+    sol_c, g_c = optimal_time_gradient(tighter)
+    sol_w, g_w = optimal_time_gradient(tighter, init=sol)
+    assert int(sol_w.status) in OK, sol_w.message
+    assert float(sol_w.t_e) == pytest.approx(float(sol_c.t_e), rel=1e-9)
+    np.testing.assert_allclose(np.asarray(g_w.cups.mu0), np.asarray(g_c.cups.mu0), rtol=1e-6)
+
 
 def test_layout_design_is_faster_admissible_and_holds_its_cups_in_mujoco(scen):
     """Issue 5's design check, with the coupled slip condition (slip_twist_coupling = 1, under

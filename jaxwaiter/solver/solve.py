@@ -93,10 +93,20 @@ def _solve_core(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOpt
     return run(scen, s0, v0, lam0, rho0, opts)
 
 
-def _warm_usable(scen: Scenario, s0, v0, opts: SolverOptions):
-    from .functional import WarmStart, warm_start_usable
-
-    return warm_start_usable(scen, WarmStart(s0, v0, None, None), opts)
+def _default_start(scen: Scenario, opts: SolverOptions):
+    """(s0, v0, lam0, rho0, feasible, reason, compile seconds) of the default initial guess."""
+    exe, ct = _compiled("init", _initial, (opts.init_margin,), scen)
+    guess, lam0 = exe(scen)
+    feasible, reason = bool(guess.feasible), ""
+    if not feasible:
+        row = int(guess.worst_row)
+        which = constraint_names(scen)[row] if row >= 0 else "jerk"
+        reason = (
+            f"no slow rest-to-rest motion meets the constraints: the largest normalised constraint ({which}) "
+            f"stays at {float(guess.max_constraint):+.3g} > -{opts.init_margin} even at t_e = 200 s; "
+            f"a cup that slips or tips at rest, or a torque limit below the static load, does this"
+        )
+    return guess.s, guess.v, lam0, jnp.asarray(opts.rho_init), feasible, reason, ct
 
 
 def postprocess(scen: Scenario, st: SolverState, fine_factor: int) -> dict:
@@ -193,7 +203,7 @@ def solve(scenario_or_problem: Any, *, options: SolverOptions | None = None, ini
     opts = options or SolverOptions()
     compile_time = 0.0
     reason = ""
-    warm_fallback = False  # init given but unusable (functional.warm_start_usable)
+    warm_fallback = False  # init given, but the interior point could not start from it
     if init is not None:
         n = n_dof(scen)
         if np.shape(init.s) != (scen.N + 1, 3 * n + 1):
@@ -203,41 +213,31 @@ def solve(scenario_or_problem: Any, *, options: SolverOptions | None = None, ini
         s0 = rollout(y0, init.s[0, 3 * n], init.v, scen.N)
         v0, lam0, rho0 = init.v, init.multipliers, jnp.asarray(init.rho)
         feasible = True
-        if opts.method == "ip":
-            exe, ct = _compiled("warm_check", _warm_usable, (opts,), scen, s0, v0)
-            compile_time += ct
-            if not bool(exe(scen, s0, v0)):
-                init = None  # not strictly feasible even slowed down: start from the default guess
-                warm_fallback = True
-    if init is None:
-        exe, ct = _compiled("init", _initial, (opts.init_margin,), scen)
+    else:
+        s0, v0, lam0, rho0, feasible, reason, ct = _default_start(scen, opts)
         compile_time += ct
-        guess, lam0 = exe(scen)
-        s0, v0, rho0 = guess.s, guess.v, jnp.asarray(opts.rho_init)
-        feasible = bool(guess.feasible)
-        if not feasible:
-            row = int(guess.worst_row)
-            which = constraint_names(scen)[row] if row >= 0 else "jerk"
-            reason = (
-                f"no slow rest-to-rest motion meets the constraints: the largest normalised constraint ({which}) "
-                f"stays at {float(guess.max_constraint):+.3g} > -{opts.init_margin} even at t_e = 200 s; "
-                f"a cup that slips or tips at rest, or a torque limit below the static load, does this"
-            )
 
+    st, solve_time = SolverState(
+        s=s0, v=v0, lam=lam0, rho=rho0, reg=jnp.asarray(0.0), outer=jnp.asarray(0), inner_total=jnp.asarray(0),
+        violation=jnp.asarray(np.inf), kkt=jnp.asarray(np.inf), status=jnp.asarray(int(Status.INFEASIBLE)),
+        done=jnp.asarray(True), stall=jnp.asarray(0), still=jnp.asarray(0),
+    ), 0.0
     if feasible:
         exe, ct = _compiled("solve", _solve_core, (opts,), scen, s0, v0, lam0, rho0)
         compile_time += ct
         t0 = time.perf_counter()
-        st = exe(scen, s0, v0, lam0, rho0)
-        jax.block_until_ready(st)
+        st = jax.block_until_ready(exe(scen, s0, v0, lam0, rho0))
         solve_time = time.perf_counter() - t0
-    else:
-        st = SolverState(
-            s=s0, v=v0, lam=lam0, rho=rho0, reg=jnp.asarray(0.0), outer=jnp.asarray(0), inner_total=jnp.asarray(0),
-            violation=jnp.asarray(np.inf), kkt=jnp.asarray(np.inf), status=jnp.asarray(int(Status.INFEASIBLE)),
-            done=jnp.asarray(True), stall=jnp.asarray(0), still=jnp.asarray(0),
-        )
-        solve_time = 0.0
+        if init is not None and int(st.status) == int(Status.INFEASIBLE) and int(st.outer) == 0:
+            # the interior point found no strictly feasible start near the warm start (not even
+            # slowed down: tighter friction, say): solve from the default guess instead
+            warm_fallback = True
+            s0, v0, lam0, rho0, feasible, reason, ct = _default_start(scen, opts)
+            compile_time += ct
+            if feasible:
+                t0 = time.perf_counter()
+                st = jax.block_until_ready(exe(scen, s0, v0, lam0, rho0))
+                solve_time += time.perf_counter() - t0
 
     exe, ct = _compiled("post", postprocess, (opts.fine_factor,), scen, st)
     compile_time += ct

@@ -20,7 +20,7 @@ import jax
 
 from .._xla import jit as xla_jit
 from ..scenario.scenario import Scenario
-from ..solver.functional import WarmStart, default_start, solve_jax, warm_start_from, warm_start_usable
+from ..solver.functional import WarmStart, default_start, solve_jax, warm_start_from
 from ..solver.options import SolverOptions
 from ..solver.solution import Solution
 from ..solver.solve import enable_persistent_cache
@@ -40,7 +40,6 @@ def _functions(scen: Scenario, opts: SolverOptions):
             xla_jit(lambda sc: default_start(sc, opts)),
             xla_jit(warm_start_from),
             xla_jit(jax.value_and_grad(te, has_aux=True)),
-            xla_jit(lambda sc, w: warm_start_usable(sc, w, opts)),
         )
     return _FNS[key]
 
@@ -55,11 +54,13 @@ def optimal_time_gradient(scen: Scenario, options: SolverOptions | None = None, 
 
     enable_persistent_cache()
     opts = options or SolverOptions()
-    start, warm_from, vg, usable = _functions(scen, opts)
-    warm, feasible = (warm_from(scen, init), True) if init is not None else (None, False)
-    if warm is None or not bool(usable(scen, warm)):  # no or an unusable warm start: the default guess
-        warm, feasible = start(scen)
+    start, warm_from, vg = _functions(scen, opts)
+    warm, feasible = (warm_from(scen, init), True) if init is not None else start(scen)
     (_, sol), grad = vg(scen, warm)
+    if init is not None and int(sol.status) == int(Status.INFEASIBLE) and int(sol.outer_iterations) == 0:
+        # the interior point found no strictly feasible start near the warm start: the default guess
+        warm, feasible = start(scen)
+        (_, sol), grad = vg(scen, warm)
     if not bool(feasible):
         sol = type(sol)(**{**sol.__dict__, "status": jnp.asarray(int(Status.INFEASIBLE))})
     return sol, grad
