@@ -48,9 +48,14 @@ def main() -> None:
             t0 = time.perf_counter()
             sol = jw.solve(scen, options=opts)
             warm.append(time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        ws = jw.solve(scen, options=opts, init=sol)  # warm-started from its own optimum
-        warm_started = time.perf_counter() - t0
+        # warm-started from its own optimum; the first call also pays the first dispatch of the
+        # host-side roll-out of the warm start, so the later calls are the number
+        ws_walls = []
+        for _ in range(3):
+            t0 = time.perf_counter()
+            ws = jw.solve(scen, options=opts, init=sol)
+            ws_walls.append(time.perf_counter() - t0)
+        warm_started = statistics.median(ws_walls[1:])
         res["jaxwaiter" if method == methods[0] else f"jaxwaiter_{method}"] = {
             "method": method,
             "status": jw.Status(int(sol.status)).name,
@@ -64,6 +69,7 @@ def main() -> None:
             "max_violation": float(sol.max_violation),
             "kkt": float(sol.kkt),
             "warm_started_from_own_optimum_s": warm_started,
+            "warm_started_all_s": ws_walls,
             "warm_started_newton_steps": int(ws.inner_iterations),
             "warm_started_t_e": float(ws.t_e),
         }
