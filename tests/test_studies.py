@@ -127,7 +127,7 @@ def test_moving_a_cup_toward_the_rotation_axis_does_not_slow_the_motion(scen):
     assert t[0] > t[-1] * 1.01, t  # 12 cm nearer the axis is clearly faster
 
 
-@jax.jit
+@jw.jit
 def _tangent(sc, d):
     """Forward mode through the optimality conditions: (t_e, q) and their derivatives along d.
     ``jw.solve`` on traced numbers takes the pure path."""
@@ -206,6 +206,16 @@ def test_reverse_mode_gradient_equals_forward_mode(scen):
     fd_j = (j_star(0.5 + h) - j_star(0.5 - h)) / (2 * h)
     assert float(jax.grad(lag)(0.5)) == pytest.approx(fd_j, rel=1e-3)
     assert abs(fd_j - float(jnp.sum(g.cups.mu0))) > 0.03 * abs(fd_j)  # J* and t_e* slopes do differ
+
+    # warm-started from this optimum, a scenario with less friction (where the interior point
+    # cannot start from it: it slips, slowed down too) falls back to the default start and
+    # gives the cold solve's optimum and gradient, not INFEASIBLE
+    tighter = with_params(scen, {"mu0": 0.49})
+    sol_c, g_c = optimal_time_gradient(tighter)
+    sol_w, g_w = optimal_time_gradient(tighter, init=sol)
+    assert int(sol_w.status) in OK, sol_w.message
+    assert float(sol_w.t_e) == pytest.approx(float(sol_c.t_e), rel=1e-9)
+    np.testing.assert_allclose(np.asarray(g_w.cups.mu0), np.asarray(g_c.cups.mu0), rtol=1e-6)
 
 
 def test_layout_design_is_faster_admissible_and_holds_its_cups_in_mujoco(scen):

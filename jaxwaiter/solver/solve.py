@@ -17,9 +17,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..problem import constraint_names, interpolate, joint_physical, n_dof, node_constraints, objective, start_state, torques_and_wrenches
+from .._xla import jit as xla_jit
+from ..problem import (
+    constraint_names, interpolate, interval_constraints, joint_physical, n_dof, node_constraints_from, objective, start_state,
+    terminal_residual, torques_and_wrenches,
+)
 from ..scenario.scenario import Scenario, load_scenario
-from .al import Multipliers, SolverState, constraints, violation
+from .al import Constraints, Multipliers, SolverState, constraints, violation
 from .driver import run
 from .init import initial_guess, rollout
 from .options import SolverOptions
@@ -89,18 +93,44 @@ def _solve_core(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOpt
     return run(scen, s0, v0, lam0, rho0, opts)
 
 
+def _default_start(scen: Scenario, opts: SolverOptions):
+    """(s0, v0, lam0, rho0, feasible, reason, compile seconds) of the default initial guess."""
+    exe, ct = _compiled("init", _initial, (opts.init_margin,), scen)
+    guess, lam0 = exe(scen)
+    feasible, reason = bool(guess.feasible), ""
+    if not feasible:
+        row = int(guess.worst_row)
+        which = constraint_names(scen)[row] if row >= 0 else "jerk"
+        reason = (
+            f"no slow rest-to-rest motion meets the constraints: the largest normalised constraint ({which}) "
+            f"stays at {float(guess.max_constraint):+.3g} > -{opts.init_margin} even at t_e = 200 s; "
+            f"a cup that slips or tips at rest, or a torque limit below the static load, does this"
+        )
+    return guess.s, guess.v, lam0, jnp.asarray(opts.rho_init), feasible, reason, ct
+
+
 def postprocess(scen: Scenario, st: SolverState, fine_factor: int) -> dict:
     """Physical trajectory, torques, wrenches, margins, fine-grid violation and KKT residual of a
     solver state (pure JAX; shared by ``solve`` and ``functional.solve_jax``)."""
     n, N = n_dof(scen), scen.N
     s, v = st.s, st.v
-    ph = jax.vmap(lambda x: joint_physical(scen, x))(s)
     te = s[0, 3 * n]
-    tau, wrench = jax.vmap(lambda q, qd, qdd: torques_and_wrenches(scen, q, qd, qdd))(ph.q, ph.qd, ph.qdd)
-    c = constraints(scen, s, v)
     thetas = (jnp.arange(1, fine_factor) / fine_factor).astype(s.dtype)
     fine_s = jax.vmap(lambda x, u: jax.vmap(lambda th: interpolate(x, u, th, N))(thetas))(s[:-1], v)
-    fine_c = jax.vmap(jax.vmap(lambda x: node_constraints(scen, x)))(fine_s)
+
+    def at_state(x):
+        # one Newton-Euler pass per state gives the torques, wrenches and node constraints
+        ph_x = joint_physical(scen, x)
+        tau_x, wrench_x = torques_and_wrenches(scen, ph_x.q, ph_x.qd, ph_x.qdd)
+        return ph_x, tau_x, wrench_x, node_constraints_from(scen, ph_x, tau_x, wrench_x)
+
+    # the nodes and the fine grid between them in one batch
+    ph_all, tau_all, wrench_all, c_all = jax.vmap(at_state)(jnp.concatenate([s, fine_s.reshape(-1, s.shape[1])]))
+    ph = jax.tree_util.tree_map(lambda a: a[: N + 1], ph_all)
+    tau, wrench = tau_all[: N + 1], wrench_all[: N + 1]
+    ci = jax.vmap(lambda x, u: interval_constraints(scen, x, u))(s[:-1], v)
+    c = Constraints(c_all[: N + 1], ci, terminal_residual(scen, s[-1]))
+    fine_c = c_all[N + 1 :]
     viol = violation(c)
     fine_viol = jnp.maximum(viol, jnp.max(jnp.maximum(fine_c, 0.0)))
     from .al import kkt_residual
@@ -137,7 +167,7 @@ def _compiled(name: str, fn, static: tuple, *args):
     if key in _COMPILED:
         return _COMPILED[key], 0.0
     t0 = time.perf_counter()
-    exe = jax.jit(lambda *a: fn(*a, *static)).lower(*args).compile()
+    exe = xla_jit(lambda *a: fn(*a, *static)).lower(*args).compile()
     _COMPILED[key] = exe
     return exe, time.perf_counter() - t0
 
@@ -149,7 +179,9 @@ def solve(scenario_or_problem: Any, *, options: SolverOptions | None = None, ini
       scenario_or_problem: a ``Scenario`` (or a built-in name / TOML path).
       options: ``SolverOptions`` (defaults if None).
       init: a previous ``Solution`` of a problem with the same structure: warm start from its
-        iterate, multipliers and penalty.
+        iterate, multipliers and penalty. Where the interior-point method cannot start from it
+        (not strictly feasible for this scenario even slowed down), the default initial guess
+        is used and ``solution.reason`` says so.
     Returns a ``Solution``; check ``solution.status`` / ``solution.message``.
 
     Called with traced numbers (inside ``jax.jit``, ``jax.vmap``, ``jax.grad``), it runs the
@@ -171,21 +203,8 @@ def solve(scenario_or_problem: Any, *, options: SolverOptions | None = None, ini
     opts = options or SolverOptions()
     compile_time = 0.0
     reason = ""
-    if init is None:
-        exe, ct = _compiled("init", _initial, (opts.init_margin,), scen)
-        compile_time += ct
-        guess, lam0 = exe(scen)
-        s0, v0, rho0 = guess.s, guess.v, jnp.asarray(opts.rho_init)
-        feasible = bool(guess.feasible)
-        if not feasible:
-            row = int(guess.worst_row)
-            which = constraint_names(scen)[row] if row >= 0 else "jerk"
-            reason = (
-                f"no slow rest-to-rest motion meets the constraints: the largest normalised constraint ({which}) "
-                f"stays at {float(guess.max_constraint):+.3g} > -{opts.init_margin} even at t_e = 200 s; "
-                f"a cup that slips or tips at rest, or a torque limit below the static load, does this"
-            )
-    else:
+    warm_fallback = False  # init given, but the interior point could not start from it
+    if init is not None:
         n = n_dof(scen)
         if np.shape(init.s) != (scen.N + 1, 3 * n + 1):
             raise ValueError(f"init has state shape {np.shape(init.s)}; this scenario needs {(scen.N + 1, 3 * n + 1)}")
@@ -194,21 +213,31 @@ def solve(scenario_or_problem: Any, *, options: SolverOptions | None = None, ini
         s0 = rollout(y0, init.s[0, 3 * n], init.v, scen.N)
         v0, lam0, rho0 = init.v, init.multipliers, jnp.asarray(init.rho)
         feasible = True
+    else:
+        s0, v0, lam0, rho0, feasible, reason, ct = _default_start(scen, opts)
+        compile_time += ct
 
+    st, solve_time = SolverState(
+        s=s0, v=v0, lam=lam0, rho=rho0, reg=jnp.asarray(0.0), outer=jnp.asarray(0), inner_total=jnp.asarray(0),
+        violation=jnp.asarray(np.inf), kkt=jnp.asarray(np.inf), status=jnp.asarray(int(Status.INFEASIBLE)),
+        done=jnp.asarray(True), stall=jnp.asarray(0), still=jnp.asarray(0),
+    ), 0.0
     if feasible:
         exe, ct = _compiled("solve", _solve_core, (opts,), scen, s0, v0, lam0, rho0)
         compile_time += ct
         t0 = time.perf_counter()
-        st = exe(scen, s0, v0, lam0, rho0)
-        jax.block_until_ready(st)
+        st = jax.block_until_ready(exe(scen, s0, v0, lam0, rho0))
         solve_time = time.perf_counter() - t0
-    else:
-        st = SolverState(
-            s=s0, v=v0, lam=lam0, rho=rho0, reg=jnp.asarray(0.0), outer=jnp.asarray(0), inner_total=jnp.asarray(0),
-            violation=jnp.asarray(np.inf), kkt=jnp.asarray(np.inf), status=jnp.asarray(int(Status.INFEASIBLE)),
-            done=jnp.asarray(True), stall=jnp.asarray(0), still=jnp.asarray(0),
-        )
-        solve_time = 0.0
+        if init is not None and int(st.status) == int(Status.INFEASIBLE) and int(st.outer) == 0:
+            # the interior point found no strictly feasible start near the warm start (not even
+            # slowed down: tighter friction, say): solve from the default guess instead
+            warm_fallback = True
+            s0, v0, lam0, rho0, feasible, reason, ct = _default_start(scen, opts)
+            compile_time += ct
+            if feasible:
+                t0 = time.perf_counter()
+                st = jax.block_until_ready(exe(scen, s0, v0, lam0, rho0))
+                solve_time += time.perf_counter() - t0
 
     exe, ct = _compiled("post", postprocess, (opts.fine_factor,), scen, st)
     compile_time += ct
@@ -219,6 +248,9 @@ def solve(scenario_or_problem: Any, *, options: SolverOptions | None = None, ini
         status, reason = int(Status.MAX_ITERATIONS), "converged flag overridden: violation above tol_feas"
     if status == int(Status.MAX_ITERATIONS) and float(post["max_violation"]) > opts.tol_feas:
         reason = reason or f"largest violation {float(post['max_violation']):.2e} > tol_feas {opts.tol_feas:g}"
+    if warm_fallback:
+        note = "the warm start is not strictly feasible here (not even slowed down): solved from the default initial guess"
+        reason = f"{reason}; {note}" if reason else note
     kkt = jnp.maximum(post["stationarity"], post["complementarity"])
     return Solution(
         status=jnp.asarray(status),

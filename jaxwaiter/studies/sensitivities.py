@@ -18,6 +18,7 @@ from typing import Any
 
 import jax
 
+from .._xla import jit as xla_jit
 from ..scenario.scenario import Scenario
 from ..solver.functional import WarmStart, default_start, solve_jax, warm_start_from
 from ..solver.options import SolverOptions
@@ -36,16 +37,16 @@ def _functions(scen: Scenario, opts: SolverOptions):
             return sol.t_e, sol
 
         _FNS[key] = (
-            jax.jit(lambda sc: default_start(sc, opts)),
-            jax.jit(warm_start_from),
-            jax.jit(jax.value_and_grad(te, has_aux=True)),
+            xla_jit(lambda sc: default_start(sc, opts)),
+            xla_jit(warm_start_from),
+            xla_jit(jax.value_and_grad(te, has_aux=True)),
         )
     return _FNS[key]
 
 
 def optimal_time_gradient(scen: Scenario, options: SolverOptions | None = None, init: Solution | None = None):
     """(solution, d t_e*/d scenario) of one scenario; ``init`` warm-starts from a solution of the
-    same structure. The gradient is meaningful where the solution's status is converged or
+    same structure (the default guess where the interior point cannot start from it). The gradient is meaningful where the solution's status is converged or
     acceptable (check ``solution.status``); where the default start is infeasible the status
     says so."""
     from ..solver.status import Status
@@ -54,11 +55,12 @@ def optimal_time_gradient(scen: Scenario, options: SolverOptions | None = None, 
     enable_persistent_cache()
     opts = options or SolverOptions()
     start, warm_from, vg = _functions(scen, opts)
-    if init is None:
-        warm, feasible = start(scen)
-    else:
-        warm, feasible = warm_from(scen, init), True
+    warm, feasible = (warm_from(scen, init), True) if init is not None else start(scen)
     (_, sol), grad = vg(scen, warm)
+    if init is not None and int(sol.status) == int(Status.INFEASIBLE) and int(sol.outer_iterations) == 0:
+        # the interior point found no strictly feasible start near the warm start: the default guess
+        warm, feasible = start(scen)
+        (_, sol), grad = vg(scen, warm)
     if not bool(feasible):
         sol = type(sol)(**{**sol.__dict__, "status": jnp.asarray(int(Status.INFEASIBLE))})
     return sol, grad
