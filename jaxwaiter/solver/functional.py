@@ -130,4 +130,4 @@ def solve_jax(scen: Scenario, options: SolverOptions | None = None, init: Soluti
     )
 
 
-__all__ = ["warm_start_usable", "WarmStart", "default_start", "solve_jax", "warm_start_from"]
+__all__ = ["WarmStart", "default_start", "solve_jax", "warm_start_from", "warm_start_usable"]

@@ -49,8 +49,9 @@ ACTIVE_REL = 1e-6
 NEWTON_EULER = "arrays"
 """The form of the Newton-Euler pass in the tangent rule (``problem.NEWTON_EULER_FORMS``; same
 numbers as the solver's 'components'). Reverse mode transposes the rule, which differentiates
-the node constraints three times: from the component form that program took over 16 GB to
-compile (paper, N = 30), from the array form 3.9 GB and 100 s."""
+the node constraints three times: from the component form the compile of that program was
+killed at 16 GB (paper, N = 30), from the array form it peaks at 3.9 GB and takes 100 s (the
+whole ``optimal_time_gradient`` call, initial guess and solve included: 4.8 GB, 134 s)."""
 
 
 def _z_of(scen: Scenario, s, v):
