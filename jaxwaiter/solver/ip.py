@@ -13,7 +13,9 @@ iteration:
    ``riccati.py`` (t_e a constant state), with Levenberg-Marquardt damping raised within the
    iteration until the step is finite and a descent direction;
 3. a backtracking line search on the barrier merit that keeps every slack -c above
-   1 % of its value (fraction to the boundary, nonlinear constraints evaluated exactly);
+   1 % of its value (fraction to the boundary, nonlinear constraints evaluated exactly),
+   halving from the longest step that keeps the linearised slacks above 5 % of theirs
+   (``ip_tau_linear``);
 4. the dual step z + alpha_z dz (fraction to the boundary) and Ipopt's safeguard
    z in [mu / (kappa w), kappa mu / w];
 5. Ipopt's monotone barrier rule: once the barrier problem's error is below 10 mu,
@@ -328,6 +330,15 @@ def interior_point(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: Solver
             ds = jnp.where(finite, stp.ds, 0.0)
             dv = jnp.where(finite, stp.dv, 0.0)
             a_max = jnp.minimum(1.0, 0.3 * te / jnp.maximum(jnp.abs(ds[0, 3 * n]), 1e-300))
+            if opts.ip_tau_linear > 0.0:
+                # the first trial stops where a linearised slack would fall below
+                # 1 - ip_tau_linear of its value: after a cut of mu the active slacks must
+                # shrink by up to 1000x, and halving from alpha = 1 (rejected by the fraction to
+                # the boundary) shrank them 2x per iteration
+                dc_n = jnp.einsum("kmi,ki->km", d.j_node, ds)
+                dc_i = jnp.einsum("kmi,ki->km", d.j_int, jnp.concatenate([ds[:-1], dv], axis=1))
+                a_lin = jnp.minimum(_max_step(w_n, -dc_n, opts.ip_tau_linear), _max_step(w_i, -dc_i, opts.ip_tau_linear))
+                a_max = jnp.minimum(a_max, a_lin)
             descent = finite & (slope < 0.0)
 
             # sequential backtracking (most iterations take the first or second trial; a

@@ -84,6 +84,12 @@ class SolverOptions:
     """Linear factor of the barrier update mu <- max(mu_min, min(kappa_mu mu, mu^1.5))."""
     ip_rho_terminal: float = 1e6
     """Penalty on the (linear) terminal residual in the interior-point merit."""
+    ip_tau_linear: float = 0.95
+    """The line search starts at the longest step (<= 1) that keeps every linearised slack
+    -c - alpha J d above 1 - this of -c (Ipopt's fraction to the boundary, on the linear model;
+    the exact constraints must stay above 1 % of their slack); 0 starts at 1. Measured
+    (N = 150, 2-core CPU): 0.95 takes 46 / 26 / 39 iterations on the paper / UR5e / Panda
+    scenarios, 0 took 53 / 34 / 42."""
     ip_reg_init: float = 1e-6
     """Initial Levenberg-Marquardt damping of the interior-point steps."""
     ip_reg_min: float = 1e-10

@@ -28,7 +28,7 @@ from .driver import run
 from .init import initial_guess, rollout
 from .options import SolverOptions
 from .solution import Solution
-from .status import Status
+from .status import Status, stopped_at_start
 
 _COMPILED: dict[Any, Any] = {}
 _CACHE_SET = False
@@ -228,7 +228,7 @@ def solve(scenario_or_problem: Any, *, options: SolverOptions | None = None, ini
         t0 = time.perf_counter()
         st = jax.block_until_ready(exe(scen, s0, v0, lam0, rho0))
         solve_time = time.perf_counter() - t0
-        if init is not None and int(st.status) == int(Status.INFEASIBLE) and int(st.outer) == 0:
+        if init is not None and stopped_at_start(st.status, st.outer):
             # the interior point found no strictly feasible start near the warm start (not even
             # slowed down: tighter friction, say): solve from the default guess instead
             warm_fallback = True

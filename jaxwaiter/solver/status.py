@@ -29,3 +29,10 @@ MESSAGES = {
     Status.NAN: "NaN detected: the iteration produced non-finite values; last finite iterate returned",
     Status.ACCEPTABLE: "acceptable: constraints hold and t_e stalled, but the KKT residual is above tol_kkt",
 }
+
+
+def stopped_at_start(status, iterations) -> bool:
+    """Whether a (host-side) solve stopped INFEASIBLE before its first iteration: with a warm
+    start, the interior point found no strictly feasible iterate near it (not even slowed down),
+    and the callers (``solve``, ``optimal_time_gradient``) re-solve from the default guess."""
+    return int(status) == int(Status.INFEASIBLE) and int(iterations) == 0

@@ -49,7 +49,7 @@ def optimal_time_gradient(scen: Scenario, options: SolverOptions | None = None, 
     same structure (the default guess where the interior point cannot start from it). The gradient is meaningful where the solution's status is converged or
     acceptable (check ``solution.status``); where the default start is infeasible the status
     says so."""
-    from ..solver.status import Status
+    from ..solver.status import Status, stopped_at_start
     import jax.numpy as jnp
 
     enable_persistent_cache()
@@ -57,7 +57,7 @@ def optimal_time_gradient(scen: Scenario, options: SolverOptions | None = None, 
     start, warm_from, vg = _functions(scen, opts)
     warm, feasible = (warm_from(scen, init), True) if init is not None else start(scen)
     (_, sol), grad = vg(scen, warm)
-    if init is not None and int(sol.status) == int(Status.INFEASIBLE) and int(sol.outer_iterations) == 0:
+    if init is not None and stopped_at_start(sol.status, sol.outer_iterations):
         # the interior point found no strictly feasible start near the warm start: the default guess
         warm, feasible = start(scen)
         (_, sol), grad = vg(scen, warm)
