@@ -41,7 +41,8 @@ class SolverOptions:
     """Sufficient-decrease constant of the line search."""
     n_alpha: int = 12
     """Step lengths 1, 1/2, ..., 2^-(n_alpha-1) of the line search ('al': all tried in
-    parallel; 'ip': one after another until one is accepted)."""
+    parallel; 'ip': one after another until one is accepted, times the first trial of
+    ``ip_tau_linear``)."""
     t_min: float = 1e-3
     """Smallest admissible final time (s)."""
     init_margin: float = 0.1
