@@ -197,6 +197,13 @@ def _merit_of(scen: Scenario, s, v, c: Constraints, lam_t, rho_t, mu, w_ref_node
     return jnp.where(ok & jnp.isfinite(val), val, jnp.inf)
 
 
+def _linear_change(d: _Derivs, ds, dv):
+    """(J_node ds [N+1, m], J_int [ds; dv] [N, 2n]): the constraints' change predicted by
+    their linearisation along the step (ds [N+1, ns], dv [N, n])."""
+    xu = jnp.concatenate([ds[:-1], dv], axis=1)
+    return jnp.einsum("kmi,ki->km", d.j_node, ds), jnp.einsum("kmi,ki->km", d.j_int, xu)
+
+
 def _max_step(x, dx, tau=FRACTION_TO_BOUNDARY):
     """Largest alpha in (0, 1] with x + alpha dx >= (1 - tau) x (x > 0)."""
     ratio = jnp.where(dx < 0.0, -tau * x / jnp.where(dx < 0.0, dx, -1.0), jnp.inf)
@@ -335,8 +342,7 @@ def interior_point(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: Solver
                 # 1 - ip_tau_linear of its value: after a cut of mu the active slacks must
                 # shrink by up to 1000x, and halving from alpha = 1 (rejected by the fraction to
                 # the boundary) shrank them 2x per iteration
-                dc_n = jnp.einsum("kmi,ki->km", d.j_node, ds)
-                dc_i = jnp.einsum("kmi,ki->km", d.j_int, jnp.concatenate([ds[:-1], dv], axis=1))
+                dc_n, dc_i = _linear_change(d, ds, dv)
                 a_lin = jnp.minimum(_max_step(w_n, -dc_n, opts.ip_tau_linear), _max_step(w_i, -dc_i, opts.ip_tau_linear))
                 a_max = jnp.minimum(a_max, a_lin)
             descent = finite & (slope < 0.0)
@@ -376,9 +382,9 @@ def interior_point(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: Solver
         s_new = rollout(y0, (s + al * ds)[0, 3 * n], v + al * dv, scen.N)
         v_new = v + al * dv
         # dual step: z + dz = mu / w + sigma J dx (linearised complementarity)
-        xu_d = jnp.concatenate([ds[:-1], dv], axis=1)
-        dz_n = mu / w_n - z.node + (z.node / w_n) * jnp.einsum("kmi,ki->km", d.j_node, ds)
-        dz_i = mu / w_i - z.interval + (z.interval / w_i) * jnp.einsum("kmi,ki->km", d.j_int, xu_d)
+        dc_n, dc_i = _linear_change(d, ds, dv)
+        dz_n = mu / w_n - z.node + (z.node / w_n) * dc_n
+        dz_i = mu / w_i - z.interval + (z.interval / w_i) * dc_i
         az = jnp.minimum(_max_step(z.node, dz_n), _max_step(z.interval, dz_i))
         az = jnp.where(acc, az, 0.0)
         wn_new, wi_new = jnp.maximum(-c_new.node, 1e-300), jnp.maximum(-c_new.interval, 1e-300)
