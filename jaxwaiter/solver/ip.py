@@ -34,6 +34,7 @@ from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ..problem import (
     control_scale,
@@ -53,7 +54,7 @@ from ..scenario.scenario import Scenario
 from .al import Constraints, Multipliers, SolverState, constraints, defects, scaled_stationarity, violation
 from .init import max_constraint, rollout
 from .options import SolverOptions
-from .riccati import QuadraticModel, solve_step
+from .riccati import QuadraticModel, back_substitute, factorize
 from .status import Status
 
 FRACTION_TO_BOUNDARY = 0.99
@@ -139,18 +140,29 @@ def _derivatives(scen: Scenario, s, v, z_node, z_int, exact: bool) -> _Derivs:
     else:
         c_n, j_n, h_n = jax.vmap(lambda x, z: _value_jac_whess(lambda y: node_constraints(scen, y), x, z, exact))(s, z_node)
 
+    # the jerk rows and the smoothing term of an interval depend on (t_e, v) only: differentiate
+    # in those n + 1 variables and scatter into [ns + n] (a quarter of the tangents)
+    sub = np.array([3 * n, *range(ns, ns + n)])
+
     def int_one(xu, z):
+        def full(y):
+            return xu.at[sub].set(y)
+
         def cfun(y):
-            return interval_constraints(scen, y[:ns], y[ns:])
+            xf = full(y)
+            return interval_constraints(scen, xf[:ns], xf[ns:])
 
         def obj(y):
-            r = smoothing_residual(scen, y[:ns], y[ns:])
+            xf = full(y)
+            r = smoothing_residual(scen, xf[:ns], xf[ns:])
             return jnp.sum(r * r)
 
-        c, jac, hz = _value_jac_whess(cfun, xu, z, True)  # cheap: always exact
-        g_obj = jax.grad(obj)(xu)
-        h_obj = jax.hessian(obj)(xu)
-        return c, jac, hz + h_obj, g_obj
+        y = xu[sub]
+        c, jac_y, hz = _value_jac_whess(cfun, y, z, True)  # cheap: always exact
+        jac = jnp.zeros((c.shape[0], xu.shape[0]), xu.dtype).at[:, sub].set(jac_y)
+        g_obj = jnp.zeros_like(xu).at[sub].set(jax.grad(obj)(y))
+        h = jnp.zeros((xu.shape[0], xu.shape[0]), xu.dtype).at[np.ix_(sub, sub)].set(hz + jax.hessian(obj)(y))
+        return c, jac, h, g_obj
 
     xu = jnp.concatenate([s[:-1], v], axis=1)
     c_i, j_i, h_i, g_i = jax.vmap(int_one)(xu, z_int)
@@ -236,6 +248,11 @@ def _print_progress(it, te, viol, stat, comp, gap, mu, reg):
           f"mu {float(mu):.0e}  reg {float(reg):.0e}", flush=True)
 
 
+def _print_step(alpha, alpha_first, tries, reg, jn, rn, ji, ri, wj, zj, m):
+    print(f"         step alpha {float(alpha):.3e} (first trial {float(alpha_first):.3e})  damping tries {int(tries)}  reg {float(reg):.0e}"
+          f"  node row {int(jn) % int(m)} at node {int(jn) // int(m)}: {float(rn):.2e} (w {float(wj):.1e} z {float(zj):.1e}); interval {int(ji)}: {float(ri):.2e}", flush=True)
+
+
 def stationarity(scen: Scenario, s, d: _Derivs, z_node, z_int, lam_terminal):
     """Scaled stationarity of the Lagrangian J + z^T c + lam^T r with the dynamics eliminated,
     from the per-stage gradients and the adjoint of the (linear) roll-out: the quantity of
@@ -267,6 +284,7 @@ def interior_point(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: Solver
     starting duals (raised to mu / w where smaller) and ``rho0`` is ignored (rho_T is
     ``opts.ip_rho_terminal``)."""
     n = n_dof(scen)
+    ns = 3 * n + 1
     dtype = s0.dtype
     a, b = integrator_matrices(n, scen.N, dtype=dtype)
     y0 = start_state(scen)
@@ -331,7 +349,26 @@ def interior_point(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: Solver
         m0 = _merit_of(scen, s, v, c_here, lam_t, rho_t, mu)
 
         def attempt(reg):
-            stp = solve_step(model, a, b, dfc, y0 - s[0, : 3 * n], 3 * n, reg / scale_v, jnp.reshape(reg / te**2, (1,)))
+            fac = factorize(model, a, b, 3 * n, reg / scale_v, jnp.reshape(reg / te**2, (1,)))
+            stp = back_substitute(fac, model.g_s, model.g_v, a, b, dfc, y0 - s[0, : 3 * n], 3 * n)
+            r_n, r_i = jnp.zeros_like(w_n), jnp.zeros_like(w_i)
+            if opts.ip_corrector:
+                # Mehrotra's second-order correction of the complementarity at the same mu:
+                # w z = mu linearised drops dw dz; where a dual must grow several-fold the
+                # predictor's slack overshoots by the same factor (a ~ 1 / (1 + dz / z))
+                pc_n, pc_i = _linear_change(d, stp.ds, stp.dv)
+                r_n = -pc_n * (mu / w_n - z.node + (z.node / w_n) * pc_n)  # dw dz
+                r_i = -pc_i * (mu / w_i - z.interval + (z.interval / w_i) * pc_i)
+                r_n = jnp.where(jnp.all(jnp.isfinite(r_n)), r_n, 0.0)
+                r_i = jnp.where(jnp.all(jnp.isfinite(r_i)), r_i, 0.0)
+                gn = jnp.einsum("kmi,km->ki", d.j_node, -r_n / w_n)
+                gi = jnp.einsum("kmi,km->ki", d.j_int, -r_i / w_i)
+                g_s_c, g_v_c = model.g_s + gn.at[:-1].add(gi[:, :ns]), model.g_v + gi[:, ns:]
+                stp_c = back_substitute(fac, g_s_c, g_v_c, a, b, dfc, y0 - s[0, : 3 * n], 3 * n)
+                slope_c = jnp.sum(model.g_s * stp_c.ds) + jnp.sum(model.g_v * stp_c.dv)
+                use = jnp.all(jnp.isfinite(stp_c.ds)) & jnp.all(jnp.isfinite(stp_c.dv)) & (slope_c < 0.0)
+                stp = jax.tree_util.tree_map(lambda c_, p_: jnp.where(use, c_, p_), stp_c, stp)
+                r_n, r_i = jnp.where(use, r_n, 0.0), jnp.where(use, r_i, 0.0)
             slope = jnp.sum(model.g_s * stp.ds) + jnp.sum(model.g_v * stp.dv)
             finite = jnp.all(jnp.isfinite(stp.ds)) & jnp.all(jnp.isfinite(stp.dv)) & jnp.isfinite(slope)
             ds = jnp.where(finite, stp.ds, 0.0)
@@ -362,7 +399,7 @@ def interior_point(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: Solver
 
             # the accepted trial's constraints serve the dual update (no further evaluation)
             j, ok, c_try = jax.lax.while_loop(ls_cond, ls_body, (jnp.zeros((), jnp.int32), jnp.zeros((), bool), c_here))
-            return ok, jnp.where(ok, a_max * 0.5**j, 0.0), a_max, ds, dv, jax.tree_util.tree_map(lambda a_, b_: jnp.where(ok, a_, b_), c_try, c_here)
+            return ok, jnp.where(ok, a_max * 0.5**j, 0.0), a_max, ds, dv, jax.tree_util.tree_map(lambda a_, b_: jnp.where(ok, a_, b_), c_try, c_here), r_n, r_i
 
         def retry_cond(x):
             k, reg, acc = x[0], x[1], x[2]
@@ -371,20 +408,26 @@ def interior_point(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: Solver
         def retry_body(x):
             k, reg = x[0], x[1]
             reg = jnp.where(k == 0, reg, jnp.maximum(reg * 10.0, 1e-8))
-            acc, al, a_max, ds, dv, c_acc = attempt(reg)
-            return k + 1, reg, acc, al, a_max, ds, dv, c_acc
+            acc, al, a_max, ds, dv, c_acc, r_n, r_i = attempt(reg)
+            return k + 1, reg, acc, al, a_max, ds, dv, c_acc, r_n, r_i
 
         zeros_s, zeros_v = jnp.zeros_like(s), jnp.zeros_like(v)
-        k, reg, acc, al, a_max, ds, dv, c_new = jax.lax.while_loop(
+        k, reg, acc, al, a_max, ds, dv, c_new, r_n, r_i = jax.lax.while_loop(
             retry_cond, retry_body, (jnp.zeros((), jnp.int32), st.reg, jnp.zeros((), bool), jnp.zeros((), dtype),
-                                     jnp.ones((), dtype), zeros_s, zeros_v, c_here)
+                                     jnp.ones((), dtype), zeros_s, zeros_v, c_here, jnp.zeros_like(w_n), jnp.zeros_like(w_i))
         )
+        if opts.verbose >= 2:
+            dcn, dci = _linear_change(d, ds, dv)
+            rn = jnp.where(dcn > 0.0, w_n / jnp.where(dcn > 0.0, dcn, 1.0), jnp.inf)
+            ri = jnp.where(dci > 0.0, w_i / jnp.where(dci > 0.0, dci, 1.0), jnp.inf)
+            jn, ji = jnp.argmin(rn), jnp.argmin(ri)
+            jax.debug.callback(_print_step, al, a_max, k, reg, jn, rn.reshape(-1)[jn], ji, ri.reshape(-1)[ji], w_n.reshape(-1)[jn], z.node.reshape(-1)[jn], w_n.shape[1])
         s_new = rollout(y0, (s + al * ds)[0, 3 * n], v + al * dv, scen.N)
         v_new = v + al * dv
         # dual step: z + dz = mu / w + sigma J dx (linearised complementarity)
         dc_n, dc_i = _linear_change(d, ds, dv)
-        dz_n = mu / w_n - z.node + (z.node / w_n) * dc_n
-        dz_i = mu / w_i - z.interval + (z.interval / w_i) * dc_i
+        dz_n = (mu - r_n) / w_n - z.node + (z.node / w_n) * dc_n
+        dz_i = (mu - r_i) / w_i - z.interval + (z.interval / w_i) * dc_i
         az = jnp.minimum(_max_step(z.node, dz_n), _max_step(z.interval, dz_i))
         az = jnp.where(acc, az, 0.0)
         wn_new, wi_new = jnp.maximum(-c_new.node, 1e-300), jnp.maximum(-c_new.interval, 1e-300)

@@ -91,8 +91,16 @@ class SolverOptions:
     the exact constraints must stay above 1 % of their slack); 0 starts at 1. Measured
     (N = 150, 2-core CPU): 0.95 takes 46 / 26 / 39 iterations on the paper / UR5e / Panda
     scenarios, 0 took 53 / 34 / 42."""
-    ip_reg_init: float = 1e-6
-    """Initial Levenberg-Marquardt damping of the interior-point steps."""
+    ip_corrector: bool = True
+    """Mehrotra's second-order correction of the complementarity at the same mu (a second
+    Riccati solve per damping try, kept where it is a descent direction of the barrier merit).
+    Measured (N = 150, 2-core CPU, with ``ip_reg_init`` = 1e-6): 36 / 23 / 35 iterations on the
+    paper / UR5e / Panda scenarios, 46 / 26 / 39 without."""
+    ip_reg_init: float = 0.1
+    """Initial Levenberg-Marquardt damping of the interior-point steps (lowered 3x after every
+    step taken with the first damping). Measured with the corrector, paper / UR5e / Panda
+    iterations: 1e-6: 36 / 23 / 35; 1e-2: 37 / - / 31; 0.1: 32 / 21 / 27; 1: 31 / 23 / 29;
+    10: 28 / 28 / 28."""
     ip_reg_min: float = 1e-10
     """Smallest damping of the interior-point steps."""
     ip_reg_tries: int = 8

@@ -31,40 +31,60 @@ class Step(NamedTuple):
     dv: Any
 
 
-def solve_step(model: QuadraticModel, a, b, defects, ds0_fixed, n_fixed: int, reg_v, reg_free) -> Step:
-    """Backward Riccati sweep, then forward roll-out of the step. ``reg_v`` [nv] is added to
-    the diagonal of every Q_vv and ``reg_free`` [ns - n_fixed] to the free part of the initial
-    value function (Levenberg-Marquardt damping in the caller's scaling)."""
-    ns = a.shape[0]
+class Factorization(NamedTuple):
+    """The matrix part of the backward sweep, reusable for another gradient (``back_substitute``):
+    ``p_next`` [N, ns, ns] value-function Hessians P_{k+1}, ``chol`` [N, nv, nv] Cholesky
+    factors of Q_vv, ``gain`` [N, nv, ns] feedback gains, ``p_free`` [ns - n_fixed, ns - n_fixed]
+    (damped) and ``p_free_row`` [ns - n_fixed, ns] of the initial value function P_0."""
 
-    def backward(carry, xs):
-        p_mat, p_vec = carry
-        h_ss, h_sv, h_vv, g_s, g_v, d = xs
-        pd = p_vec + p_mat @ d
+    p_next: Any
+    chol: Any
+    gain: Any
+    p_free: Any
+    p_free_row: Any
+
+
+def factorize(model: QuadraticModel, a, b, n_fixed: int, reg_v, reg_free) -> Factorization:
+    """Backward Riccati sweep of the Hessians of ``model`` (its gradients are not used).
+    ``reg_v`` [nv] is added to the diagonal of every Q_vv and ``reg_free`` [ns - n_fixed] to the
+    free part of the initial value function (Levenberg-Marquardt damping in the caller's scaling)."""
+
+    def backward(p_mat, xs):
+        h_ss, h_sv, h_vv = xs
         q_ss = h_ss + a.T @ p_mat @ a
         q_vs = h_sv.T + b.T @ p_mat @ a
-        q_vv = h_vv + b.T @ p_mat @ b
-        q_vv = q_vv + jnp.diag(reg_v)
-        q_s = g_s + a.T @ pd
-        q_v = g_v + b.T @ pd
-        chol = jax.scipy.linalg.cho_factor(q_vv)
-        gain = -jax.scipy.linalg.cho_solve(chol, q_vs)
-        ff = -jax.scipy.linalg.cho_solve(chol, q_v)
+        q_vv = h_vv + b.T @ p_mat @ b + jnp.diag(reg_v)
+        chol = jnp.linalg.cholesky(q_vv)
+        gain = -jax.scipy.linalg.cho_solve((chol, True), q_vs)
         p_new = q_ss + q_vs.T @ gain
-        p_new = 0.5 * (p_new + p_new.T)
-        p_vec_new = q_s + q_vs.T @ ff
-        return (p_new, p_vec_new), (gain, ff)
+        return 0.5 * (p_new + p_new.T), (p_mat, chol, gain)
 
-    xs = (model.h_ss[:-1], model.h_sv, model.h_vv, model.g_s[:-1], model.g_v, defects)
-    (p0, p0_vec), (gains, ffs) = jax.lax.scan(backward, (model.h_ss[-1], model.g_s[-1]), xs, reverse=True)
+    xs = (model.h_ss[:-1], model.h_sv, model.h_vv)
+    p0, (p_next, chol, gain) = jax.lax.scan(backward, model.h_ss[-1], xs, reverse=True)
+    return Factorization(p_next, chol, gain, p0[n_fixed:, n_fixed:] + jnp.diag(reg_free), p0[n_fixed:, :])
+
+
+def back_substitute(fac: Factorization, g_s, g_v, a, b, defects, ds0_fixed, n_fixed: int) -> Step:
+    """The step for gradients ``g_s`` [N+1, ns], ``g_v`` [N, nv] from a ``factorize``d model:
+    the vector part of the backward sweep, then the forward roll-out."""
+    ns = a.shape[0]
+
+    def backward(p_vec, xs):
+        p_mat, chol, gain, gs, gv, d = xs
+        pd = p_vec + p_mat @ d
+        q_s = gs + a.T @ pd
+        q_v = gv + b.T @ pd
+        ff = -jax.scipy.linalg.cho_solve((chol, True), q_v)
+        return q_s + gain.T @ q_v, ff
+
+    xs = (fac.p_next, fac.chol, fac.gain, g_s[:-1], g_v, defects)
+    p0_vec, ffs = jax.lax.scan(backward, g_s[-1], xs, reverse=True)
 
     # initial step: fixed part given, free part minimises the value function
     free = jnp.arange(ns) >= n_fixed
     ds_fixed = jnp.where(free, 0.0, jnp.pad(ds0_fixed, (0, ns - n_fixed)))
-    p_ff = p0[n_fixed:, n_fixed:]
-    p_ff = p_ff + jnp.diag(reg_free)
-    rhs = p0_vec[n_fixed:] + p0[n_fixed:, :] @ ds_fixed
-    ds_free = -jnp.linalg.solve(p_ff, rhs)
+    rhs = p0_vec[n_fixed:] + fac.p_free_row @ ds_fixed
+    ds_free = -jnp.linalg.solve(fac.p_free, rhs)
     ds0 = ds_fixed + jnp.pad(ds_free, (n_fixed, 0))
 
     def forward(ds, xs):
@@ -72,5 +92,14 @@ def solve_step(model: QuadraticModel, a, b, defects, ds0_fixed, n_fixed: int, re
         dv = gain @ ds + ff
         return a @ ds + b @ dv + d, (ds, dv)
 
-    ds_last, (ds_all, dv_all) = jax.lax.scan(forward, ds0, (gains, ffs, defects))
+    ds_last, (ds_all, dv_all) = jax.lax.scan(forward, ds0, (fac.gain, ffs, defects))
     return Step(jnp.concatenate([ds_all, ds_last[None]], axis=0), dv_all)
+
+
+def solve_step(model: QuadraticModel, a, b, defects, ds0_fixed, n_fixed: int, reg_v, reg_free) -> Step:
+    """Backward Riccati sweep, then forward roll-out of the step (``factorize`` then
+    ``back_substitute``). ``reg_v`` [nv] is added to the diagonal of every Q_vv and
+    ``reg_free`` [ns - n_fixed] to the free part of the initial value function
+    (Levenberg-Marquardt damping in the caller's scaling)."""
+    fac = factorize(model, a, b, n_fixed, reg_v, reg_free)
+    return back_substitute(fac, model.g_s, model.g_v, a, b, defects, ds0_fixed, n_fixed)
