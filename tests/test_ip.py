@@ -68,3 +68,30 @@ def test_adjoint_stationarity_equals_autodiff_through_the_rollout():
     mine, ref = jw.jit(both)(scen, g.s, g.v, lam)
     assert float(ref) > 1e-3
     np.testing.assert_allclose(float(mine), float(ref), rtol=1e-10)
+
+
+def test_interval_derivatives_in_te_and_v_equal_plain_autodiff_over_the_whole_interval():
+    """The interval rows and the smoothing term are differentiated in (t_e, v) only and scattered
+    into [ns + n]; a row that also depended on q, qd or qdd would show up here."""
+    from jaxwaiter.problem import interval_constraints, smoothing_residual
+
+    scen = replace(jw.load_scenario("paper"), N=8)
+    g = initial_guess(scen)
+    rng = np.random.default_rng(5)
+    c = constraints(scen, g.s, g.v)
+    z_int = jnp.asarray(rng.uniform(0, 1, c.interval.shape))
+    s = g.s.at[:, :-1].add(jnp.asarray(rng.normal(scale=0.1, size=g.s[:, :-1].shape)))
+    v = g.v * jnp.asarray(rng.uniform(0.5, 1.5, g.v.shape))
+    ns = s.shape[1]
+
+    def plain(sc, xu, z):
+        rows = lambda y: interval_constraints(sc, y[:ns], y[ns:])  # noqa: E731
+        obj = lambda y: jnp.sum(smoothing_residual(sc, y[:ns], y[ns:]) ** 2)  # noqa: E731
+        c_, j_, h_ = _value_jac_whess(rows, xu, z, True)
+        return c_, j_, h_ + jax.hessian(obj)(xu), jax.grad(obj)(xu)
+
+    d = jw.jit(lambda sc, s_, v_, z: _derivatives(sc, s_, v_, jnp.zeros((s_.shape[0], c.node.shape[1])), z, True))(scen, s, v, z_int)
+    ref = jw.jit(lambda sc, xu, z: jax.vmap(lambda a, b: plain(sc, a, b))(xu, z))(scen, jnp.concatenate([s[:-1], v], axis=1), z_int)
+    for mine, want in zip((d.c_int, d.j_int, d.h_int, d.g_obj_int), ref):
+        assert float(jnp.max(jnp.abs(want))) > 0.0
+        np.testing.assert_allclose(mine, want, rtol=1e-12, atol=1e-14 * float(jnp.max(jnp.abs(want))))

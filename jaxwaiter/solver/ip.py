@@ -11,15 +11,17 @@ iteration:
    (r: the terminal residual, linear in the state) with the primal-dual Hessian
    H = grad^2 J + sum z_i grad^2 c_i + J^T diag(z / -c) J, solved by the Riccati recursion of
    ``riccati.py`` (t_e a constant state), with Levenberg-Marquardt damping raised within the
-   iteration until the step is finite and a descent direction;
+   iteration until the step is finite and a descent direction; with ``ip_corrector``, a second
+   back-substitution on the same factorization adds Mehrotra's correction -dw dz to the
+   linearised complementarity w z = mu (kept where it is still a descent direction);
 3. a backtracking line search on the barrier merit that keeps every slack -c above
    1 % of its value (fraction to the boundary, nonlinear constraints evaluated exactly),
    halving from the longest step that keeps the linearised slacks above 5 % of theirs
    (``ip_tau_linear``);
-4. the dual step z + alpha_z dz (fraction to the boundary) and Ipopt's safeguard
+4. the dual step z + alpha_z dz (fraction to the boundary, with the corrector's term) and Ipopt's safeguard
    z in [mu / (kappa w), kappa mu / w];
 5. Ipopt's monotone barrier rule: once the barrier problem's error is below 10 mu,
-   mu <- max(mu_min, min(0.2 mu, mu^1.5)) and the terminal multiplier takes its AL update.
+   mu <- max(mu_min, min(0.2 mu, mu^theta)) and the terminal multiplier takes its AL update.
 
 The state is the augmented Lagrangian's ``SolverState`` (``lam`` = the duals z and the
 terminal multiplier, ``rho`` = rho_T, ``outer`` = ``inner_total`` = iterations), so the
@@ -337,7 +339,7 @@ def interior_point(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: Solver
         # (the floor: stationarity stops near 1e-8 from round-off, and mu must still fall to
         # close the duality gap)
         sub_done = jnp.maximum(stat, comp_mu) <= jnp.maximum(opts.ip_kappa_eps * mu, 0.1 * opts.tol_kkt)
-        mu = jnp.where(sub_done, jnp.maximum(mu_min, jnp.minimum(opts.ip_kappa_mu * mu, mu**1.5)), mu)
+        mu = jnp.where(sub_done, jnp.maximum(mu_min, jnp.minimum(opts.ip_kappa_mu * mu, mu**opts.ip_theta_mu)), mu)
         lam_t = jnp.where(sub_done, lam_eff, z.terminal)
         if opts.verbose:
             jax.debug.callback(_print_progress, st.outer, te, viol, stat, comp0, gap, mu, st.reg)

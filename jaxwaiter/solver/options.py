@@ -73,8 +73,10 @@ class SolverOptions:
     (``al.py``, ten times the Newton steps on the paper scenario, then the active-set polish)."""
     ip_max_iterations: int = 200
     """Most interior-point iterations."""
-    ip_mu_init: float = 1e-4
-    """Initial barrier parameter of the interior-point method."""
+    ip_mu_init: float = 3e-5
+    """Initial barrier parameter of the interior-point method. Measured (N = 150, 2-core CPU,
+    with the corrector and ``ip_reg_init`` = 0.1), paper / UR5e / Panda iterations: 1e-3:
+    34 / 19 / 121; 1e-4: 32 / 21 / 27; 3e-5: 28 / 20 / 20; 1e-5: 29 / 23 / 20; 3e-6: 30 / - / 22."""
     ip_mu_warm: float = 1e-7
     """Initial barrier parameter of a warm start (``init=previous_solution``)."""
     ip_mu_min: float = 1e-12
@@ -82,7 +84,9 @@ class SolverOptions:
     ip_kappa_eps: float = 10.0
     """The barrier parameter falls once the barrier problem's error is below this times mu."""
     ip_kappa_mu: float = 0.2
-    """Linear factor of the barrier update mu <- max(mu_min, min(kappa_mu mu, mu^1.5))."""
+    """Linear factor of the barrier update mu <- max(mu_min, min(kappa_mu mu, mu^theta))."""
+    ip_theta_mu: float = 1.5
+    """Superlinear exponent of the barrier update mu <- max(mu_min, min(kappa_mu mu, mu^theta))."""
     ip_rho_terminal: float = 1e6
     """Penalty on the (linear) terminal residual in the interior-point merit."""
     ip_tau_linear: float = 0.95

@@ -1,0 +1,78 @@
+"""The Riccati recursion against the dense KKT system of the same equality-constrained QP, and
+a second back-substitution (the interior point's corrector) against a fresh solve."""
+
+import jax.numpy as jnp
+import numpy as np
+
+from jaxwaiter.solver.riccati import QuadraticModel, back_substitute, factorize, solve_step
+
+NS, NV, N, N_FIXED = 4, 2, 5, 3
+
+
+def _problem(seed):
+    rng = np.random.default_rng(seed)
+    h = rng.normal(size=(N + 1, NS + NV, NS + NV))
+    h = h @ np.swapaxes(h, 1, 2) + 0.5 * np.eye(NS + NV)  # stage Hessians, positive definite
+    model = QuadraticModel(
+        jnp.asarray(h[:, :NS, :NS]), jnp.asarray(h[:-1, :NS, NS:]), jnp.asarray(h[:-1, NS:, NS:]),
+        jnp.asarray(rng.normal(size=(N + 1, NS))), jnp.asarray(rng.normal(size=(N, NV))),
+    )
+    a = jnp.asarray(np.eye(NS) + 0.3 * rng.normal(size=(NS, NS)))
+    b = jnp.asarray(rng.normal(size=(NS, NV)))
+    defects = jnp.asarray(0.1 * rng.normal(size=(N, NS)))
+    ds0_fixed = jnp.asarray(rng.normal(size=N_FIXED))
+    reg_v, reg_free = jnp.asarray(rng.uniform(0.1, 1.0, NV)), jnp.asarray(rng.uniform(0.1, 1.0, NS - N_FIXED))
+    return model, a, b, defects, ds0_fixed, reg_v, reg_free
+
+
+def _dense(model, a, b, defects, ds0_fixed, reg_v, reg_free):
+    """Stationary point of the damped QP from one dense KKT solve (numpy)."""
+    nx = (N + 1) * NS + N * NV
+    hess, grad = np.zeros((nx, nx)), np.zeros(nx)
+    s_idx = lambda k: slice(k * NS, (k + 1) * NS)  # noqa: E731
+    v_idx = lambda k: slice((N + 1) * NS + k * NV, (N + 1) * NS + (k + 1) * NV)  # noqa: E731
+    for k in range(N + 1):
+        hess[s_idx(k), s_idx(k)] += np.asarray(model.h_ss[k])
+        grad[s_idx(k)] += np.asarray(model.g_s[k])
+    for k in range(N):
+        hess[s_idx(k), v_idx(k)] += np.asarray(model.h_sv[k])
+        hess[v_idx(k), s_idx(k)] += np.asarray(model.h_sv[k]).T
+        hess[v_idx(k), v_idx(k)] += np.asarray(model.h_vv[k]) + np.diag(np.asarray(reg_v))
+        grad[v_idx(k)] += np.asarray(model.g_v[k])
+    hess[N_FIXED:NS, N_FIXED:NS] += np.diag(np.asarray(reg_free))
+    rows, rhs = [], []
+    for k in range(N):  # ds_{k+1} - A ds_k - B dv_k = d_k
+        e = np.zeros((NS, nx))
+        e[:, s_idx(k + 1)] = np.eye(NS)
+        e[:, s_idx(k)] = -np.asarray(a)
+        e[:, v_idx(k)] = -np.asarray(b)
+        rows.append(e)
+        rhs.append(np.asarray(defects[k]))
+    e = np.zeros((N_FIXED, nx))
+    e[:, :N_FIXED] = np.eye(N_FIXED)
+    rows.append(e)
+    rhs.append(np.asarray(ds0_fixed))
+    eq, beq = np.concatenate(rows), np.concatenate(rhs)
+    kkt = np.block([[hess, eq.T], [eq, np.zeros((eq.shape[0], eq.shape[0]))]])
+    sol = np.linalg.solve(kkt, np.concatenate([-grad, beq]))[:nx]
+    return sol[: (N + 1) * NS].reshape(N + 1, NS), sol[(N + 1) * NS :].reshape(N, NV)
+
+
+def test_riccati_step_equals_the_dense_kkt_solution():
+    model, a, b, defects, ds0_fixed, reg_v, reg_free = _problem(0)
+    step = solve_step(model, a, b, defects, ds0_fixed, N_FIXED, reg_v, reg_free)
+    ds, dv = _dense(model, a, b, defects, ds0_fixed, reg_v, reg_free)
+    np.testing.assert_allclose(step.ds, ds, rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(step.dv, dv, rtol=1e-10, atol=1e-10)
+
+
+def test_back_substitution_with_a_new_gradient_reuses_the_factorization():
+    """The corrector's solve: the same Hessians, other gradients."""
+    model, a, b, defects, ds0_fixed, reg_v, reg_free = _problem(1)
+    fac = factorize(model, a, b, N_FIXED, reg_v, reg_free)
+    rng = np.random.default_rng(2)
+    g_s, g_v = jnp.asarray(rng.normal(size=model.g_s.shape)), jnp.asarray(rng.normal(size=model.g_v.shape))
+    step = back_substitute(fac, g_s, g_v, a, b, defects, ds0_fixed, N_FIXED)
+    ds, dv = _dense(model._replace(g_s=g_s, g_v=g_v), a, b, defects, ds0_fixed, reg_v, reg_free)
+    np.testing.assert_allclose(step.ds, ds, rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(step.dv, dv, rtol=1e-10, atol=1e-10)
