@@ -411,6 +411,10 @@ def interior_point(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: Solver
             k, reg = x[0], x[1]
             reg = jnp.where(k == 0, reg, jnp.maximum(reg * 10.0, 1e-8))
             acc, al, a_max, ds, dv, c_acc, r_n, r_i = attempt(reg)
+            if opts.ip_short_step > 0.0:
+                # a step cut below ip_short_step is retried with more damping (the model is
+                # poor there: far from the optimum, the undamped step overshoots the constraints)
+                acc = acc & ((al >= opts.ip_short_step) | (k + 1 >= opts.ip_reg_tries))
             return k + 1, reg, acc, al, a_max, ds, dv, c_acc, r_n, r_i
 
         zeros_s, zeros_v = jnp.zeros_like(s), jnp.zeros_like(v)

@@ -107,6 +107,11 @@ class SolverOptions:
     10: 28 / 28 / 28."""
     ip_reg_min: float = 1e-10
     """Smallest damping of the interior-point steps."""
+    ip_short_step: float = 0.0
+    """An accepted step shorter than this is retried with 10x the damping (the last damping
+    try is kept whatever its length); 0 keeps every accepted step. Measured (N = 150, session 9
+    defaults otherwise), paper / UR5e / Panda iterations: 0: 28 / 20 / 20; 0.01: 27 / 20 / 20;
+    0.05: 27 / 25 / 17 (each retry costs a factorization and line search of its own)."""
     ip_reg_tries: int = 8
     """Damping increases (x10) tried within one interior-point iteration before it gives up."""
     verbose: int = 0
