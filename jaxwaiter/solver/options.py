@@ -81,8 +81,10 @@ class SolverOptions:
     """Initial barrier parameter of a warm start (``init=previous_solution``)."""
     ip_mu_min: float = 1e-12
     """Smallest barrier parameter."""
-    ip_kappa_eps: float = 10.0
-    """The barrier parameter falls once the barrier problem's error is below this times mu."""
+    ip_kappa_eps: float = 30.0
+    """The barrier parameter falls once the barrier problem's error is below this times mu
+    (Ipopt: 10). Measured (N = 150, session 9), paper / UR5e / Panda iterations: 10: 28 / 20 / 20;
+    30: 27 / 19 / 19; 100: 27 / 19 / 18; 1000: 68 / 19 / 15."""
     ip_kappa_mu: float = 0.2
     """Linear factor of the barrier update mu <- max(mu_min, min(kappa_mu mu, mu^theta))."""
     ip_theta_mu: float = 1.5
