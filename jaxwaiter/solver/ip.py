@@ -20,7 +20,7 @@ iteration:
    (``ip_tau_linear``);
 4. the dual step z + alpha_z dz (fraction to the boundary, with the corrector's term) and Ipopt's safeguard
    z in [mu / (kappa w), kappa mu / w];
-5. Ipopt's monotone barrier rule: once the barrier problem's error is below 10 mu,
+5. Ipopt's monotone barrier rule: once the barrier problem's error is below kappa_eps mu,
    mu <- max(mu_min, min(0.2 mu, mu^theta)) and the terminal multiplier takes its AL update.
 
 The state is the augmented Lagrangian's ``SolverState`` (``lam`` = the duals z and the
@@ -178,16 +178,15 @@ def _model(scen: Scenario, s, d: _Derivs, z_node, z_int, lam_t, rho_t, mu) -> Qu
     w_n, w_i = -d.c_node, -d.c_int
     sig_n, sig_i = z_node / w_n, z_int / w_i
     h_n = d.h_node + jnp.einsum("kmi,km,kmj->kij", d.j_node, sig_n, d.j_node)
-    g_n = jnp.einsum("kmi,km->ki", d.j_node, mu / w_n)
     h_i = d.h_int + jnp.einsum("kmi,km,kmj->kij", d.j_int, sig_i, d.j_int)
-    g_i = d.g_obj_int + jnp.einsum("kmi,km->ki", d.j_int, mu / w_i)
+    g_s, g_v = _pull_back(d, mu / w_n, mu / w_i)
     rt = terminal_residual(scen, s[-1])
     jt = jax.jacfwd(lambda y: terminal_residual(scen, y))(s[-1])
     h_t, g_t = rho_t * jt.T @ jt, jt.T @ (lam_t + rho_t * rt)
     h_ss = h_n.at[:-1].add(h_i[:, :ns, :ns]).at[-1].add(h_t)
-    g_s = g_n.at[:-1].add(g_i[:, :ns]).at[-1].add(g_t)
+    g_s = g_s.at[:-1].add(d.g_obj_int[:, :ns]).at[-1].add(g_t)
     g_s = g_s.at[0, 3 * n].add(1.0)  # the objective's t_e
-    return QuadraticModel(h_ss, h_i[:, :ns, ns:], h_i[:, ns:, ns:], g_s, g_i[:, ns:])
+    return QuadraticModel(h_ss, h_i[:, :ns, ns:], h_i[:, ns:, ns:], g_s, g_v + d.g_obj_int[:, ns:])
 
 
 def barrier_merit(scen: Scenario, s, v, lam_t, rho_t, mu, w_ref_node=None, w_ref_int=None):
@@ -216,6 +215,20 @@ def _linear_change(d: _Derivs, ds, dv):
     their linearisation along the step (ds [N+1, ns], dv [N, n])."""
     xu = jnp.concatenate([ds[:-1], dv], axis=1)
     return jnp.einsum("kmi,ki->km", d.j_node, ds), jnp.einsum("kmi,ki->km", d.j_int, xu)
+
+
+def _pull_back(d: _Derivs, y_node, y_int):
+    """(g_s [N+1, ns], g_v [N, n]) = J^T y for weights y_node [N+1, m], y_int [N, 2n] of the
+    node and interval rows: the transpose of ``_linear_change``."""
+    ns = d.j_node.shape[2]
+    g_i = jnp.einsum("kmi,km->ki", d.j_int, y_int)
+    return jnp.einsum("kmi,km->ki", d.j_node, y_node).at[:-1].add(g_i[:, :ns]), g_i[:, ns:]
+
+
+def _dual_direction(mu, w, z, dc, r=0.0):
+    """dz from the linearised complementarity (w - dc)(z + dz) = mu - r (slack w = -c, dc = J d
+    the linearised change of c, r Mehrotra's correction dw dz, 0 for the predictor)."""
+    return (mu - r) / w - z + (z / w) * dc
 
 
 def _max_step(x, dx, tau=FRACTION_TO_BOUNDARY):
@@ -262,16 +275,16 @@ def stationarity(scen: Scenario, s, d: _Derivs, z_node, z_int, lam_terminal):
     n = n_dof(scen)
     ns = 3 * n + 1
     a, b = integrator_matrices(n, scen.N, dtype=s.dtype)
-    g_s = jnp.einsum("kmi,km->ki", d.j_node, z_node)
-    g_i = d.g_obj_int + jnp.einsum("kmi,km->ki", d.j_int, z_int)
+    g_s, g_v = _pull_back(d, z_node, z_int)
+    g_v = g_v + d.g_obj_int[:, ns:]
     jt = jax.jacfwd(lambda y: terminal_residual(scen, y))(s[-1])
-    g_s = g_s.at[:-1].add(g_i[:, :ns]).at[-1].add(jt.T @ lam_terminal).at[0, 3 * n].add(1.0)
+    g_s = g_s.at[:-1].add(d.g_obj_int[:, :ns]).at[-1].add(jt.T @ lam_terminal).at[0, 3 * n].add(1.0)
 
     def back(p_next, xs):
         gs_k, gv_k = xs
         return gs_k + a.T @ p_next, gv_k + b.T @ p_next
 
-    p0, g_v = jax.lax.scan(back, g_s[-1], (g_s[:-1], g_i[:, ns:]), reverse=True)
+    p0, g_v = jax.lax.scan(back, g_s[-1], (g_s[:-1], g_v), reverse=True)
     return scaled_stationarity(scen, g_v, p0[3 * n], s[0, 3 * n])
 
 
@@ -286,7 +299,6 @@ def interior_point(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: Solver
     starting duals (raised to mu / w where smaller) and ``rho0`` is ignored (rho_T is
     ``opts.ip_rho_terminal``)."""
     n = n_dof(scen)
-    ns = 3 * n + 1
     dtype = s0.dtype
     a, b = integrator_matrices(n, scen.N, dtype=dtype)
     y0 = start_state(scen)
@@ -359,14 +371,13 @@ def interior_point(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: Solver
                 # w z = mu linearised drops dw dz; where a dual must grow several-fold the
                 # predictor's slack overshoots by the same factor (a ~ 1 / (1 + dz / z))
                 pc_n, pc_i = _linear_change(d, stp.ds, stp.dv)
-                r_n = -pc_n * (mu / w_n - z.node + (z.node / w_n) * pc_n)  # dw dz
-                r_i = -pc_i * (mu / w_i - z.interval + (z.interval / w_i) * pc_i)
+                r_n = -pc_n * _dual_direction(mu, w_n, z.node, pc_n)  # dw dz
+                r_i = -pc_i * _dual_direction(mu, w_i, z.interval, pc_i)
                 r_n = jnp.where(jnp.all(jnp.isfinite(r_n)), r_n, 0.0)
                 r_i = jnp.where(jnp.all(jnp.isfinite(r_i)), r_i, 0.0)
-                gn = jnp.einsum("kmi,km->ki", d.j_node, -r_n / w_n)
-                gi = jnp.einsum("kmi,km->ki", d.j_int, -r_i / w_i)
-                g_s_c, g_v_c = model.g_s + gn.at[:-1].add(gi[:, :ns]), model.g_v + gi[:, ns:]
-                stp_c = back_substitute(fac, g_s_c, g_v_c, a, b, dfc, y0 - s[0, : 3 * n], 3 * n)
+                # the barrier gradient J^T (mu / w) becomes J^T ((mu - r) / w)
+                g_s_c, g_v_c = _pull_back(d, -r_n / w_n, -r_i / w_i)
+                stp_c = back_substitute(fac, model.g_s + g_s_c, model.g_v + g_v_c, a, b, dfc, y0 - s[0, : 3 * n], 3 * n)
                 slope_c = jnp.sum(model.g_s * stp_c.ds) + jnp.sum(model.g_v * stp_c.dv)
                 use = jnp.all(jnp.isfinite(stp_c.ds)) & jnp.all(jnp.isfinite(stp_c.dv)) & (slope_c < 0.0)
                 stp = jax.tree_util.tree_map(lambda c_, p_: jnp.where(use, c_, p_), stp_c, stp)
@@ -422,18 +433,17 @@ def interior_point(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: Solver
             retry_cond, retry_body, (jnp.zeros((), jnp.int32), st.reg, jnp.zeros((), bool), jnp.zeros((), dtype),
                                      jnp.ones((), dtype), zeros_s, zeros_v, c_here, jnp.zeros_like(w_n), jnp.zeros_like(w_i))
         )
+        dc_n, dc_i = _linear_change(d, ds, dv)
         if opts.verbose >= 2:
-            dcn, dci = _linear_change(d, ds, dv)
-            rn = jnp.where(dcn > 0.0, w_n / jnp.where(dcn > 0.0, dcn, 1.0), jnp.inf)
-            ri = jnp.where(dci > 0.0, w_i / jnp.where(dci > 0.0, dci, 1.0), jnp.inf)
+            rn = jnp.where(dc_n > 0.0, w_n / jnp.where(dc_n > 0.0, dc_n, 1.0), jnp.inf)
+            ri = jnp.where(dc_i > 0.0, w_i / jnp.where(dc_i > 0.0, dc_i, 1.0), jnp.inf)
             jn, ji = jnp.argmin(rn), jnp.argmin(ri)
             jax.debug.callback(_print_step, al, a_max, k, reg, jn, rn.reshape(-1)[jn], ji, ri.reshape(-1)[ji], w_n.reshape(-1)[jn], z.node.reshape(-1)[jn], w_n.shape[1])
         s_new = rollout(y0, (s + al * ds)[0, 3 * n], v + al * dv, scen.N)
         v_new = v + al * dv
-        # dual step: z + dz = mu / w + sigma J dx (linearised complementarity)
-        dc_n, dc_i = _linear_change(d, ds, dv)
-        dz_n = (mu - r_n) / w_n - z.node + (z.node / w_n) * dc_n
-        dz_i = (mu - r_i) / w_i - z.interval + (z.interval / w_i) * dc_i
+        # dual step: z + dz = (mu - r) / w + sigma J dx (linearised complementarity)
+        dz_n = _dual_direction(mu, w_n, z.node, dc_n, r_n)
+        dz_i = _dual_direction(mu, w_i, z.interval, dc_i, r_i)
         az = jnp.minimum(_max_step(z.node, dz_n), _max_step(z.interval, dz_i))
         az = jnp.where(acc, az, 0.0)
         wn_new, wi_new = jnp.maximum(-c_new.node, 1e-300), jnp.maximum(-c_new.interval, 1e-300)

@@ -95,11 +95,12 @@ class SolverOptions:
     """The line search starts at the longest step (<= 1) that keeps every linearised slack
     -c - alpha J d above 1 - this of -c (Ipopt's fraction to the boundary, on the linear model;
     the exact constraints must stay above 1 % of their slack); 0 starts at 1. Measured
-    (N = 150, 2-core CPU): 0.95 takes 46 / 26 / 39 iterations on the paper / UR5e / Panda
+    (N = 150, 2-core CPU, session 8 defaults): 0.95 takes 46 / 26 / 39 iterations on the paper / UR5e / Panda
     scenarios, 0 took 53 / 34 / 42."""
     ip_corrector: bool = True
     """Mehrotra's second-order correction of the complementarity at the same mu (a second
-    Riccati solve per damping try, kept where it is a descent direction of the barrier merit).
+    Riccati back-substitution per damping try, on the same factorization, kept where it is a
+    descent direction of the barrier merit).
     Measured (N = 150, 2-core CPU, with ``ip_reg_init`` = 1e-6): 36 / 23 / 35 iterations on the
     paper / UR5e / Panda scenarios, 46 / 26 / 39 without."""
     ip_reg_init: float = 0.1
