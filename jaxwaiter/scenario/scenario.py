@@ -114,6 +114,95 @@ class Scenario:
         """Number of cups k."""
         return len(self.cup_names)
 
+    def replace(self, **changes: Any) -> "Scenario":
+        """A copy with the given fields changed, e.g. ``scen.replace(N=60)`` or
+        ``scen.replace(path_following=True, slip_twist_coupling=1.0)``.
+
+        Concrete values are checked (a ``ScenarioError`` names the field, the value and what is
+        valid) and numbers become float64 arrays, so that a changed number never changes the
+        compiled program; JAX tracers (inside jit / vmap / grad) pass through unchecked. To
+        change named physical parameters (friction, cup positions, limits) under a transform,
+        ``jaxwaiter.with_params`` is the traceable route."""
+        return replace_scenario(self, changes)
+
+
+def _is_tracer(value: Any) -> bool:
+    import jax
+
+    return isinstance(value, jax.core.Tracer)
+
+
+def _checked_change(scen: Scenario, field: str, value: Any) -> Any:
+    """One field of ``Scenario.replace``: checked and converted where it is concrete."""
+    n = scen.robot.n_joints
+    if field == "N":
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 2:
+            raise field_error("N", value, "an integer >= 2 (the number of shooting intervals)")
+        return int(value)
+    if field == "path_following":
+        if not isinstance(value, (bool, np.bool_)):
+            raise field_error("path_following", value, "True or False")
+        return bool(value)
+    if field in ("name", "source"):
+        if not isinstance(value, str):
+            raise field_error(field, value, "a string")
+        return value
+    if field in ("cup_names", "assumptions"):
+        return tuple(value)
+    if field == "robot":
+        if not isinstance(value, Robot):
+            raise field_error("robot", type(value).__name__, "a jaxwaiter Robot (jaxwaiter.load_robot)")
+        return value
+    if field == "cups":
+        if not isinstance(value, Cup):
+            raise field_error("cups", type(value).__name__, "a jaxwaiter Cup stack (jaxwaiter.model.cup.stack_cups)")
+        return value
+    if _is_tracer(value):
+        return value
+    if field in ("q0", "qe"):
+        return jnp.asarray(_vector(value, field, (n,)))
+    if field == "tray_extent":
+        ext = _vector(value, field, (4,))
+        if not (ext[0] < ext[1] and ext[2] < ext[3]):
+            raise field_error(field, value, "(x_min, x_max, y_min, y_max) with x_min < x_max and y_min < y_max (m)")
+        return jnp.asarray(ext)
+    if field == "k":
+        k = _vector(value, field, ())
+        if k < 0:
+            raise field_error(field, value, "a number >= 0 (weight of the jerk term)")
+        return jnp.asarray(float(k))  # a weakly typed float64 scalar, as load_scenario makes it
+    if field == "slip_twist_coupling":
+        c = _vector(value, field, ())
+        if not 0.0 <= c <= 1.0:
+            raise field_error(field, value, "a number in [0, 1] (0: the paper's separate slip and twist conditions, "
+                              "1: conservative coupling)")
+        return jnp.asarray(float(c))
+    raise AssertionError(field)  # every field of Scenario is handled above
+
+
+def replace_scenario(scen: Scenario, changes: dict) -> Scenario:
+    """``scen`` with ``changes`` applied and checked (``Scenario.replace``)."""
+    import dataclasses
+
+    valid = [f.name for f in dataclasses.fields(Scenario)]
+    for field in changes:
+        if field not in valid:
+            raise field_error(f"Scenario.replace({field}=...)", changes[field], f"an unknown field; valid fields: {valid}")
+    # the robot first: q0 / qe are checked against its joint count
+    order = sorted(changes, key=lambda f: f not in ("robot", "cups"))
+    new = scen
+    for field in order:
+        new = dataclasses.replace(new, **{field: _checked_change(new, field, changes[field])})
+    n, k = new.robot.n_joints, len(new.cup_names)
+    for field in ("q0", "qe"):
+        shape = tuple(np.shape(getattr(new, field)))
+        if shape != (n,):
+            raise field_error(field, shape, f"shape ({n},) for the robot's {n} joints (change q0 and qe with the robot)")
+    k_cups = int(np.shape(new.cups.mass)[0]) if np.ndim(new.cups.mass) else 1
+    if k_cups != k:
+        raise field_error("cup_names", new.cup_names, f"one name per cup: {k_cups} cups (change cup_names with cups)")
+    return new
+
 
 def builtin_scenario_path(name: str) -> str:
     """Path of a scenario shipped with the package."""
