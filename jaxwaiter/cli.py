@@ -8,6 +8,8 @@
     jaxwaiter identify DATA.csv --robot ROBOT --simulate          write synthetic data to DATA.csv
     jaxwaiter verify DIR/solution.json [--sweep mu=0.2:1.0:64] [--backend mjx] [--out DIR]
                                       replay in MuJoCo with free cups: verify.json, slip plots
+    jaxwaiter slosh DIR/solution.json --fill 0.020:0.060:9 [--model-only]
+                                      liquid in the last cup: slosh model and SPH over fillings
 
 SCENARIO is a built-in name (``paper``) or a TOML file. Errors in the input exit with status 2
 and a message that names the field, the value and what would be valid.
@@ -141,7 +143,7 @@ def _cmd_solve(args) -> int:
     sol = solve(scen, options=opts)
     wall = time.perf_counter() - t0
     if getattr(args, "fill", None) is not None:  # liquid-filled cup: slosh-aware optimum (jaxwaiter.liquid)
-        from .liquid.cli import solve_filled
+        from .liquid.workflow import solve_filled
 
         if not 0.0 < args.fill < 0.088:
             print(f"jaxwaiter: error: --fill = {args.fill} is invalid: a filling height in (0, 0.088) m (the paper's cup is 88 mm high)", file=sys.stderr)
@@ -221,7 +223,6 @@ def _cmd_sweep(args) -> int:
           + (f"; t_e = {PAPER_T_E} s (the paper's) at mu0 = {summary['mu0_at_paper_t_e']:.3f}" if summary.get("mu0_at_paper_t_e") else "")
           + (f"; wrote {len(figs)} figures" if figs else ""))
     return 0 if summary["n_ok"] == res.n_cases else 1
-# --- identify (issue 7) -------------------------------------------------------------------
 def _cmd_identify(args) -> int:
     from .identification.workflow import (
         identify_file,
@@ -288,8 +289,6 @@ def _add_identify_parser(sub) -> None:
     i.add_argument("--no-derivatives", action="store_true", help="--simulate: omit qd_/qdd_ columns")
     i.add_argument("--seed", type=int, default=0, help="--simulate: random seed")
     i.set_defaults(func=_cmd_identify)
-# --- end identify --------------------------------------------------------------------------
-# ---- verify (physics verification in MuJoCo) ------------------------------------------------
 def _cmd_verify(args) -> int:
     import json
     import os
@@ -371,9 +370,6 @@ def _verify_plots(res, out: str) -> list[str]:
     return files + [path]
 
 
-# ---- end verify --------------------------------------------------------------------------------
-
-
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``jaxwaiter`` command."""
     p = argparse.ArgumentParser(prog="jaxwaiter", description="Time-optimal waiter motion in JAX.")
@@ -415,10 +411,7 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--quiet", action="store_true", help="no progress bar")
     w.set_defaults(func=_cmd_sweep)
     _add_identify_parser(sub)
-    from .liquid.cli import add_parser as _add_slosh_parser
-
     _add_slosh_parser(sub)
-    # verify (physics verification in MuJoCo)
     w = sub.add_parser("verify", help="replay a solution in MuJoCo with free cups; write verify.json and slip plots")
     w.add_argument("solution", help="solution.json written by `jaxwaiter solve` (or its directory)")
     w.add_argument("--sweep", action="append", default=[], help="AXIS=START:STOP:COUNT or AXIS=V1,V2 (mu, scale, mass, dx, dy); repeat for a grid")
@@ -440,6 +433,65 @@ def main(argv: list[str] | None = None) -> int:
     except JaxwaiterError as exc:
         print(f"jaxwaiter: error: {exc}", file=sys.stderr)
         return 2
+
+
+def _add_slosh_parser(sub) -> None:
+    p = sub.add_parser("slosh", help="sloshing check of a solution: mechanical model and SPH over filling heights")
+    p.add_argument("solution", help="solution.json written by `jaxwaiter solve` (or its directory)")
+    p.add_argument("--fill", default="0.020:0.060:9", help="filling heights (m): a:b:n or a,b,c")
+    p.add_argument("--vibration", default=None, help="F,A: also run with A m/s^2 at F Hz on all three axes (paper: 5,2)")
+    p.add_argument("--cup", type=int, default=None, help="index of the filled cup (default: the last one, the paper's cup 2)")
+    p.add_argument("--dx", type=float, default=0.004, help="SPH particle spacing (m)")
+    p.add_argument("--t-after", type=float, default=0.3, help="simulated time after the stop (s)")
+    p.add_argument("--model-only", action="store_true", help="mechanical model only (no SPH)")
+    p.add_argument("--out", default=None, help="output directory (default: the solution's directory)")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    p.set_defaults(func=_cmd_slosh)
+
+
+def _cmd_slosh(args) -> int:
+    from .io import read_solution
+    from .liquid.study import parse_fill
+    from .liquid.workflow import H_CUP, slosh_check
+
+    try:
+        fills = parse_fill(args.fill)
+    except ValueError:
+        fills = []
+    if not fills or any(not (0.0 < h < H_CUP) for h in fills):
+        print(f"jaxwaiter: error: --fill = {args.fill!r} is invalid: heights in (0, {H_CUP}) m as a:b:n or a,b,c", file=sys.stderr)
+        return 2
+    vib = None
+    if args.vibration:
+        try:
+            vib = tuple(float(v) for v in args.vibration.split(","))
+            ok = len(vib) == 2 and vib[0] > 0 and vib[1] >= 0
+        except ValueError:
+            ok = False
+        if not ok:
+            print(f"jaxwaiter: error: --vibration = {args.vibration!r} is invalid: F,A with F > 0 Hz, A >= 0 m/s^2", file=sys.stderr)
+            return 2
+    scen, sol = read_solution(args.solution)
+    ci = scen.n_cups - 1 if args.cup is None else args.cup
+    if not 0 <= ci < scen.n_cups:
+        print(f"jaxwaiter: error: --cup = {args.cup} is invalid: 0 <= index < {scen.n_cups}", file=sys.stderr)
+        return 2
+    out = args.out or (args.solution if os.path.isdir(args.solution) else os.path.dirname(args.solution) or ".")
+    result = slosh_check(scen, sol, fills, ci, out, solution_file=args.solution, dx=args.dx, t_after=args.t_after,
+                         vibration=vib, model_only=args.model_only, plots=not args.no_plots)
+    print(f"{scen.name}: t_e {result['t_e']:.4f} s, cup {result['cup']} (paper cup: 46/72 mm, 88 mm high)")
+    print(f"{'fill mm':>8} {'model rim max mm':>17} {'at t s':>7} {'spills':>7}")
+    for label, rows in (("", result["model"]), ("  (with vibration)", result.get("model_vibration", []))):
+        for m in rows:
+            print(f"{m['fill'] * 1e3:8.1f} {m['rim_max'] * 1e3:17.1f} {m['t_rim_max']:7.3f} {('yes' if m['spills'] else 'no'):>7}{label}")
+    for name, c in result.get("sph", {}).items():
+        print(f"SPH {name}: dx {args.dx * 1e3:.1f} mm, {c['steps']} steps in {c['wall_s_incl_compile']:.1f} s; "
+              f"h_crit in ({c['h_crit_bracket'][0]}, {c['h_crit_bracket'][1]}]")
+        for f in c["fills"]:
+            ts = f"{f['first_spill_time']:.3f} s" if f["first_spill_time"] is not None else "-"
+            print(f"  fill {f['fill'] * 1e3:5.1f} mm: {f['n_spilled']:5d} of {f['n_fluid']} particles spilled, first at {ts}")
+    print(f"wrote {os.path.join(out, 'slosh.json')}")
+    return 0
 
 
 if __name__ == "__main__":

@@ -7,7 +7,6 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxwaiter._pytree import replace
 from jaxwaiter.cli import main
 from jaxwaiter.io import write_solution
 from jaxwaiter.liquid.slosh_ocp import SloshAwareResult, as_solution
@@ -16,7 +15,7 @@ from jaxwaiter.solver.init import initial_guess
 
 
 def test_slosh_model_only_writes_json_and_motion(tmp_path, capsys):
-    scen = replace(load_scenario("paper"), N=10)
+    scen = load_scenario("paper").replace(N=10)
     g = jax.jit(lambda sc: initial_guess(sc, margin=0.05))(scen)
     res = SloshAwareResult(g.s, g.v, float(g.s[0, -1]), None, float("nan"), 0.0, True, "initial guess", 0, 0.0)
     _, sol = as_solution(scen, 0.03, res)
@@ -35,6 +34,12 @@ def test_slosh_model_only_writes_json_and_motion(tmp_path, capsys):
     assert "t_e" in capsys.readouterr().out
 
 
-def test_slosh_bad_fill_is_a_clear_error(tmp_path):
-    with pytest.raises(SystemExit, match="--fill = '0.2' is invalid"):
-        main(["slosh", str(tmp_path), "--fill", "0.2", "--model-only"])
+@pytest.mark.parametrize("args, message", [
+    (["--fill", "0.2"], "--fill = '0.2' is invalid: heights in (0, 0.088) m"),
+    (["--fill", "a:b"], "--fill = 'a:b' is invalid"),
+    (["--vibration", "5"], "--vibration = '5' is invalid: F,A with F > 0 Hz"),
+])
+def test_slosh_bad_arguments_are_clear_errors(tmp_path, capsys, args, message):
+    rc = main(["slosh", str(tmp_path), "--model-only", *args])
+    err = capsys.readouterr().err
+    assert rc == 2 and message in err and "Traceback" not in err

@@ -154,11 +154,6 @@ def rim_height(model: SloshModel, z):
     return model.fill + model.rim_gain * jnp.sqrt(jnp.sum(jnp.square(z[..., :2]), axis=-1) + 1e-12)
 
 
-def rim_margin(model: SloshModel, z, margin):
-    """Normalised spill constraint (<= 0 holds): (rim height + margin - h_cup) / (h_cup - h)."""
-    return (rim_height(model, z) + margin - model.h_cup) / (model.h_cup - model.fill)
-
-
 def slosh_wrench(model: SloshModel, z, s):
     """[6] extra force and moment (about the footprint centre, C = tray axes) the tray exerts on
     the cup because the slosh mass moves: (m1 xs'', 0) and xs x m1 s + h1 e_z x m1 xs''."""

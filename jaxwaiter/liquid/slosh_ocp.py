@@ -243,16 +243,6 @@ def solve_slosh_aware(scen, fill: float, init, *, cup_index: int | None = None, 
     return SloshAwareResult(s, v, float(s[0, 3 * n]), tr.z, rim, viol, bool(res.success), str(res.message), int(res.nit), wall)
 
 
-def rigid_rim_check(scen, sol, fill: float, cup_index: int | None = None, cup: ConicalCup = PAPER_CUP, substeps: int = 4):
-    """Highest rim level (m) the slosh model predicts along a rigid solution (nodes, incl.
-    the free oscillation after the stop)."""
-    ci = scen.n_cups - 1 if cup_index is None else int(cup_index)
-    model = cup_model(cup, fill)
-    fs = filled_scenario(scen, ci, model)
-    tr = slosh_along(fs, model, ci, jnp.asarray(sol.s), substeps)
-    return max(float(jnp.max(rim_height(model, tr.z))), float(residual_amplitude_rim(model, tr.z[-1])))
-
-
 def as_solution(scen, fill: float, res: SloshAwareResult, cup_index: int | None = None, cup: ConicalCup = PAPER_CUP):
     """A ``jaxwaiter.Solution`` of the filled scenario for the slosh-aware trajectory (margins
     of the rigid rows; for ``write_solution`` and ``jaxwaiter slosh``). Status 0 when SLSQP

@@ -78,13 +78,6 @@ def trajectory_from_solution(sol) -> Trajectory:
     return Trajectory(f(sol.time), f(sol.q), f(sol.qd), f(sol.qdd), f(sol.u))
 
 
-def nominal_cases(scenario, n: int = 1) -> Cases:
-    """n copies of the scenario's own case (mu0, masses, positions, scale 1)."""
-    c = scenario.cups
-    rep = lambda x: np.repeat(np.asarray(x, dtype=float)[None], n, axis=0)
-    return Cases(rep(c.mu0), rep(c.mass), rep(c.position), np.ones(n))
-
-
 def sample(traj: Trajectory, t):
     """(q, qd, qdd) [n] at trajectory time t (clipped to [0, t_e]: rest at q0 before, qe after)."""
     n_int = traj.u.shape[0]
