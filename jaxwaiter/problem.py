@@ -1,4 +1,4 @@
-"""The optimal control problem of the waiter motion (problem.md sections 2-4).
+"""The optimal control problem of the waiter motion (docs/formulation.md).
 
 Time is normalised: tau = t / t_e in [0, 1], N intervals of length 1/N. With primes for
 tau-derivatives the state is y = (q, q', q'') = (q, t_e qd, t_e^2 qdd) and the control is

@@ -18,15 +18,12 @@ frequency against the 3-D SPH, (2) SPH validation (dam break vs Martin & Moyce 1
 free surface at the wall predicted by the model along the paper's optimum, and (4) the GPU SPH
 study (critical filling height with and without the 5 Hz, 2 m/s^2 vibration) from
 `benchmarks/liquid_study.json`. With `JAXWAITER_QUICK=1` every computation runs at a reduced size."""),
-    ("code", """import json, os, sys
+    ("code", """import json, os
 import numpy as np
-import matplotlib
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
-ROOT = os.path.abspath(os.path.join(os.getcwd(), "..")) if os.path.basename(os.getcwd()) == "notebooks" else os.getcwd()
-sys.path.insert(0, ROOT)
+import matplotlib.pyplot as plt   # the notebook's inline backend shows every figure under its cell
 import jax, jax.numpy as jnp
 import jaxwaiter
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(jaxwaiter.__file__)))   # the checkout: benchmarks/ lives there
 from jaxwaiter.liquid import geometry, slosh_model, validation, sph, motion
 QUICK = os.environ.get("JAXWAITER_QUICK") == "1"
 cup = geometry.PAPER_CUP

@@ -33,9 +33,7 @@ def main() -> None:
 
     scen = jw.load_scenario(args.scenario)
     if args.N:
-        from jaxwaiter._pytree import replace
-
-        scen = replace(scen, N=args.N)
+        scen = scen.replace(N=args.N)
     res = {"scenario": args.scenario, "N": scen.N}
     methods = [m for m in args.methods.split(",") if m]
     for method in methods:

@@ -48,10 +48,9 @@ def main(argv=None) -> int:
     import jax
 
     import jaxwaiter as jw
-    from jaxwaiter._pytree import replace
     from jaxwaiter.studies.sweep import sweep
 
-    scen = replace(jw.load_scenario("paper"), N=args.N)
+    scen = jw.load_scenario("paper").replace(N=args.N)
     dev = _device_name(jax)
     n_dev = len(jax.devices())
     print(f"device: {dev} x {n_dev} ({jax.devices()[0].platform}); paper scenario, N = {args.N}", flush=True)

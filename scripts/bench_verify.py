@@ -35,13 +35,12 @@ def _load(solution: str, scenario: str):
     """(scenario, trajectory) from a solution.json; the scenario by name (robust to moved files)."""
     import jax.numpy as jnp
 
-    from jaxwaiter._pytree import replace
     from jaxwaiter.scenario.scenario import load_scenario
     from jaxwaiter.verification.replay import Trajectory
 
     with open(solution) as fh:
         d = json.load(fh)
-    scen = replace(load_scenario(scenario, check_static=False), N=int(d["N"]))
+    scen = load_scenario(scenario, check_static=False).replace(N=int(d["N"]))
     f = lambda k: jnp.asarray(np.asarray(d[k], dtype=float))
     return scen, Trajectory(f("time"), f("q"), f("qd"), f("qdd"), f("u"))
 

@@ -1,4 +1,4 @@
-"""The coupled slip condition against the paper's, checked in MuJoCo (issue 4).
+"""The coupled slip condition against the paper's, checked in MuJoCo.
 
     python scripts/coupling_check.py 30 1.0,0.0      # N, coupling values
 
@@ -10,14 +10,13 @@ import sys, time
 import numpy as np
 import jax.numpy as jnp
 import jaxwaiter as jw
-from jaxwaiter._pytree import replace
 from jaxwaiter.verification.sweep import Sweep
 N = int(sys.argv[1])
-base = replace(jw.load_scenario("paper"), N=N)
+base = jw.load_scenario("paper").replace(N=N)
 mu0 = float(base.cups.mu0[0])
 factors = (0.85, 0.9, 0.95, 0.98, 1.0, 1.02, 1.05)
 for c in [float(x) for x in sys.argv[2].split(",")]:
-    scen = replace(base, slip_twist_coupling=jnp.asarray(c))
+    scen = base.replace(slip_twist_coupling=jnp.asarray(c))
     sol = jw.solve(scen)
     print(f"c {c}: {jw.Status(int(sol.status)).name} t_e {float(sol.t_e):.6f} viol {float(sol.max_violation):.1e} fine {float(sol.max_violation_fine):.1e} solve {sol.solve_time:.1f} compile {sol.compile_time:.0f}", flush=True)
     t0 = time.time()

@@ -28,7 +28,6 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 from IPython.display import Image, display
 import jaxwaiter as jw
-from jaxwaiter._pytree import replace
 
 QUICK = os.environ.get("JAXWAITER_QUICK", "") not in ("", "0")   # reduced size (the test suite sets it)
 N = 30 if QUICK else 150
@@ -46,10 +45,11 @@ against path following, and the question which friction coefficient reproduces t
 Numbers depend on `QUICK` (the test suite runs N = 30; the committed outputs say which size made them)."""),
     ("code", SETUP),
     ("md", "## Set-up\nThe built-in `paper` scenario: robot, limits, cups, and the static margins at start and goal (<= 0 holds)."),
-    ("code", """scen = replace(jw.load_scenario("paper"), N=N)
+    ("code", """scen = jw.load_scenario("paper").replace(N=N)
 from jaxwaiter.cli import summary
-print(summary(scen))"""),
-    ("md", "## The optimum\nOne jit-compiled augmented-Lagrangian multiple-shooting solve (the first call compiles)."),
+package_dir = os.path.dirname(jw.__file__)   # file paths printed relative to the installed package
+print(summary(scen).replace(package_dir, "<jaxwaiter>"))"""),
+    ("md", "## The optimum\nOne jit-compiled interior-point multiple-shooting solve (the first call compiles)."),
     ("code", """sol = jw.solve(scen)
 print(sol.message)
 print(f"t_e = {float(sol.t_e):.6f} s, {int(sol.inner_iterations)} Newton steps, solve {sol.solve_time:.1f} s, compile {sol.compile_time:.0f} s")
@@ -60,7 +60,7 @@ print("active:", {k: f"{v:.0%}" for k, v in sol.active_fractions().items() if v 
 for path in paper_figures(scen, sol, OUT):
     display(Image(filename=path, width=640))"""),
     ("md", "## Point to point against path following\nThe paper's baseline: time-optimal along the straight joint-space line q0 -> qe with the same limits (paper: 1.23 s against 1.32 s on its robot)."),
-    ("code", """sol_pf = jw.solve(replace(scen, path_following=True))
+    ("code", """sol_pf = jw.solve(scen.replace(path_following=True))
 t_ptp, t_pf = float(sol.t_e), float(sol_pf.t_e)
 print(f"point to point  {t_ptp:.4f} s   ({sol.message.split(':')[0]})")
 print(f"path following  {t_pf:.4f} s   ({sol_pf.message.split(':')[0]})")
@@ -83,7 +83,7 @@ NB02 = [
 `jaxwaiter.sweep` solves one optimum per case with `jax.vmap` of the compiled solver, in chunks
 written to disk as they finish (a rerun resumes), sharded over all local devices."""),
     ("code", SETUP),
-    ("code", """scen = replace(jw.load_scenario("paper"), N=N)
+    ("code", """scen = jw.load_scenario("paper").replace(N=N)
 sweep_dir = os.path.join(OUT, "sweep_mu0")
 mus = np.linspace(0.2, 1.0, 4 if QUICK else 17)
 t0 = time.perf_counter()
@@ -120,7 +120,7 @@ conditions of the solution (implicit function theorem on the KKT system, `jaxwai
 apart from each other)."""),
     ("code", SETUP),
     ("code", """from jaxwaiter.studies.sensitivities import optimal_time_gradient
-scen = replace(jw.load_scenario("paper"), N=N)
+scen = jw.load_scenario("paper").replace(N=N)
 sol, g = optimal_time_gradient(scen)   # one solve + reverse mode through the optimality conditions
 print(sol.message)
 print(f"t_e = {float(sol.t_e):.5f} s")
@@ -155,7 +155,7 @@ display(Image(filename=os.path.join(OUT, "layout_design.png"), width=480))"""),
     ("md", """## Verification in MuJoCo
 
 Both layouts' optimal motions replayed with free cups in C MuJoCo (`jw.verify`, CPU), at the
-optimiser's friction mu0 and slightly above it. Known limitation (issue 4's note): the optimum
+optimiser's friction mu0 and slightly above it. Known limitation of the paper's separate slip and twist conditions: the optimum
 rides the slip limit and the simulated contact (16 footprint spheres, elliptic cones) couples
 sliding with twisting, so at exactly mu_sim = mu0 the cups creep; a few per cent more friction
 holds them. The design is verified when the designed layout holds wherever the paper's does."""),

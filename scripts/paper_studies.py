@@ -33,14 +33,13 @@ def main(argv=None) -> int:
     import jax
 
     import jaxwaiter as jw
-    from jaxwaiter._pytree import replace
     from jaxwaiter.studies.design import LayoutOptions, design_layout
     from jaxwaiter.studies.plots import PAPER_T_E, crossing, plot_position_heatmap, plot_te_vs
     from jaxwaiter.studies.sweep import parse_range
 
     os.makedirs(args.out, exist_ok=True)
     skip = set(filter(None, args.skip.split(",")))
-    scen = replace(jw.load_scenario("paper"), N=args.N)
+    scen = jw.load_scenario("paper").replace(N=args.N)
     info = {"N": args.N, "device": str(jax.devices()[0].device_kind), "n_devices": len(jax.devices())}
     print(f"paper studies, N = {args.N}, on {info['device']} x {info['n_devices']}", flush=True)
 

@@ -19,9 +19,8 @@ def main(argv=None) -> int:
     ap.add_argument("--mu0", default="0.5")
     args = ap.parse_args(argv)
     import jaxwaiter as jw
-    from jaxwaiter._pytree import replace
 
-    scen = replace(jw.load_scenario("paper"), N=args.N)
+    scen = jw.load_scenario("paper").replace(N=args.N)
     for mu in (float(x) for x in args.mu0.split(",")):
         for label, opts in (("polished", jw.SolverOptions()), ("AL only", jw.SolverOptions(polish_steps=0))):
             sol = jw.solve(jw.with_params(scen, {"mu0": mu}), options=opts)

@@ -15,7 +15,6 @@ import jax
 import jax.numpy as jnp
 
 import jaxwaiter as jw
-from jaxwaiter._pytree import replace
 from jaxwaiter._xla import jit as xla_jit
 from jaxwaiter.problem import integrator_matrices, n_dof, node_constraints
 from jaxwaiter.solver import al, ip
@@ -44,7 +43,7 @@ def main() -> None:
     args = ap.parse_args()
     scen = jw.load_scenario(args.scenario)
     if args.N:
-        scen = replace(scen, N=args.N)
+        scen = scen.replace(N=args.N)
     n = n_dof(scen)
     g = xla_jit(initial_guess)(scen)
     s, v = g.s, g.v

@@ -1,4 +1,4 @@
-"""Identification (issue 7): regressor, base parameters, excitation, least squares, model file, CLI.
+"""Identification: regressor, base parameters, excitation, least squares, model file, CLI.
 
 References: the JAX inverse dynamics (``inverse_dynamics``, which builds spatial inertias from
 mass, COM and inertia, a different route from the regressor's linear parametrisation), C
@@ -16,7 +16,7 @@ import pytest
 from mujoco_oracle import dof_indices, qpos_indices, robot_model
 
 import jaxwaiter as jw
-from jaxwaiter._pytree import replace
+from dataclasses import replace
 from jaxwaiter.cli import main
 from jaxwaiter.errors import JaxwaiterError, ModelError
 from jaxwaiter.identification.base import base_from_regressor, base_parameters

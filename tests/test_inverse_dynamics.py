@@ -49,7 +49,7 @@ def test_inverse_dynamics_matches_mj_inverse(robot_case):
     damp = np.linspace(0.3, 4.0, robot.n_joints)
     model.dof_armature[dofs] = arm
     model.dof_damping[dofs] = damp
-    from jaxwaiter._pytree import replace
+    from dataclasses import replace
 
     robot = replace(robot, armature=jnp.asarray(arm), damping=jnp.asarray(damp), coulomb=jnp.zeros(robot.n_joints))
     rng = np.random.default_rng(11)
@@ -93,7 +93,7 @@ def test_welded_cups_match_mujoco_and_both_routes_agree(robot_case):
     name, ee, robot = robot_case
     cups = _cups(3)
     model = robot_model(robot.source, ee, robot=robot, cups=cups)
-    from jaxwaiter._pytree import replace
+    from dataclasses import replace
 
     robot = replace(robot, coulomb=jnp.zeros(robot.n_joints))
     rng = np.random.default_rng(13)

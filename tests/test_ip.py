@@ -6,7 +6,6 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxwaiter as jw
-from jaxwaiter._pytree import replace
 from jaxwaiter.problem import node_constraints
 from jaxwaiter.solver.al import constraints
 from jaxwaiter.solver.init import initial_guess
@@ -17,7 +16,7 @@ from jaxwaiter.solver.ip import _derivatives, _value_jac_whess, interior_start, 
 def test_structured_node_hessian_equals_plain_forward_over_reverse():
     """node_derivatives assumes the torques and cup wrenches are linear in qdd; a bug in that
     split (or a nonlinear qdd term) shows up against plain autodiff of node_constraints."""
-    scen = replace(jw.load_scenario("paper"), N=8)
+    scen = jw.load_scenario("paper").replace(N=8)
     rng = np.random.default_rng(7)
     n = scen.robot.n_joints
     q = np.asarray(scen.q0) + rng.uniform(-0.5, 0.5, n)
@@ -41,7 +40,7 @@ def test_partial_newton_euler_curvature_selects_the_nodes_with_the_largest_duals
     derivatives)."""
     from jaxwaiter.solver.ip import _node_first_order, node_derivatives_batch
 
-    scen = replace(jw.load_scenario("paper"), N=7)
+    scen = jw.load_scenario("paper").replace(N=7)
     rng = np.random.default_rng(3)
     n = scen.robot.n_joints
     te = 1.1
@@ -79,7 +78,7 @@ def test_hessian_nodes_outside_zero_one_is_refused_naming_the_field():
 
 
 def test_interior_start_moves_a_boundary_point_inside_by_slowing_it_down():
-    scen = replace(jw.load_scenario("paper"), N=8)
+    scen = jw.load_scenario("paper").replace(N=8)
     g = initial_guess(scen)
     n = scen.robot.n_joints
     # speed the guess up until some constraint is violated, as an optimum sits on its boundary
@@ -99,7 +98,7 @@ def test_interior_start_moves_a_boundary_point_inside_by_slowing_it_down():
 def test_adjoint_stationarity_equals_autodiff_through_the_rollout():
     """The interior point's stationarity (per-stage gradients + adjoint of the roll-out) is the
     quantity al.kkt_residual gets by reverse mode through the whole Lagrangian."""
-    scen = replace(jw.load_scenario("paper"), N=8)
+    scen = jw.load_scenario("paper").replace(N=8)
     g = initial_guess(scen)
     rng = np.random.default_rng(11)
     c = constraints(scen, g.s, g.v)
@@ -120,7 +119,7 @@ def test_interval_derivatives_in_te_and_v_equal_plain_autodiff_over_the_whole_in
     into [ns + n]; a row that also depended on q, qd or qdd would show up here."""
     from jaxwaiter.problem import interval_constraints, smoothing_residual
 
-    scen = replace(jw.load_scenario("paper"), N=8)
+    scen = jw.load_scenario("paper").replace(N=8)
     g = initial_guess(scen)
     rng = np.random.default_rng(5)
     c = constraints(scen, g.s, g.v)

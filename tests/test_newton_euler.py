@@ -12,7 +12,7 @@ from test_inverse_dynamics import _cups, _mj_inverse, _rel_err
 from test_verification import one_joint_scenario
 
 import jaxwaiter as jw
-from jaxwaiter._pytree import replace
+from dataclasses import replace
 from jaxwaiter.dynamics.inverse_dynamics import rigid_body_torques
 from jaxwaiter.dynamics.newton_euler import rnea_with_cups
 

@@ -43,12 +43,11 @@ def test_time_scaled_node_constraints_equal_a_newton_euler_pass_per_final_time()
     wrenches G + K / t_e^2 from two Newton-Euler passes, armature and (nonlinear, Coulomb)
     friction per t_e, equal the full node constraints of the slowed path, for a random
     non-trivial path of the paper robot, with cups, point to point and path following."""
-    from jaxwaiter._pytree import replace
     from jaxwaiter.problem import node_constraints, time_scaled_node_constraints, time_scaling
 
     base = jw.load_scenario("paper")
     rng = np.random.default_rng(11)
-    for scen in (base, replace(base, path_following=True)):
+    for scen in (base, base.replace(path_following=True)):
         m = 1 if scen.path_following else 6
         s1 = np.concatenate([rng.normal(size=(base.N + 1, 3 * m)), np.ones((base.N + 1, 1))], axis=1)
         if not scen.path_following:

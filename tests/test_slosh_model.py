@@ -7,7 +7,7 @@ import numpy as np
 from scipy.integrate import quad
 from scipy.special import jv
 
-from jaxwaiter._pytree import replace
+from dataclasses import replace
 from jaxwaiter.liquid import geometry, slosh_model, validation
 from jaxwaiter.liquid.slosh_model import XI1
 

@@ -157,9 +157,9 @@ def test_warm_start_and_no_recompilation_for_new_numbers(tmp_path):
     scen = _spinner(tmp_path, radius=0.2, vel=50.0, jerk=5000.0, cups=[cup], q_goal=1.5, N=40)  # as the friction test
     first = jw.solve(scen)
     # same structure, other numbers: the compiled solver is reused
-    from jaxwaiter._pytree import replace
+    from dataclasses import replace
 
-    scen2 = replace(scen, cups=replace(scen.cups, mu0=scen.cups.mu0 * 1.2))
+    scen2 = scen.replace(cups=replace(scen.cups, mu0=scen.cups.mu0 * 1.2))
     second = jw.solve(scen2)
     assert second.compile_time == 0.0
     assert float(second.t_e) < float(first.t_e)  # more friction, faster
@@ -173,10 +173,10 @@ def test_warm_start_from_a_neighbour_that_cannot_start_the_interior_point_falls_
     makes slip worse (the tray is tilted against the inertia), so the interior point cannot
     start there. The solve must not report INFEASIBLE: it starts from the default guess, says
     so, and finds the cold optimum. From its own optimum the warm start takes fewer steps."""
-    from jaxwaiter._pytree import replace
+    from dataclasses import replace
     from jaxwaiter.studies.params import with_params
 
-    scen = replace(jw.load_scenario("paper"), N=30)
+    scen = jw.load_scenario("paper").replace(N=30)
     sol = jw.solve(scen)
     assert sol.status == jw.Status.CONVERGED, sol.message
     own = jw.solve(scen, init=sol)
@@ -194,12 +194,12 @@ def test_warm_start_from_a_neighbour_that_cannot_start_the_interior_point_falls_
 
 def test_path_following_equals_point_to_point_for_one_joint(tmp_path):
     """With one joint the straight line is the only path: both formulations agree."""
-    from jaxwaiter._pytree import replace
+    from dataclasses import replace
 
     cup = {"position": [0.0, 0.0], "mass": 0.2, "footprint_radius": 0.03, "mu0": 0.4, "height": 0.05}
     scen = _spinner(tmp_path, radius=0.2, vel=50.0, jerk=5000.0, cups=[cup], q_goal=1.5, N=40)  # as the friction test
     ptp = jw.solve(scen)
-    pf = jw.solve(replace(scen, path_following=True))
+    pf = jw.solve(scen.replace(path_following=True))
     assert pf.status in (jw.Status.CONVERGED, jw.Status.ACCEPTABLE), pf.message
     assert np.shape(pf.s) == (41, 4) and np.shape(pf.q) == (41, 1)
     assert abs(float(pf.t_e) - float(ptp.t_e)) <= 1e-3 * float(ptp.t_e)
@@ -209,11 +209,11 @@ def test_path_following_equals_point_to_point_for_one_joint(tmp_path):
 def test_paper_point_to_point_beats_path_following_and_both_are_feasible():
     """The paper's comparison at reduced size (N = 30): the PtP optimum is no slower than the
     time-optimal motion along the straight joint-space line, and friction is active."""
-    from jaxwaiter._pytree import replace
+    from dataclasses import replace
 
-    scen = replace(jw.load_scenario("paper"), N=30)
+    scen = jw.load_scenario("paper").replace(N=30)
     ptp = jw.solve(scen)
-    pf = jw.solve(replace(scen, path_following=True))
+    pf = jw.solve(scen.replace(path_following=True))
     for sol in (ptp, pf):
         assert sol.status in (jw.Status.CONVERGED, jw.Status.ACCEPTABLE), sol.message
         assert float(sol.max_violation) <= 1e-6

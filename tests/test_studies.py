@@ -4,6 +4,7 @@ One problem structure (paper, N = 30) for all of them, so that the compiled prog
 the vmapped chunk solver (batch 2), the forward-mode sensitivity, the gradient of the design.
 """
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -15,7 +16,6 @@ import numpy as np
 import pytest
 
 import jaxwaiter as jw
-from jaxwaiter._pytree import replace
 from jaxwaiter.dynamics.kinematics import tray_pose
 from jaxwaiter.errors import ScenarioError
 from jaxwaiter.studies.design import LayoutOptions, design_layout, layout_feasible, project_layout
@@ -32,7 +32,7 @@ AXES = ("mu0", "x.cup1", "tau_max_scale")
 
 @pytest.fixture(scope="module")
 def scen():
-    return replace(jw.load_scenario("paper"), N=N)
+    return jw.load_scenario("paper").replace(N=N)
 
 
 def _zipped(scen, **vals):
@@ -110,7 +110,7 @@ def test_sweep_resumes_from_disk_and_loses_at_most_a_chunk(scen, friction_sweep)
 def test_moving_a_cup_toward_the_rotation_axis_does_not_slow_the_motion(scen):
     # q0 and qe differ in joint 1 only, so the path-following problem is a pure base rotation:
     # every inertial load on a cup grows with its distance from the base axis
-    pf = replace(scen, path_following=True)
+    pf = scen.replace(path_following=True)
     tr = tray_pose(scen.robot, scen.q0)
     to_axis_world = -np.array([float(tr.pos[0]), float(tr.pos[1]), 0.0])
     to_axis_tray = np.asarray(tr.rot).T @ (to_axis_world / np.linalg.norm(to_axis_world))
@@ -141,7 +141,7 @@ def _tangent(sc, d):
 
 def _direction(scen, **fields):
     d = jax.tree_util.tree_map(jnp.zeros_like, scen)
-    return replace(d, cups=replace(d.cups, **fields))
+    return d.replace(cups=dataclasses.replace(d.cups, **fields))
 
 
 def _fd_base(scen, name, center, h, offsets=(-3, -1, 1, 3)):
@@ -219,7 +219,7 @@ def test_reverse_mode_gradient_equals_forward_mode(scen):
 
 
 def test_layout_design_is_faster_admissible_and_holds_its_cups_in_mujoco(scen):
-    """Issue 5's design check, with the coupled slip condition (slip_twist_coupling = 1, under
+    """The design check, with the coupled slip condition (slip_twist_coupling = 1, under
     which the paper's optimum holds its cups in MuJoCo at mu0: test_verification): the designed
     layout is inside the tray, its cups keep their distance, it is faster than the paper's
     layout, and its optimum, replayed in C MuJoCo with free cups at mu_sim = mu0, neither slips
@@ -227,7 +227,7 @@ def test_layout_design_is_faster_admissible_and_holds_its_cups_in_mujoco(scen):
     from jaxwaiter.verification.api import verify
     from jaxwaiter.verification.sweep import Sweep
 
-    coupled = replace(scen, slip_twist_coupling=jnp.asarray(1.0))  # a traced number: same programs
+    coupled = scen.replace(slip_twist_coupling=jnp.asarray(1.0))  # a traced number: same programs
     opts = LayoutOptions(steps=4, learning_rate=0.01)
     res = design_layout(coupled, options=opts)
     r0 = float(np.max(np.asarray(scen.cups.footprint_radius)))

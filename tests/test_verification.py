@@ -1,4 +1,4 @@
-"""Physics verification in MuJoCo (issue 4): closed-form calibration of the contact model,
+"""Physics verification in MuJoCo: closed-form calibration of the contact model,
 the paper optimum replayed with free cups, model-vs-MuJoCo contact wrenches, CPU vs MJX.
 
 Every run is C MuJoCo on the CPU except the MJX agreement check (MJX on the CPU, tiny batch).
@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 
 from jaxwaiter._config import G_REF
-from jaxwaiter._pytree import replace
 from jaxwaiter.dynamics.contact import contact_margins, contact_wrenches_tray
 from jaxwaiter.scenario.scenario import load_scenario, scenario_from_dict
 from jaxwaiter.verification.api import verify
@@ -150,7 +149,7 @@ def paper30():
     from jaxwaiter.solver.options import SolverOptions
     from jaxwaiter.solver.solve import solve
 
-    scen = replace(load_scenario("paper"), N=30, slip_twist_coupling=jnp.asarray(1.0))
+    scen = load_scenario("paper").replace(N=30, slip_twist_coupling=jnp.asarray(1.0))
     sol = solve(scen, options=SolverOptions(verbose=0, max_outer=40))
     assert int(sol.status) in (0, 4)
     mu0 = float(scen.cups.mu0[0])
@@ -165,7 +164,7 @@ def _case(v, mu, scale):
 
 
 def test_paper_optimum_holds_its_cups_at_mu0(paper30):
-    """Issue 4's first check: at mu_sim = mu0 no cup slips more than 1 mm, tilts more than
+    """The first physics check: at mu_sim = mu0 no cup slips more than 1 mm, tilts more than
     1 deg or lifts (0.1 mm: the contact's soft bed)."""
     scen, _sol, v, _f = paper30
     b = _case(v, float(scen.cups.mu0[0]), 1.0)
@@ -194,7 +193,7 @@ def test_paper_conditions_alone_let_the_cups_creep_at_mu0(paper30):
     from jaxwaiter.solver.solve import solve
 
     scen, sol_c, _v, _f = paper30
-    paper = replace(scen, slip_twist_coupling=jnp.asarray(0.0))
+    paper = scen.replace(slip_twist_coupling=jnp.asarray(0.0))
     sol = solve(paper)  # same structure: no new compile
     assert float(sol.t_e) < float(sol_c.t_e) < 1.01 * float(sol.t_e)  # the coupling costs < 1 %
     mu0 = float(scen.cups.mu0[0])

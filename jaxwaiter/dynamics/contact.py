@@ -48,14 +48,14 @@ def _smooth_norm(x, eps):
 
 
 def contact_margins(wrench_tray, cups: Cup, eps: float = 1e-6, slip_twist_coupling=0.0) -> ContactMargins:
-    """The four conditions (problem.md section 4) from wrenches [k, 6] in the tray frame.
+    """The four conditions (docs/formulation.md, cup conditions) from wrenches [k, 6] in the tray frame.
 
     ``slip_twist_coupling`` c in [0, 1] couples sliding and twisting in the slip condition:
     |f_t| + c |M_z| / ((2/3) r0) <= mu0 f_z. c = 0 is the paper's (separate conditions); c = 1
     is the straight line between pure sliding (mu0 f_z) and pure twisting ((2/3) mu0 r0 f_z),
     which lies inside the true limit surface of any convex footprint (convexity), so it is
     conservative. A real footprint lies between the two: with both at their separate limits it
-    slides (MuJoCo's footprint does at mu_sim = mu0, issue 4's note)."""
+    slides (MuJoCo's footprint of the verification does at mu_sim = mu0)."""
     f_t, f_z = wrench_tray[..., 0:2], wrench_tray[..., 2]
     m_t, m_z = wrench_tray[..., 3:5], wrench_tray[..., 5:6]
     fs = cups.mass * G_REF

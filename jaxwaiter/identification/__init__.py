@@ -1,5 +1,5 @@
 """Dynamic identification: regressor, base parameters, exciting trajectories, least squares,
-and a model file of the identified robot (problem.md section 8, the paper's eq. 1).
+and a model file of the identified robot (docs/formulation.md, the dynamic model; the paper's eq. 1).
 
     regressor.py   Theta(q, qd, qdd), tau = Theta p; the standard parameter ordering and names
     base.py        base parameters by pivoted QR: rank, the map K (p_b = K p), names

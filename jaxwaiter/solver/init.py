@@ -1,6 +1,6 @@
 """Default initial guess: a rest-to-rest quintic profile, projected onto the exact terminal
 conditions of the discrete integrator, then slowed down until every constraint holds with a
-margin (problem.md: start from a feasible slow motion and let the solver shorten it)."""
+margin (start from a feasible slow motion and let the solver shorten it)."""
 
 from __future__ import annotations
 

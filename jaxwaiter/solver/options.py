@@ -74,17 +74,15 @@ class SolverOptions:
     ip_max_iterations: int = 200
     """Most interior-point iterations."""
     ip_mu_init: float = 3e-5
-    """Initial barrier parameter of the interior-point method. Measured (N = 150, 2-core CPU,
-    with the corrector and ``ip_reg_init`` = 0.1), paper / UR5e / Panda iterations: 1e-3:
-    34 / 19 / 121; 1e-4: 32 / 21 / 27; 3e-5: 28 / 20 / 20; 1e-5: 29 / 23 / 20; 3e-6: 30 / - / 22."""
+    """Initial barrier parameter of the interior-point method; 3e-5 took the fewest iterations
+    over the paper, UR5e and Panda scenarios (measurements: docs/benchmarks.md)."""
     ip_mu_warm: float = 1e-7
     """Initial barrier parameter of a warm start (``init=previous_solution``)."""
     ip_mu_min: float = 1e-12
     """Smallest barrier parameter."""
     ip_kappa_eps: float = 30.0
     """The barrier parameter falls once the barrier problem's error is below this times mu
-    (Ipopt: 10). Measured (N = 150, session 9), paper / UR5e / Panda iterations: 10: 28 / 20 / 20;
-    30: 27 / 19 / 19; 100: 27 / 19 / 18; 1000: 68 / 19 / 15."""
+    (Ipopt: 10); 30 saves an iteration on each built-in scenario, 1000 costs many (docs/benchmarks.md)."""
     ip_kappa_mu: float = 0.2
     """Linear factor of the barrier update mu <- max(mu_min, min(kappa_mu mu, mu^theta))."""
     ip_theta_mu: float = 1.5
@@ -94,35 +92,29 @@ class SolverOptions:
     ip_tau_linear: float = 0.95
     """The line search starts at the longest step (<= 1) that keeps every linearised slack
     -c - alpha J d above 1 - this of -c (Ipopt's fraction to the boundary, on the linear model;
-    the exact constraints must stay above 1 % of their slack); 0 starts at 1. Measured
-    (N = 150, 2-core CPU, session 8 defaults): 0.95 takes 46 / 26 / 39 iterations on the paper / UR5e / Panda
-    scenarios, 0 took 53 / 34 / 42."""
+    the exact constraints must stay above 1 % of their slack); 0 starts at 1. 0.95 saves about
+    a fifth of the iterations against 0 (docs/benchmarks.md)."""
     ip_corrector: bool = True
     """Mehrotra's second-order correction of the complementarity at the same mu (a second
     Riccati back-substitution per damping try, on the same factorization, kept where it is a
-    descent direction of the barrier merit).
-    Measured (N = 150, 2-core CPU, with ``ip_reg_init`` = 1e-6): 36 / 23 / 35 iterations on the
-    paper / UR5e / Panda scenarios, 46 / 26 / 39 without."""
+    descent direction of the barrier merit); on by default: it saves 10-20 % of the
+    iterations (docs/benchmarks.md)."""
     ip_hessian_nodes: float = 0.5
     """Fraction of the nodes whose Newton-Euler curvature (the Hessian of the duals' weighted
     torques and cup wrenches, about half of an iteration's cost) enters the Newton step: those
-    with the largest duals of the torque and cup rows (at the paper optimum 88 of 151 nodes carry
-    over 1 % of the largest); 1 = every node (exact Newton). The stopping test is exact whatever
-    this is. Measured (N = 150, session 10), paper / UR5e / Panda iterations: 1: 27 / 19 / 19;
-    0.67: 25 / 19 / 20; 0.5: 23 / 20 / 18; 0.4: 32 / - / -; 0.33: 35 / 20 / 21; 0.25: 45 / 24 / 21;
-    paper alone 0.45: 28, 0.55: 30, 0.6: 27 (0.5's 23 is a good draw among its neighbours)."""
+    with the largest duals of the torque and cup rows; 1 = every node (exact Newton). The
+    stopping test is exact whatever this is. 0.5 gave the fastest solves of the built-in
+    scenarios; the scan of the fraction is in docs/benchmarks.md."""
     ip_reg_init: float = 0.1
     """Initial Levenberg-Marquardt damping of the interior-point steps (lowered 3x after every
-    step taken with the first damping). Measured with the corrector, paper / UR5e / Panda
-    iterations: 1e-6: 36 / 23 / 35; 1e-2: 37 / - / 31; 0.1: 32 / 21 / 27; 1: 31 / 23 / 29;
-    10: 28 / 28 / 28."""
+    step taken with the first damping); 0.1 balances the iteration counts of the built-in
+    scenarios (docs/benchmarks.md)."""
     ip_reg_min: float = 1e-10
     """Smallest damping of the interior-point steps."""
     ip_short_step: float = 0.0
     """An accepted step shorter than this is retried with 10x the damping (the last damping
-    try is kept whatever its length); 0 keeps every accepted step. Measured (N = 150, session 9
-    defaults otherwise), paper / UR5e / Panda iterations: 0: 28 / 20 / 20; 0.01: 27 / 20 / 20;
-    0.05: 27 / 25 / 17 (each retry costs a factorization and line search of its own)."""
+    try is kept whatever its length); 0 (off, the default) keeps every accepted step: no value
+    helped all built-in scenarios (docs/benchmarks.md)."""
     ip_reg_tries: int = 8
     """Damping increases (x10) tried within one interior-point iteration before it gives up."""
     verbose: int = 0

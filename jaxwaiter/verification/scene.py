@@ -30,7 +30,7 @@ Every sphere has sliding friction mu (condim 3, elliptic cone); the tray box has
 
 - sliding starts at |f_t| = mu f_z (the sum of the sphere cones under a common slip direction);
 - twisting about the footprint centre starts at |M_z| = mu f_z (2/3) r0, the torsional limit of
-  a uniformly loaded disc (problem.md section 4), because the load ring, all at one radius,
+  a uniformly loaded disc (docs/formulation.md, cup conditions), because the load ring, all at one radius,
   carries f_z. That is the calibration; no condim-4 torsional friction is used (it would add to
   the rings' friction). Why not one flat layout (rim plus an inner ring at r0 / 3, mean radius
   (2/3) r0): measured, once the spheres slide MuJoCo's elliptic soft cone shifts normal load to

@@ -16,7 +16,7 @@
       reason: motor inertia (~1e-4 kg m^2) times gear ratio squared (~100-120) on J1-J3, less on the wrist.
     jaxwaiter_qdd_max (rad/s^2)    20 20 25 40 40 60
       reason: realistic for the class, and high enough that the cups' friction, not joint 1,
-      limits the paper's base rotation (problem.md section 6).
+      limits the paper's base rotation (docs/formulation.md, the paper's experiment).
     jaxwaiter_qddd_max (rad/s^3)   200 200 250 400 400 600
       reason: ten times the acceleration limits per second: smooth but not the deciding limit.
     tray: 1.5 kg aluminium plate with adapter, 0.32 m x 0.26 m x 15 mm, its top surface 25 mm
