@@ -16,7 +16,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 # Written so that this file does not match itself.
 PATTERNS = {
     "development session": re.compile(r"\bsessions?[- ]?\d+[a-z]?\b|\bsessions? \d", re.IGNORECASE),
-    "issue number": re.compile(r"\bissues? #?\d+\b|\(issue\b|\bthe issue's\b", re.IGNORECASE),
+    "issue number": re.compile(r"\bissues? #?\d+\b|[(]issue\b|\bthe issue[']s\b", re.IGNORECASE),
     "file named by session": re.compile(r"_s\d+[a-z]?\.(?:json|npz|png|txt)\b"),
     "machine path": re.compile(r"/(?:work|root|tmp)/|/(?:home|Users)/\w+"),
 }

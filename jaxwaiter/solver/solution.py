@@ -53,11 +53,13 @@ class Solution:
     complementarity: Any
     """[] max |lambda_i c_i|."""
     outer_iterations: Any
-    """[] augmented-Lagrangian iterations."""
+    """[] ``method="al"``: augmented-Lagrangian iterations (multiplier and penalty updates);
+    ``method="ip"``: interior-point iterations, i.e. Newton steps taken (equal to
+    ``inner_iterations``; the converged iteration's test takes no step)."""
     inner_iterations: Any
-    """[] Newton (Riccati) steps in all."""
+    """[] Newton (Riccati) steps in all, over every outer iteration."""
     rho: Any
-    """[] final penalty parameter."""
+    """[] final penalty parameter (``method="ip"``: the penalty rho_T of the terminal conditions)."""
     s: Any
     """[N+1, 3n+1] raw normalised node states (for warm starts)."""
     v: Any
