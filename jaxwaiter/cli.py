@@ -26,6 +26,29 @@ def _fmt(v: float) -> str:
     return "inf" if not np.isfinite(v) else f"{v:.4g}"
 
 
+_JOINT_COLUMNS = (  # (title, unit of a hinge joint, column width)
+    ("q_min", "rad", 9), ("q_max", "rad", 9), ("qd_max", "rad/s", 9), ("qdd_max", "rad/s^2", 11), ("qddd_max", "rad/s^3", 11),
+    ("tau_max", "N m", 9), ("visc", "N m s/rad", 13), ("coul", "N m", 8), ("arm", "kg m^2", 10), ("q0", "rad", 9), ("qe", "rad", 9),
+)
+
+
+def _joint_table(scenario, lim) -> list[str]:
+    """The per-joint table of ``summary``: a title row, a unit row, one row per joint; the first
+    column as wide as the longest joint name. Units are those of hinge joints (a slide joint's
+    row is marked: its lengths are m, its forces N)."""
+    r = scenario.robot
+    w = max([len("joint")] + [len(n) for n in r.joint_names]) + 2
+    rows = [f"{'joint':<{w}}" + "".join(f"{t:>{cw}}" for t, _, cw in _JOINT_COLUMNS),
+            f"{'':<{w}}" + "".join(f"{'[' + u + ']':>{cw}}" for _, u, cw in _JOINT_COLUMNS)]
+    for j, name in enumerate(r.joint_names):
+        vals = [_fmt(lim[k][j]) for k in ("q_min", "q_max", "qd_max", "qdd_max", "qddd_max", "tau_max")]
+        vals += [_fmt(float(r.damping[j])), _fmt(float(r.coulomb[j])), _fmt(float(r.armature[j]))]
+        vals += [f"{float(scenario.q0[j]):.4f}", f"{float(scenario.qe[j]):.4f}"]
+        row = f"{name:<{w}}" + "".join(f"{v:>{cw}}" for v, (_, _, cw) in zip(vals, _JOINT_COLUMNS))
+        rows.append(row + ("  (slide joint: m, N)" if r.joint_types[j] != "hinge" else ""))
+    return rows
+
+
 def summary(scenario) -> str:
     """A readable multi-line summary of a scenario."""
     from .dynamics.kinematics import ee_pose, tray_pose
@@ -40,17 +63,8 @@ def summary(scenario) -> str:
         f"          {r.n_joints} joints, EE link {r.ee_link!r}, tray offset xyz {np.round(np.asarray(r.tray_pos), 4).tolist()}",
         f"ocp       N = {scenario.N}, k = {float(scenario.k):g}",
         "",
-        (f"{'joint':<10}{'q_min':>9}{'q_max':>9}{'qd_max':>9}{'qdd_max':>9}{'qddd_max':>10}{'tau_max':>9}"
-        f"{'visc':>8}{'coul':>8}{'arm':>8}{'q0':>9}{'qe':>9}"),
     ]
-    for j, name in enumerate(r.joint_names):
-        lines.append(
-            f"{name:<10}"
-            + "".join(f"{_fmt(lim[k][j]):>9}" for k in ("q_min", "q_max", "qd_max", "qdd_max"))
-            + f"{_fmt(lim['qddd_max'][j]):>10}{_fmt(lim['tau_max'][j]):>9}"
-            + f"{_fmt(float(r.damping[j])):>8}{_fmt(float(r.coulomb[j])):>8}{_fmt(float(r.armature[j])):>8}"
-            + f"{float(scenario.q0[j]):>9.4f}{float(scenario.qe[j]):>9.4f}"
-        )
+    lines.extend(_joint_table(scenario, lim))
     lines.append("")
     for label, q in (("start", scenario.q0), ("goal", scenario.qe)):
         fl, tr = ee_pose(r, q), tray_pose(r, q)
@@ -60,15 +74,17 @@ def summary(scenario) -> str:
         )
     lines.append("")
     if scenario.n_cups:
+        wc = max([len("cup")] + [len(nm) for nm in scenario.cup_names]) + 2
         lines.append(
-            f"{'cup':<8}{'x':>8}{'y':>8}{'mass':>7}{'h_c':>7}{'r0':>7}{'mu0':>6}   static margins at start | goal (<= 0 holds)"
+            f"{'cup':<{wc}}{'x [m]':>8}{'y [m]':>8}{'mass':>7}{'h_c':>7}{'r0':>7}{'mu0':>6}   static margins at start | goal (<= 0 holds)"
         )
+        lines.append(f"{'':<{wc}}{'':>16}{'[kg]':>7}{'[m]':>7}{'[m]':>7}{'[-]':>6}")
         m0, me = static_margins(scenario, scenario.q0), static_margins(scenario, scenario.qe)
         c = scenario.cups
         for i, nm in enumerate(scenario.cup_names):
             marg = "  ".join(f"{k} {m0[k][i]:+.3f}|{me[k][i]:+.3f}" for k in ("lift", "slip", "tip", "twist"))
             lines.append(
-                f"{nm:<8}{float(c.position[i, 0]):>8.3f}{float(c.position[i, 1]):>8.3f}{float(c.mass[i]):>7.3f}"
+                f"{nm:<{wc}}{float(c.position[i, 0]):>8.3f}{float(c.position[i, 1]):>8.3f}{float(c.mass[i]):>7.3f}"
                 f"{float(c.com_height[i]):>7.3f}{float(c.footprint_radius[i]):>7.3f}{float(c.mu0[i]):>6.2f}   {marg}"
             )
     else:
@@ -273,7 +289,7 @@ def _cmd_identify(args) -> int:
 def _add_identify_parser(sub) -> None:
     i = sub.add_parser("identify", help="identify base parameters from measured torques; write a model file")
     i.add_argument("data", help="CSV: time, q_<joint>, [qd_<joint>, qdd_<joint>], tau_<joint> (feedforward.csv layout)")
-    i.add_argument("--robot", required=True, help="nominal robot: built-in name (rx160, ur5e, panda) or MJCF/URDF file")
+    i.add_argument("--robot", required=True, help=_robot_help("nominal robot"))
     i.add_argument("--ee-link", default=None, help="EE body of the chain (default: the file's last body)")
     i.add_argument("--out", default=None, help="model file to write (MJCF); a JSON report goes next to it")
     i.add_argument("--cutoff", type=float, default=10.0, help="low-pass cutoff (Hz) when qd/qdd come from q")
@@ -374,19 +390,31 @@ def _verify_plots(res, out: str) -> list[str]:
 # ---- end verify --------------------------------------------------------------------------------
 
 
+def _scenario_help() -> str:
+    from .scenario.scenario import BUILTIN_SCENARIOS
+
+    return f"built-in scenario ({', '.join(BUILTIN_SCENARIOS)}) or a scenario TOML file"
+
+
+def _robot_help(what: str) -> str:
+    from .model.loader import BUILTIN_ROBOTS
+
+    return f"{what}: built-in robot ({', '.join(BUILTIN_ROBOTS)}) or an MJCF (.xml) / URDF (.urdf) file"
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``jaxwaiter`` command."""
     p = argparse.ArgumentParser(prog="jaxwaiter", description="Time-optimal waiter motion in JAX.")
     sub = p.add_subparsers(dest="command", required=True)
     c = sub.add_parser("check", help="validate a scenario and print a summary")
-    c.add_argument("scenario", help="built-in name (paper) or scenario TOML file")
+    c.add_argument("scenario", help=_scenario_help())
     c.set_defaults(func=_cmd_check)
     s = sub.add_parser("show", help="print the fully resolved scenario")
-    s.add_argument("scenario", help="built-in name (paper) or scenario TOML file")
+    s.add_argument("scenario", help=_scenario_help())
     s.add_argument("--json", action="store_true", help="JSON with every number the optimisation uses")
     s.set_defaults(func=_cmd_show)
     v = sub.add_parser("solve", help="solve the time-optimal motion; write solution.json, feedforward.csv, figures")
-    v.add_argument("scenario", help="built-in name (paper) or scenario TOML file")
+    v.add_argument("scenario", help=_scenario_help())
     v.add_argument("--out", required=True, help="output directory")
     v.add_argument("--N", type=int, default=None, help="override the number of intervals")
     v.add_argument("--method", choices=("ip", "al"), default="ip", help="interior point (default) or augmented Lagrangian")
@@ -401,7 +429,7 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--fill-margin", type=float, default=0.005, help="free surface at least this far below the rim (m)")
     v.set_defaults(func=_cmd_solve)
     w = sub.add_parser("sweep", help="one optimum per case of a parameter grid (vmap, chunked, resumable)")
-    w.add_argument("scenario", help="built-in name (paper) or scenario TOML file")
+    w.add_argument("scenario", help=_scenario_help())
     w.add_argument("--out", required=True, help="output directory (rows.jsonl, sweep.json, table.txt, figures); a rerun resumes")
     w.add_argument("--mu0", default=None, help="friction of every cup: START:STOP:COUNT or a,b,c")
     w.add_argument("--param", action="append", help="NAME=START:STOP:COUNT, e.g. x.cup1=0.0:0.25:6 (names: jaxwaiter.studies.params)")
@@ -431,15 +459,25 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the console script."""
+    """Entry point of the console script: exit 2 with a one-line message for bad input; a
+    closed stdout (``jaxwaiter show paper --json | head -1``) ends quietly with 141 (SIGPIPE)."""
     from .errors import JaxwaiterError
 
     args = build_parser().parse_args(argv)
     try:
-        return args.func(args)
+        rc = args.func(args)
+        sys.stdout.flush()  # a closed pipe shows here, inside the handler, not at interpreter exit
+        return rc
     except JaxwaiterError as exc:
-        print(f"jaxwaiter: error: {exc}", file=sys.stderr)
+        message = " ".join(line.strip() for line in str(exc).splitlines() if line.strip())
+        print(f"jaxwaiter: error: {message}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        # the reader went away: point stdout at devnull so that the flush at exit cannot fail again
+        # (https://docs.python.org/3/library/signal.html#note-on-sigpipe)
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141
 
 
 if __name__ == "__main__":

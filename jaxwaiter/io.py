@@ -8,8 +8,9 @@ import os
 
 import numpy as np
 
-from .errors import field_error
-from .scenario.scenario import load_scenario, scenario_to_dict
+from .errors import JaxwaiterError, ScenarioError, field_error
+from .model.loader import BUILTIN_ROBOTS, builtin_robot_path
+from .scenario.scenario import BUILTIN_SCENARIOS, builtin_scenario_path, load_scenario, scenario_to_dict
 from .solver.status import Status
 
 _ARRAYS = ("time", "q", "qd", "qdd", "u", "tau", "wrench", "node_margins", "jerk_margins", "terminal_residual", "s", "v")
@@ -22,8 +23,28 @@ def _clean(x):
     return np.where(np.isfinite(a), a, np.nan).tolist()
 
 
-def solution_to_dict(scenario, sol) -> dict:
-    """A JSON-ready dict of a solution: scalars, diagnostics and every array."""
+def portable_path(path: str, start: str, builtins: dict[str, str]) -> str:
+    """``path`` as stored in a solution file: a built-in's name, else relative to the folder
+    ``start`` where possible (absolute across drives)."""
+    if not path:
+        return path
+    for name, builtin in builtins.items():
+        if os.path.abspath(path) == os.path.abspath(builtin):
+            return name
+    try:
+        return os.path.relpath(path, start)
+    except ValueError:
+        return os.path.abspath(path)
+
+
+def _builtin_scenarios() -> dict[str, str]:
+    return {n: builtin_scenario_path(n) for n in BUILTIN_SCENARIOS}
+
+
+def solution_to_dict(scenario, sol, out_dir: str | None = None) -> dict:
+    """A JSON-ready dict of a solution: scalars, diagnostics and every array. With ``out_dir``
+    (the folder of solution.json) the scenario and robot files are stored relative to it (or as
+    built-in names), so the folder can move together with the scenario."""
     d = {
         "scenario": scenario.name,
         "status": Status(int(sol.status)).name.lower(),
@@ -50,6 +71,11 @@ def solution_to_dict(scenario, sol) -> dict:
         "scenario_source": scenario.source,
         "scenario_resolved": scenario_to_dict(scenario),
     }
+    if out_dir is not None:
+        d["scenario_source"] = portable_path(scenario.source, out_dir, _builtin_scenarios())
+        d["scenario_resolved"]["source"] = d["scenario_source"]
+        d["scenario_resolved"]["robot"]["file"] = portable_path(
+            scenario.robot.source, out_dir, {n: builtin_robot_path(n) for n in BUILTIN_ROBOTS})
     for f in _ARRAYS:
         d[f] = _clean(getattr(sol, f))
     d["multipliers"] = {k: _clean(v) for k, v in sol.multipliers._asdict().items()}
@@ -61,7 +87,7 @@ def write_solution(scenario, sol, out_dir: str) -> dict[str, str]:
     os.makedirs(out_dir, exist_ok=True)
     jpath = os.path.join(out_dir, "solution.json")
     with open(jpath, "w") as fh:
-        json.dump(solution_to_dict(scenario, sol), fh)
+        json.dump(solution_to_dict(scenario, sol, out_dir), fh)
     cpath = os.path.join(out_dir, "feedforward.csv")
     names = sol.joint_names
     with open(cpath, "w", newline="") as fh:
@@ -79,24 +105,48 @@ def read_solution(path: str):
     ``path`` is the file or the directory holding it. The scenario is re-loaded from the file
     it was solved from (``scenario_source``) with the same N and mode, and checked against the
     numbers stored with the solution, so a scenario file edited since the solve is reported
-    instead of silently paired with a trajectory it does not belong to.
+    instead of silently paired with a trajectory it does not belong to. A relative
+    ``scenario_source`` is relative to the solution file's folder. Every unreadable file is a
+    ``ScenarioError`` naming the file and the place.
     """
+    if os.path.isdir(path):
+        path = os.path.join(path, "solution.json")
+    if not os.path.isfile(path):
+        raise field_error("solution", path, "a solution.json written by `jaxwaiter solve` (or its directory)")
+    try:
+        with open(path, encoding="utf-8") as fh:
+            d = json.load(fh)
+    except json.JSONDecodeError as exc:
+        raise ScenarioError(f"solution file {path}: line {exc.lineno}, column {exc.colno}: not valid JSON "
+                            f"(truncated or edited?): {exc.msg}; re-run `jaxwaiter solve`") from None
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"solution file {path}: not a UTF-8 text (JSON) file: {exc}") from None
+    if not isinstance(d, dict):
+        raise ScenarioError(f"solution file {path}: the top level is a {type(d).__name__}; a solution.json holds one "
+                            "JSON object written by `jaxwaiter solve`")
+    missing = [k for k in ("scenario_source", "scenario_resolved", "q", "s", "v", "multipliers") if k not in d]
+    if missing:
+        raise field_error("solution", path, f"a solution.json with the fields {missing} (written by jaxwaiter >= 0.1; re-run the solve)")
+    try:
+        return _solution_from_dict(d, path)
+    except JaxwaiterError:
+        raise
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        what = f"the field {exc.args[0]!r} is missing" if isinstance(exc, KeyError) else f"a field has a wrong type or shape ({exc})"
+        raise ScenarioError(f"solution file {path}: {what}; re-run `jaxwaiter solve`") from None
+
+
+def _solution_from_dict(d: dict, path: str):
+    """(scenario, solution) of a parsed solution.json at ``path``."""
     import jax.numpy as jnp
 
     from ._pytree import replace
     from .solver.al import Multipliers
     from .solver.solution import Solution
 
-    if os.path.isdir(path):
-        path = os.path.join(path, "solution.json")
-    if not os.path.isfile(path):
-        raise field_error("solution", path, "a solution.json written by `jaxwaiter solve` (or its directory)")
-    with open(path) as fh:
-        d = json.load(fh)
-    missing = [k for k in ("scenario_source", "scenario_resolved", "q", "s", "v", "multipliers") if k not in d]
-    if missing:
-        raise field_error("solution", path, f"a solution.json with the fields {missing} (written by jaxwaiter >= 0.1; re-run the solve)")
     src = d["scenario_source"]
+    if src not in BUILTIN_SCENARIOS and not os.path.isabs(src):
+        src = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(path)), src))
     scen = load_scenario(src, check_static=False)
     coupling = float(d["scenario_resolved"].get("ocp", {}).get("slip_twist_coupling", 0.0))
     scen = replace(scen, N=int(d["N"]), path_following=bool(d["path_following"]), slip_twist_coupling=jnp.asarray(coupling))

@@ -49,8 +49,14 @@ def read_csv(path: str, joint_names: tuple) -> Measurements:
     """Read identification data for the joints ``joint_names`` (see the module docstring)."""
     if not os.path.isfile(path):
         raise field_error("data file", path, "an existing CSV file with columns time, q_<joint>, tau_<joint>", DataError)
-    with open(path, newline="") as fh:
-        rows = list(csv.reader(fh))
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            reader = csv.reader(fh)
+            rows = list(reader)
+    except UnicodeDecodeError as exc:
+        raise DataError(f"data file {path}: not a UTF-8 text (CSV) file: {exc}") from None
+    except csv.Error as exc:
+        raise DataError(f"data file {path}: line {reader.line_num}: not valid CSV: {exc}") from None
     if not rows:
         raise field_error("data file", path, "a CSV file with a header row", DataError)
     header = [h.strip() for h in rows[0]]

@@ -1,48 +1,10 @@
 """Scenarios: everything a user states about one waiter-motion task.
 
-File format (TOML; every length in m, angle in rad, mass in kg). Relative paths are relative
-to the scenario file. Unknown keys are errors.
-
-    name = "paper"                      # optional
-    description = "..."                 # optional
-
-    [robot]
-    file = "rx160"                      # built-in robot name, or an MJCF / URDF path
-    ee_link = "tray"                    # body the tray is mounted on
-    tray_offset = { xyz = [0, 0, 0], rpy = [0, 0, 0] }   # tray frame E in the EE link frame
-    coulomb_eps = 0.01                  # rad/s, smoothing of sign(qd) in Coulomb friction
-    gravity = [0, 0, -9.81]             # m/s^2, world frame
-
-    [robot.limits]                      # optional: override the robot file, one value per joint
-    q_min = [...]  q_max = [...]  qd_max = [...]  qdd_max = [...]  qddd_max = [...]  tau_max = [...]
-
-    [tray]
-    extent = [x_min, x_max, y_min, y_max]   # usable tray surface in frame E (cups must fit)
-
-    [[cups]]                            # one table per cup
-    name = "cup1"
-    position = [x, y]                   # footprint centre P in frame E
-    mass = 0.12
-    footprint_radius = 0.025            # r0
-    mu0 = 0.5                           # static friction coefficient
-    height = 0.06                       # solid-cylinder defaults for com_height and inertia
-    com_height = 0.03                   # optional, default height / 2
-    inertia = [ixx, iyy, izz]           # optional, [3] or [3][3] about the COM, frame-E axes
-
-    [start]                             # either joint values ...
-    q = [...]
-    [goal]                              # ... or a tray pose, solved by inverse kinematics
-    position = [x, y, z]                # origin of frame E in the world
-    cardan = [a, b, c]                  # R = Rx(a) Ry(b) Rz(c)
-    q_guess = [...]                     # optional IK start (default: the start's q, or zeros)
-
-    [ocp]
-    N = 150                             # shooting intervals
-    k = 1e-6                            # weight of the jerk term in J = t_e + k sum h u^T u
-    slip_twist_coupling = 0.0           # optional, c in [0, 1]: slip condition |f_t| + c |M_z| / ((2/3) r0) <= mu0 f_z
-
-    [assumptions]                       # optional: field -> one-line reason, printed by check
-    "cups.mu0" = "not published; ..."
+A scenario is a TOML file with the tables ``[robot]`` (robot file, EE link, limits), ``[tray]``
+(tray frame, usable surface, the tray's rigid body), ``[[cups]]``, ``[start]``, ``[goal]``,
+``[ocp]`` and ``[assumptions]``. SI units, radians. A relative path is relative to the folder of
+the scenario file. Unknown keys are errors. The format reference, every key with its unit,
+frame and default, is docs/scenario.md.
 """
 
 from __future__ import annotations
@@ -57,10 +19,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._pytree import pytree_dataclass, static_field
-from ..errors import ScenarioError, field_error
+from ..errors import JaxwaiterError, ScenarioError, field_error
 from ..model.cup import Cup, cylinder_inertia, make_cup, stack_cups
-from ..model.loader import load_robot, resolve_robot_path
+from ..model.loader import BUILTIN_ROBOTS, load_robot, resolve_robot_path
+from ..model.payload import mount_on_ee
 from ..model.robot import LIMIT_FIELDS, Robot
+from .tray import parse_tray
 
 BUILTIN_SCENARIOS = ("paper", "ur5e", "panda")
 """Names of the scenarios shipped with the package."""
@@ -70,7 +34,6 @@ _ROBOT_KEYS = {"file", "ee_link", "tray_offset", "coulomb_eps", "gravity", "limi
 _CUP_KEYS = {"name", "position", "mass", "footprint_radius", "mu0", "height", "com_height", "inertia"}
 _POSE_KEYS = {"q", "position", "cardan", "q_guess"}
 _OCP_KEYS = {"N", "k", "slip_twist_coupling"}
-_TRAY_KEYS = {"extent"}
 
 
 @pytree_dataclass
@@ -118,6 +81,19 @@ class Scenario:
 def builtin_scenario_path(name: str) -> str:
     """Path of a scenario shipped with the package."""
     return str(resources.files("jaxwaiter") / "data" / "scenarios" / f"{name}.toml")
+
+
+def robot_file_path(path: str, base_dir: str) -> str:
+    """``[robot] file`` as a path: absolute as given, relative from the scenario's folder
+    ``base_dir`` only (never from the current directory)."""
+    full = path if os.path.isabs(path) else os.path.normpath(os.path.join(base_dir, path))
+    if not os.path.isfile(full):
+        raise field_error(
+            "robot.file", path,
+            f"a built-in robot {BUILTIN_ROBOTS} or an existing MJCF/URDF file; a relative path is relative to the "
+            f"scenario's folder ({full} does not exist)",
+        )
+    return full
 
 
 def _check_keys(table: dict, valid: set, where: str) -> None:
@@ -223,19 +199,21 @@ def scenario_from_dict(data: dict, base_dir: str = ".", source: str = "", check_
         raise field_error("robot.file", None, "a built-in robot name or an MJCF/URDF path")
     _check_keys(rob, _ROBOT_KEYS, "robot.")
     rfile = rob["file"]
-    if not os.path.isabs(rfile) and not os.path.exists(rfile):
-        candidate = os.path.join(base_dir, rfile)
-        if os.path.exists(candidate):
-            rfile = candidate
+    if not isinstance(rfile, str) or not rfile:
+        raise field_error("robot.file", rfile, f"a built-in robot name {BUILTIN_ROBOTS} or an MJCF/URDF path")
+    if rfile not in BUILTIN_ROBOTS:
+        rfile = robot_file_path(rfile, base_dir)
     if not isinstance(rob.get("coulomb_eps", 0.01), (int, float)):
         raise field_error("robot.coulomb_eps", rob["coulomb_eps"], "a positive number (rad/s)")
+    tray = parse_tray(data.get("tray", {}), rob.get("tray_offset"))
     robot = load_robot(
         resolve_robot_path(rfile),
         ee_link=rob.get("ee_link"),
-        tray_offset=rob.get("tray_offset"),
+        tray_offset=tray.surface_pose,
         coulomb_eps=_positive(rob.get("coulomb_eps", 0.01), "robot.coulomb_eps"),
         gravity=_vector(rob.get("gravity", [0.0, 0.0, -9.81]), "robot.gravity", (3,)),
     )
+    robot = mount_on_ee(robot, tray.mass, tray.com, tray.inertia)
     n = robot.n_joints
     limits = rob.get("limits", {})
     if not isinstance(limits, dict):
@@ -252,11 +230,7 @@ def scenario_from_dict(data: dict, base_dir: str = ".", source: str = "", check_
         j = int(np.where(lim["q_min"] >= lim["q_max"])[0][0])
         raise field_error(f"limits.q_min[{j}]", float(lim["q_min"][j]), f"below q_max[{j}] = {lim['q_max'][j]}")
 
-    tray = data.get("tray", {})
-    _check_keys(tray, _TRAY_KEYS, "tray.")
-    extent = _vector(tray["extent"], "tray.extent", (4,)) if "extent" in tray else np.array([-1e9, 1e9, -1e9, 1e9])
-    if extent[0] >= extent[1] or extent[2] >= extent[3]:
-        raise field_error("tray.extent", extent.tolist(), "[x_min, x_max, y_min, y_max] with x_min < x_max, y_min < y_max")
+    extent = tray.extent
 
     cups, names = _build_cups(data.get("cups", []))
     for i, (c, nm) in enumerate(zip(cups, names)):
@@ -354,8 +328,37 @@ def check_static_margins(scenario: Scenario) -> None:
                     )
 
 
+def toml_error_line(text: str, exc: tomllib.TOMLDecodeError) -> tuple[int, str]:
+    """(line, message) of a TOML syntax error, the line being where the faulty statement starts.
+
+    tomllib reports where it stopped reading, which for an unclosed array or string is lines
+    after the mistake. The statement at fault is the first one after the longest run of leading
+    lines that still parses."""
+    lines = text.splitlines(keepends=True)
+    good = 0
+    for k in range(1, len(lines) + 1):
+        try:
+            tomllib.loads("".join(lines[:k]))
+        except tomllib.TOMLDecodeError:
+            continue
+        good = k
+    line = good + 1
+    while line <= len(lines) and (not lines[line - 1].strip() or lines[line - 1].lstrip().startswith("#")):
+        line += 1
+    msg = str(exc)
+    stopped = msg.rfind(" (at line ")
+    reason = msg[:stopped] if stopped >= 0 else msg
+    where = msg[stopped + 2:-1] if stopped >= 0 else ""
+    if where and not where.startswith(f"at line {line},"):
+        reason += f" (the parser stopped {where})"
+    return min(line, max(len(lines), 1)), reason
+
+
 def load_scenario(path_or_name: str, *, check_static: bool = True) -> Scenario:
-    """Load a scenario: a built-in name (``'paper'``) or a TOML file path."""
+    """Load a scenario: a built-in name (``'paper'``) or a TOML file path.
+
+    Errors name the file: ``scenario file PATH: line L: ...`` for TOML syntax, ``scenario file
+    PATH: FIELD = VALUE is invalid: ...`` for content."""
     if path_or_name in BUILTIN_SCENARIOS:
         path = builtin_scenario_path(path_or_name)
     else:
@@ -364,10 +367,20 @@ def load_scenario(path_or_name: str, *, check_static: bool = True) -> Scenario:
             raise field_error("scenario", path, f"a scenario TOML file or a built-in name {BUILTIN_SCENARIOS}")
     try:
         with open(path, "rb") as fh:
-            data = tomllib.load(fh)
+            raw = fh.read()
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"scenario file {path}: not a UTF-8 text (TOML) file: {exc}") from None
+    try:
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"scenario file {path!r} is not valid TOML: {exc}") from exc
-    return scenario_from_dict(data, base_dir=os.path.dirname(os.path.abspath(path)), source=os.path.abspath(path), check_static=check_static)
+        line, reason = toml_error_line(text, exc)
+        raise ScenarioError(f"scenario file {path}: line {line}: not valid TOML: {reason}") from None
+    try:
+        return scenario_from_dict(data, base_dir=os.path.dirname(os.path.abspath(path)), source=os.path.abspath(path),
+                                  check_static=check_static)
+    except JaxwaiterError as exc:
+        raise type(exc)(f"scenario file {path}: {exc}") from None
 
 
 def scenario_to_dict(scenario: Scenario) -> dict:

@@ -38,13 +38,26 @@ MAP_COUNT_NEEDED = 262144
 """vm.max_map_count that leaves room for about a dozen compiled solver programs in one process."""
 
 
+MAPS_PER_SOLVER = 22000
+"""Memory mappings one large compiled solver program adds (six joints, reverse-mode gradient)."""
+
+
+def _mapping_count(path: str = "/proc/self/maps") -> int | None:
+    try:
+        with open(path, "rb") as fh:
+            return sum(1 for _ in fh)
+    except OSError:
+        return None
+
+
 def check_map_count(path: str = "/proc/sys/vm/max_map_count") -> int | None:
-    """Warn (once per process) when Linux's per-process limit on memory mappings is too low for
-    several compiled solvers. XLA's CPU backend maps every compiled kernel separately: one solver
-    program adds 6,000 (one joint) to 22,000 (six joints, reverse-mode gradient) mappings, so the
-    default limit of 65,530 is reached by the third or fourth large program in one process, and
-    XLA then aborts the process (SIGABRT) inside the next compile. Returns the limit (None where
-    it cannot be read)."""
+    """Linux's per-process limit on memory mappings (None where it cannot be read); prints one
+    plain note on stderr (once per process) when the next compile may reach it.
+
+    XLA's CPU backend maps every compiled kernel separately: one solver program adds 6,000 (one
+    joint) to 22,000 (six joints, reverse-mode gradient) mappings, and XLA aborts the process
+    (SIGABRT) inside a compile that crosses the limit (default 65,530). The note comes only
+    when this process's mappings plus one more large program exceed the limit."""
     global _MAP_COUNT_CHECKED
     try:
         with open(path) as fh:
@@ -52,16 +65,14 @@ def check_map_count(path: str = "/proc/sys/vm/max_map_count") -> int | None:
     except (OSError, ValueError):
         return None
     if limit < MAP_COUNT_NEEDED and not _MAP_COUNT_CHECKED:
-        import warnings
+        used = _mapping_count()
+        if used is not None and used + MAPS_PER_SOLVER > limit:
+            import sys
 
-        warnings.warn(
-            f"vm.max_map_count = {limit} is below {MAP_COUNT_NEEDED}: each compiled solver maps 6,000-22,000 memory "
-            f"regions, so a process that compiles three or four solvers (solve, sweep, sensitivities, design) can be "
-            f"aborted by XLA inside a compile. Raise the limit: sudo sysctl -w vm.max_map_count=1048576",
-            RuntimeWarning,
-            stacklevel=3,
-        )
-    _MAP_COUNT_CHECKED = True
+            print(f"jaxwaiter: note: this process holds {used} memory mappings of vm.max_map_count = {limit}; the next "
+                  f"compiled solver may reach the limit and abort (raise it: sudo sysctl -w vm.max_map_count=1048576)",
+                  file=sys.stderr)
+            _MAP_COUNT_CHECKED = True
     return limit
 
 
