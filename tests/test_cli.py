@@ -1,15 +1,32 @@
 """The ``jaxwaiter`` console script, as a user runs it."""
 
 import json
+import os
 import subprocess
 import sys
 
 import jax
 import numpy as np
+import pytest
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+EXAMPLE = os.path.join(HERE, "..", "examples", "ur_two_cups", "scenario.toml")
 
 
-def _run(*args):
-    return subprocess.run([sys.executable, "-m", "jaxwaiter.cli", *args], capture_output=True, text=True, timeout=1500)
+def _run(*args, cwd=None):
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([os.path.dirname(HERE), os.environ.get("PYTHONPATH", "")]))
+    return subprocess.run([sys.executable, "-m", "jaxwaiter.cli", *args], capture_output=True, text=True, timeout=1500,
+                          cwd=cwd, env=env)
+
+
+def _one_line_error(res, *words):
+    """Exit 2, one line on stderr naming ``words``, no traceback, nothing on stdout."""
+    assert res.returncode == 2, (res.returncode, res.stdout, res.stderr)
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("jaxwaiter: error: "), res.stderr
+    assert "Traceback" not in res.stderr and res.stdout == ""
+    for w in words:
+        assert w in lines[0], (w, lines[0])
 
 
 def test_check_paper_prints_summary_and_static_margins():
@@ -69,11 +86,25 @@ def test_solve_prints_progress_from_inside_the_compiled_solver(tmp_path):
     (tmp_path / "spinner.toml").write_text(SPINNER_TOML)
     res = _run("solve", str(tmp_path / "spinner.toml"), "--out", str(tmp_path / "out"))
     assert res.returncode == 0, res.stdout + res.stderr
+    assert "Warning" not in res.stderr, res.stderr
     lines = [ln for ln in res.stdout.splitlines() if ln.strip().startswith("iter ")]  # one per interior-point iteration
     assert lines and all("t_e" in ln and "violation" in ln and "kkt" in ln for ln in lines), res.stdout
     d = json.loads((tmp_path / "out" / "solution.json").read_text())
     # one line per evaluated iterate: the start, one per step, and the converged point
     assert d["status"] == "converged" and d["outer_iterations"] == len(lines) - 1
+    # the scenario and robot files are stored relative to solution.json: the folder can move
+    assert d["scenario_source"] == os.path.join("..", "spinner.toml")
+    assert d["scenario_resolved"]["robot"]["file"] == os.path.join("..", "spinner.urdf")
+    import shutil
+
+    from jaxwaiter.io import read_solution
+
+    moved = tmp_path / "moved"
+    moved.mkdir()
+    for name in ("spinner.urdf", "spinner.toml", "out"):
+        shutil.move(str(tmp_path / name), str(moved / name))
+    scen, sol = read_solution(str(moved / "out" / "solution.json"))
+    assert scen.source == str(moved / "spinner.toml") and float(sol.t_e) == d["t_e"]
 
 
 def test_solve_writes_solution_feedforward_and_figures(tmp_path):
@@ -85,6 +116,7 @@ def test_solve_writes_solution_feedforward_and_figures(tmp_path):
     assert not any(ln.strip().startswith(("iter ", "outer ")) for ln in res.stdout.splitlines())  # --quiet: no progress lines
     assert "Newton steps" in res.stdout  # the summary
     d = json.loads((out / "solution.json").read_text())
+    assert d["scenario_source"] == "paper" and d["scenario_resolved"]["robot"]["file"] == "rx160"  # built-in names
     assert d["status"] in ("converged", "acceptable")
     assert d["max_violation_nodes"] <= 1e-6
     assert len(d["q"]) == 31 and len(d["q"][0]) == 6 and len(d["u"]) == 30
@@ -103,3 +135,121 @@ def test_solve_writes_solution_feedforward_and_figures(tmp_path):
     # the stored margins are those of the stored state in the re-loaded scenario
     marg = np.asarray(jax.vmap(lambda x: node_constraints(scen, x))(sol.s))
     np.testing.assert_allclose(marg, np.asarray(sol.node_margins), atol=1e-9)
+
+
+def test_check_the_example_for_a_users_urdf_arm_from_another_directory(tmp_path):
+    res = _run("check", os.path.abspath(EXAMPLE), cwd=str(tmp_path))
+    assert res.returncode == 0, res.stderr
+    assert "OK: scenario is valid" in res.stdout and "left" in res.stdout and "right" in res.stdout
+    assert os.path.abspath(os.path.join(HERE, "..", "examples", "ur_two_cups", "my_arm.urdf")) in res.stdout
+
+
+def test_show_prints_the_absolute_path_of_the_robot_file_it_loaded(tmp_path):
+    """A decoy robot at the same relative path in the working directory is not loaded."""
+    from test_scenario import _decoy_layout
+
+    scen, cwd = _decoy_layout(tmp_path)
+    res = _run("show", os.path.relpath(scen / "s.toml", cwd), cwd=str(cwd))
+    assert res.returncode == 0, res.stderr
+    robot_line = next(ln for ln in res.stdout.splitlines() if ln.startswith("robot "))
+    assert robot_line.endswith(f"file {(scen / 'robots' / 'arm.urdf').resolve()}"), robot_line
+    assert "j2" in res.stdout  # the scenario's two-joint arm, not the one-joint decoy
+
+
+def test_check_table_has_units_and_aligns_long_joint_names(tmp_path):
+    from test_scenario import TWO_JOINT_TOML, TWO_JOINT_URDF
+
+    long1, long2 = "a_rather_long_shoulder_joint_name", "j2"
+    (tmp_path / "robots").mkdir()
+    (tmp_path / "robots" / "arm.urdf").write_text(TWO_JOINT_URDF.format(name="arm").replace('"j1"', f'"{long1}"'))
+    (tmp_path / "s.toml").write_text(TWO_JOINT_TOML)
+    res = _run("check", str(tmp_path / "s.toml"))
+    assert res.returncode == 0, res.stderr
+    lines = res.stdout.splitlines()
+    i = next(k for k, ln in enumerate(lines) if ln.startswith("joint "))
+    head, units, row1, row2 = lines[i:i + 4]
+    for u in ("[rad]", "[rad/s]", "[rad/s^2]", "[rad/s^3]", "[N m]", "[N m s/rad]", "[kg m^2]"):
+        assert u in units
+    assert row1.startswith(long1 + " ") and row2.startswith("j2 ")
+    # every column ends where its title and unit end
+    assert len(head) == len(units) == len(row1) == len(row2), (head, units, row1, row2)
+    for title in ("q_min", "tau_max", "qe"):
+        end = head.index(title) + len(title)
+        assert row1[end - 1] != " " and row2[end - 1] != " " and (end == len(row1) or row1[end] == " ")
+
+
+def test_help_lists_the_built_in_scenarios_and_robots():
+    from jaxwaiter.model.loader import BUILTIN_ROBOTS
+    from jaxwaiter.scenario.scenario import BUILTIN_SCENARIOS
+
+    for cmd in ("check", "show", "solve"):
+        out = _run(cmd, "--help").stdout
+        assert all(name in out for name in BUILTIN_SCENARIOS), out
+    out = _run("identify", "--help").stdout
+    assert all(name in out for name in BUILTIN_ROBOTS), out
+
+
+def test_closed_stdout_ends_quietly():
+    """`jaxwaiter show paper --json | head -1`: the reader is gone before the output comes."""
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([os.path.dirname(HERE), os.environ.get("PYTHONPATH", "")]))
+    proc = subprocess.Popen([sys.executable, "-m", "jaxwaiter.cli", "show", "paper", "--json"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, env=env)
+    proc.stdout.close()  # before the child has imported jax, so its first write meets a closed pipe
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=600) in (0, 141)
+    assert err == "", err
+
+
+def test_truncated_solution_file_is_one_line_error_and_nothing_written(tmp_path):
+    out = tmp_path / "sol"
+    out.mkdir()
+    (out / "solution.json").write_text('{"scenario": "paper", "t_e": 1.3, "q": [[0.1, 0.2], [0.3')
+    res = _run("verify", str(out / "solution.json"), "--out", str(tmp_path / "verify"))
+    _one_line_error(res, str(out / "solution.json"), "line 1, column", "not valid JSON")
+    assert not (tmp_path / "verify").exists()
+    (out / "solution.json").write_text("[1, 2]")
+    _one_line_error(_run("verify", str(out)), "solution.json", "a list")
+    (out / "solution.json").write_text(json.dumps({"scenario_source": "paper", "scenario_resolved": {}, "q": 1, "s": 1,
+                                                   "v": 1, "multipliers": {}}))
+    _one_line_error(_run("verify", str(out)), "solution.json")
+    assert sorted(os.listdir(out)) == ["solution.json"]
+
+
+def test_toml_syntax_error_exits_2_naming_file_and_line(tmp_path):
+    p = tmp_path / "s.toml"
+    p.write_text('[robot]\nfile = "rx160"\n\n[ocp]\nN = [1, 2\n\n\n[goal]\nq = 1\n')
+    _one_line_error(_run("check", str(p)), str(p), "line 5:", "Unclosed array")
+    _one_line_error(_run("solve", str(p), "--out", str(tmp_path / "out")), "line 5:")
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("content, words", [
+    (b"\x00\x01\xff\xfe garbage", ["data.csv", "not a UTF-8 text"]),
+    (b"time,q_x\n0,1\n", ["data.csv", "time", "q_shoulder_pan_joint"]),
+    (b'time,"q_x\n0,1\n', ["data.csv", "line", "not valid CSV"]),
+])
+def test_invalid_identification_csv_is_one_line_error_and_nothing_written(tmp_path, content, words):
+    (tmp_path / "data.csv").write_bytes(content)
+    res = _run("identify", str(tmp_path / "data.csv"), "--robot", "ur5e", "--out", str(tmp_path / "model.xml"))
+    _one_line_error(res, *words)
+    assert sorted(os.listdir(tmp_path)) == ["data.csv"]
+
+
+def test_map_count_note_is_one_plain_line_only_when_the_limit_is_at_risk(tmp_path, capsys, recwarn):
+    from jaxwaiter.solver import solve as solve_mod
+
+    used = solve_mod._mapping_count()
+    assert used and used > 10
+    for limit, expect_note in ((used + solve_mod.MAPS_PER_SOLVER + 5000, False), (used + 1000, True)):
+        solve_mod._MAP_COUNT_CHECKED = False
+        (tmp_path / "max").write_text(f"{limit}\n")
+        assert solve_mod.check_map_count(str(tmp_path / "max")) == limit
+        err = capsys.readouterr().err
+        if expect_note:
+            assert err.startswith("jaxwaiter: note: ") and err.count("\n") == 1 and str(limit) in err, err
+            solve_mod.check_map_count(str(tmp_path / "max"))  # once per process
+            assert capsys.readouterr().err == ""
+        else:
+            assert err == ""
+    assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]
+    solve_mod._MAP_COUNT_CHECKED = False

@@ -51,7 +51,7 @@ def read_csv(path: str, joint_names: tuple) -> Measurements:
         raise field_error("data file", path, "an existing CSV file with columns time, q_<joint>, tau_<joint>", DataError)
     try:
         with open(path, newline="", encoding="utf-8") as fh:
-            reader = csv.reader(fh)
+            reader = csv.reader(fh, strict=True)
             rows = list(reader)
     except UnicodeDecodeError as exc:
         raise DataError(f"data file {path}: not a UTF-8 text (CSV) file: {exc}") from None
