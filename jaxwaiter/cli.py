@@ -8,6 +8,7 @@
     jaxwaiter identify DATA.csv --robot ROBOT --simulate          write synthetic data to DATA.csv
     jaxwaiter verify DIR/solution.json [--sweep mu=0.2:1.0:64] [--backend mjx] [--out DIR]
                                       replay in MuJoCo with free cups: verify.json, slip plots
+    jaxwaiter animate DIR/solution.json --out motion.gif [--replay]   video of robot, tray and cups
 
 SCENARIO is a built-in name (``paper``) or a TOML file. Errors in the input exit with status 2
 and a message that names the field, the value and what would be valid.
@@ -374,6 +375,41 @@ def _verify_plots(res, out: str) -> list[str]:
 # ---- end verify --------------------------------------------------------------------------------
 
 
+# ---- animate (video of a solution) -------------------------------------------------------------
+def _cmd_animate(args) -> int:
+    from .animation import AnimationOptions, animate
+    from .animation.video import video_format
+    from .io import read_solution
+
+    opts = AnimationOptions(fps=args.fps, duration=args.duration, width=args.width, height=args.height,
+                            backend=args.backend, replay=args.replay).validate()
+    video_format(args.out)  # a bad name or .mp4 without ffmpeg fails before the solution is read
+    scen, sol = read_solution(args.solution)
+    res = animate(scen, sol, args.out, opts)
+    if res.fallback_reason:
+        print(f"jaxwaiter: note: {res.fallback_reason}; drew with matplotlib instead", file=sys.stderr)
+    print(f"wrote {res.path}: {res.frames} frames, {res.seconds:.2f} s at {args.fps:g} fps, {args.width}x{args.height}, "
+          f"{res.backend} renderer" + (", cups from the MuJoCo replay" if args.replay else ""))
+    return 0
+
+
+def _add_animate_parser(sub) -> None:
+    a = sub.add_parser("animate", help="video (.gif, or .mp4 with ffmpeg) of a solution: robot, tray and cups in 3-D")
+    a.add_argument("solution", help="solution.json written by `jaxwaiter solve` (or its directory)")
+    a.add_argument("--out", required=True, help="video file to write: .gif (always) or .mp4 (needs ffmpeg)")
+    a.add_argument("--fps", type=float, default=25.0, help="frames per second")
+    a.add_argument("--duration", type=float, default=None, help="playing time (s); default: real time")
+    a.add_argument("--width", type=int, default=640, help="frame width (pixels)")
+    a.add_argument("--height", type=int, default=480, help="frame height (pixels)")
+    a.add_argument("--backend", choices=("auto", "mujoco", "matplotlib"), default="auto",
+                   help="renderer: MuJoCo's offscreen renderer (EGL, then OSMesa), matplotlib 3-D, or auto (MuJoCo where it opens)")
+    a.add_argument("--replay", action="store_true", help="cups as simulated in the MuJoCo verification replay (free cups)")
+    a.set_defaults(func=_cmd_animate)
+
+
+# ---- end animate --------------------------------------------------------------------------------
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``jaxwaiter`` command."""
     p = argparse.ArgumentParser(prog="jaxwaiter", description="Time-optimal waiter motion in JAX.")
@@ -427,6 +463,7 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--record-every", type=int, default=1, help="keep every n-th simulation step for the metrics")
     w.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     w.set_defaults(func=_cmd_verify)
+    _add_animate_parser(sub)
     return p
 
 

@@ -1,4 +1,12 @@
-"""The paper's figures (Figs. 3-7) for a ``Solution``: PNG files, headless (Agg backend)."""
+"""The paper's figures (Figs. 3-7) for a ``Solution``, each limit drawn as a labelled line.
+
+``figures`` returns the matplotlib figures by file name; ``paper_figures`` writes them as PNG
+(headless, Agg backend). Only the solution's arrays are read (time, q, qd, qdd, u, tau, wrench)
+and the scenario's robot limits, cups and ``slip_twist_coupling``.
+
+Limit lines carry a ``gid`` naming the limit and the joint or cup it belongs to, e.g.
+``"tau_max:+:joint_1"``, ``"mu0 f_z:cup1"``, so that they can be found in a figure.
+"""
 
 from __future__ import annotations
 
@@ -7,6 +15,11 @@ import os
 import numpy as np
 
 from .dynamics.contact import TWIST_FACTOR
+
+_LIMIT_STYLE = {"color": "tab:red", "ls": "--", "lw": 0.9}
+"""Style of a joint limit line."""
+_LEGEND = {"fontsize": 7, "frameon": False}
+"""Style of every legend."""
 
 
 def _plt():
@@ -18,76 +31,147 @@ def _plt():
     return plt
 
 
+def _legend_right(ax) -> None:
+    """The axes' legend outside the data area, to the right of the axes."""
+    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0, **_LEGEND)
+
+
+def _joint_grid(plt, t, values, limits, names, *, what, symbol, unit, title, steps=False):
+    """One panel per joint: ``values`` [T, n] (or [T-1, n] constant per interval when ``steps``)
+    against +-``limits`` [n] (``symbol`` names the limit, e.g. 'qdd_max'); one legend below."""
+    n = len(names)
+    cols = (n + 1) // 2
+    fig, axs = plt.subplots(2, cols, figsize=(3.6 * cols, 5.6), sharex=True, layout="constrained")
+    axs = np.atleast_1d(axs).ravel()
+    tt = np.repeat(t, 2)[1:-1] if steps else t
+    handles = None
+    for j, (nm, a) in enumerate(zip(names, axs)):
+        y = np.repeat(values[:, j], 2) if steps else values[:, j]
+        (line,) = a.plot(tt, y, color="tab:blue", lw=1.2, label=what)
+        lim = float(limits[j])
+        if np.isfinite(lim):
+            hi = a.axhline(lim, gid=f"{symbol}:+:{nm}", label=f"+{symbol}", **_LIMIT_STYLE)
+            a.axhline(-lim, gid=f"{symbol}:-:{nm}", label=f"-{symbol}", **_LIMIT_STYLE)
+            a.set_title(f"{nm}:  |{symbol.split('_')[0]}| \u2264 {lim:.4g} {unit}", fontsize=9)
+            handles = handles or [line, hi]
+        else:
+            a.set_title(f"{nm}   (no {symbol})", fontsize=9)
+        a.grid(alpha=0.3)
+    for a in axs[n:]:
+        a.set_visible(False)
+    for a in axs[max(0, n - cols):n]:
+        a.set_xlabel("time t (s)")
+    fig.suptitle(title)
+    fig.supylabel(f"{what} ({unit})", fontsize=10)
+    handles = handles or [line]
+    labels = [what] + ([f"limit +-{symbol}"] if len(handles) > 1 else [])
+    fig.legend(handles, labels, loc="outside lower center", ncol=2, **_LEGEND)
+    return fig
+
+
+def figures(scenario, solution) -> dict[str, object]:
+    """The figures of a solution as matplotlib ``Figure`` objects, keyed by PNG file name:
+    fig3_joints (positions, speeds / qd_max with the +-1 limits), fig3b_accelerations (qdd_max),
+    fig4_jerk (qddd_max), fig5_torques (tau_max), and with cups fig6_forces (friction against
+    mu0 f_z; the coupled slip quantity when slip_twist_coupling > 0; normal force against the
+    lift limit f_z = 0) and fig7_tip_twist (|M_t| against r0 f_z, |M_z| against (2/3) mu0 r0 f_z).
+    The caller closes them (``matplotlib.pyplot.close``)."""
+    plt = _plt()
+    r = scenario.robot
+    t = np.asarray(solution.time, dtype=float)
+    q, qd, qdd, u, tau = (np.asarray(x, dtype=float) for x in (solution.q, solution.qd, solution.qdd, solution.u, solution.tau))
+    names = list(r.joint_names)
+    lim = r.limits()
+    figs: dict[str, object] = {}
+
+    fig, ax = plt.subplots(1, 2, figsize=(12, 4.2), layout="constrained")
+    for j, nm in enumerate(names):
+        (line,) = ax[0].plot(t, q[:, j], label=nm)
+        qd_max = float(lim["qd_max"][j])
+        ax[1].plot(t, qd[:, j] / qd_max if np.isfinite(qd_max) else np.zeros_like(t), color=line.get_color(), label=nm)
+    ax[1].axhline(1.0, gid="qd_max:+", label="+qd_max (limit)", **_LIMIT_STYLE)
+    ax[1].axhline(-1.0, gid="qd_max:-", label="-qd_max (limit)", **_LIMIT_STYLE)
+    ax[0].set(xlabel="time t (s)", ylabel="joint position q (rad)", title="Joint coordinates")
+    ax[1].set(xlabel="time t (s)", ylabel="joint speed qd / qd_max (-)", title="Normalised joint speeds", ylim=(-1.15, 1.15))
+    for a in ax:
+        a.grid(alpha=0.3)
+    _legend_right(ax[1])
+    figs["fig3_joints.png"] = fig
+
+    figs["fig3b_accelerations.png"] = _joint_grid(
+        plt, t, qdd, lim["qdd_max"], names, what="joint acceleration qdd", symbol="qdd_max", unit="rad/s^2",
+        title="Joint accelerations and their limits",
+    )
+    figs["fig4_jerk.png"] = _joint_grid(
+        plt, t, u, lim["qddd_max"], names, what="joint jerk u = qddd", symbol="qddd_max", unit="rad/s^3",
+        title="Joint jerk (constant per interval) and its limits", steps=True,
+    )
+    figs["fig5_torques.png"] = _joint_grid(
+        plt, t, tau, lim["tau_max"], names, what="motor torque Q_M", symbol="tau_max", unit="N m",
+        title="Motor torques (friction, armature and cups included) and their limits",
+    )
+    if scenario.n_cups:
+        figs.update(_cup_figures(plt, scenario, t, np.asarray(solution.wrench, dtype=float)))
+    return figs
+
+
+def _cup_figures(plt, scenario, t, w) -> dict[str, object]:
+    """fig6_forces and fig7_tip_twist from the wrenches w [T, k, 6] (tray frame E, at P)."""
+    mu = np.asarray(scenario.cups.mu0, dtype=float)
+    r0 = np.asarray(scenario.cups.footprint_radius, dtype=float)
+    c = float(np.asarray(scenario.slip_twist_coupling))
+    f_t = np.hypot(w[..., 0], w[..., 1])
+    f_z, m_t, m_z = w[..., 2], np.hypot(w[..., 3], w[..., 4]), np.abs(w[..., 5])
+    out = {}
+
+    fig, ax = plt.subplots(2, 1, figsize=(9.5, 6.5), sharex=True, layout="constrained")
+    if c > 0:
+        slip_label, slip_title = f"|f_t| + {c:g} |M_z| / ((2/3) r0)", f"Coupled slip condition (c = {c:g}) and its limit"
+    else:
+        slip_label, slip_title = "|f_t|", "Friction force and its limit"
+    for i, cn in enumerate(scenario.cup_names):
+        slip = f_t[:, i] + c * m_z[:, i] / (TWIST_FACTOR * r0[i])
+        (line,) = ax[0].plot(t, slip, label=f"{cn}: {slip_label}")
+        ax[0].plot(t, mu[i] * f_z[:, i], color=line.get_color(), gid=f"mu0 f_z:{cn}", label=f"{cn}: limit mu0 f_z (mu0 = {mu[i]:g})", **_cup_limit())
+        ax[1].plot(t, f_z[:, i], color=line.get_color(), label=f"{cn}: f_z")
+    ax[1].axhline(0.0, gid="f_z >= 0", label="limit f_z >= 0 (lift-off)", **_LIMIT_STYLE)
+    ax[0].set(ylabel="friction force (N)", title=slip_title)
+    ax[1].set(xlabel="time t (s)", ylabel="normal force f_z (N)", title="Normal force and the lift-off limit")
+    for a in ax:
+        a.grid(alpha=0.3)
+        _legend_right(a)
+    out["fig6_forces.png"] = fig
+
+    fig, ax = plt.subplots(2, 1, figsize=(9.5, 6.5), sharex=True, layout="constrained")
+    for i, cn in enumerate(scenario.cup_names):
+        (line,) = ax[0].plot(t, m_t[:, i], label=f"{cn}: |M_t|")
+        ax[0].plot(t, r0[i] * f_z[:, i], color=line.get_color(), gid=f"r0 f_z:{cn}", label=f"{cn}: limit r0 f_z", **_cup_limit())
+        ax[1].plot(t, m_z[:, i], color=line.get_color(), label=f"{cn}: |M_z|")
+        ax[1].plot(t, TWIST_FACTOR * mu[i] * r0[i] * f_z[:, i], color=line.get_color(), gid=f"(2/3) mu0 r0 f_z:{cn}",
+                   label=f"{cn}: limit (2/3) mu0 r0 f_z", **_cup_limit())
+    ax[0].set(ylabel="tipping moment |(M_x, M_y)| (N m)", title="Tipping moment and its limit")
+    ax[1].set(xlabel="time t (s)", ylabel="twisting moment |M_z| (N m)", title="Twisting moment and its limit")
+    for a in ax:
+        a.grid(alpha=0.3)
+        _legend_right(a)
+    out["fig7_tip_twist.png"] = fig
+    return out
+
+
+def _cup_limit() -> dict:
+    """Style of a cup's limit line (in the cup's colour)."""
+    return {"ls": "--", "lw": 0.9}
+
+
 def paper_figures(scenario, solution, out_dir: str) -> list[str]:
-    """Write fig3_joints.png ... fig7_tip_twist.png into ``out_dir``; returns the paths."""
+    """Write the PNG files of ``figures`` (fig3_joints.png ... fig7_tip_twist.png) into
+    ``out_dir``; returns the paths."""
     plt = _plt()
     os.makedirs(out_dir, exist_ok=True)
-    r = scenario.robot
-    t = np.asarray(solution.time)
-    q, qd, u, tau = (np.asarray(x) for x in (solution.q, solution.qd, solution.u, solution.tau))
-    w = np.asarray(solution.wrench)
-    names = scenario.robot.joint_names
     paths = []
-
-    def save(fig, name):
+    for name, fig in figures(scenario, solution).items():
         p = os.path.join(out_dir, name)
-        fig.tight_layout()
         fig.savefig(p, dpi=110)
         plt.close(fig)
         paths.append(p)
-
-    fig, ax = plt.subplots(1, 2, figsize=(11, 4))
-    for j, nm in enumerate(names):
-        ax[0].plot(t, q[:, j], label=nm)
-        lim = float(r.qd_max[j])
-        ax[1].plot(t, qd[:, j] / lim if np.isfinite(lim) else qd[:, j], label=nm)
-    ax[0].set(xlabel="t (s)", ylabel="q (rad)", title="Joint coordinates")
-    ax[1].set(xlabel="t (s)", ylabel="qd / qd_max", title="Normalised joint speeds", ylim=(-1.05, 1.05))
-    ax[0].legend(fontsize=7)
-    save(fig, "fig3_joints.png")
-
-    fig, ax = plt.subplots(figsize=(6, 4))
-    tc = np.repeat(t, 2)[1:-1]
-    for j, nm in enumerate(names):
-        ax.plot(tc, np.repeat(u[:, j], 2), label=nm)
-    ax.set(xlabel="t (s)", ylabel="u = qddd (rad/s^3)", title="Jerk")
-    ax.legend(fontsize=7)
-    save(fig, "fig4_jerk.png")
-
-    fig, axs = plt.subplots(2, (len(names) + 1) // 2, figsize=(12, 5), sharex=True)
-    for j, (nm, a) in enumerate(zip(names, axs.ravel())):
-        a.plot(t, tau[:, j])
-        lim = float(r.tau_max[j])
-        if np.isfinite(lim):
-            a.axhline(lim, color="r", ls="--", lw=0.8)
-            a.axhline(-lim, color="r", ls="--", lw=0.8)
-        a.set(title=nm, xlabel="t (s)", ylabel="Q_M (N m)")
-    save(fig, "fig5_torques.png")
-
-    if scenario.n_cups:
-        mu = np.asarray(scenario.cups.mu0)
-        r0 = np.asarray(scenario.cups.footprint_radius)
-        fig, ax = plt.subplots(1, 2, figsize=(11, 4))
-        for i, cn in enumerate(scenario.cup_names):
-            ft = np.hypot(w[:, i, 0], w[:, i, 1])
-            (line,) = ax[0].plot(t, ft, label=f"{cn} |f_t|")
-            ax[0].plot(t, mu[i] * w[:, i, 2], "--", color=line.get_color(), lw=0.8, label=f"{cn} mu0 f_z")
-            ax[1].plot(t, w[:, i, 2], label=cn)
-        ax[0].set(xlabel="t (s)", ylabel="N", title="Friction force and its limit")
-        ax[1].set(xlabel="t (s)", ylabel="f_z (N)", title="Normal force")
-        ax[0].legend(fontsize=7)
-        ax[1].legend(fontsize=7)
-        save(fig, "fig6_forces.png")
-
-        fig, ax = plt.subplots(1, 2, figsize=(11, 4))
-        for i, cn in enumerate(scenario.cup_names):
-            mt = np.hypot(w[:, i, 3], w[:, i, 4])
-            (line,) = ax[0].plot(t, mt - r0[i] * w[:, i, 2], label=cn)
-            ax[1].plot(t, np.abs(w[:, i, 5]) - TWIST_FACTOR * mu[i] * r0[i] * w[:, i, 2], color=line.get_color(), label=cn)
-        ax[0].axhline(0.0, color="r", ls="--", lw=0.8)
-        ax[1].axhline(0.0, color="r", ls="--", lw=0.8)
-        ax[0].set(xlabel="t (s)", ylabel="|M_t| - r0 f_z (N m)", title="Tipping torque minus its limit (<= 0 holds)")
-        ax[1].set(xlabel="t (s)", ylabel="|M_z| - 2/3 mu0 r0 f_z (N m)", title="Twisting torque minus its limit")
-        ax[0].legend(fontsize=7)
-        save(fig, "fig7_tip_twist.png")
     return paths

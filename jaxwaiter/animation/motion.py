@@ -1,0 +1,132 @@
+"""What a frame shows: the arm's joint chain, the tray and the cups at the frame times.
+
+Shapes (F frames, n joints, k cups, P = n + 3 chain points): ``chain`` [F, P, 3] world points
+(the first joint's foot on the ground z = 0, every joint centre, the flange, the tray origin);
+``tray_rot`` [F, 3, 3], ``tray_pos`` [F, 3] (world <- tray frame E); ``cup_com`` [F, k, 3]
+and ``cup_rot`` [F, k, 3, 3] (world pose of each cup's centre of mass, axes those of frame E
+at rest). Without a replay the cups move with the tray; with one they are MuJoCo's free cups
+(verification scene and replay, jaxwaiter.verification).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from .options import AnimationOptions
+
+
+@dataclasses.dataclass(frozen=True)
+class Motion:
+    """Poses of everything drawn, per frame (world frame, m)."""
+
+    time: np.ndarray
+    """[F] trajectory time of each frame (s); negative while settling before a replay."""
+    chain: np.ndarray
+    """[F, P, 3] joint chain: ground point, joint centres, flange, tray origin."""
+    tray_rot: np.ndarray
+    """[F, 3, 3] tray frame E orientation (world <- E)."""
+    tray_pos: np.ndarray
+    """[F, 3] tray frame E origin."""
+    tray_corners: np.ndarray
+    """[4, 3] corners of the drawn tray rectangle in frame E (on the surface z = 0)."""
+    cup_com: np.ndarray
+    """[F, k, 3] centre of mass of each cup."""
+    cup_rot: np.ndarray
+    """[F, k, 3, 3] orientation of each cup."""
+    cup_radius: np.ndarray
+    """[k] footprint radius r0 (the drawn cup's radius)."""
+    cup_com_height: np.ndarray
+    """[k] centre-of-mass height h_c (the drawn cup is 2 h_c tall)."""
+
+
+def scene_points(m: Motion) -> np.ndarray:
+    """[F (P + 4), 3] the joint chain and the tray corners of every frame: what a view must
+    show (cups of a replay may fall off the tray and out of the picture)."""
+    tray = m.tray_pos[:, None, :] + np.einsum("fij,cj->fci", m.tray_rot, m.tray_corners)
+    return np.concatenate([m.chain, tray], axis=1).reshape(-1, 3)
+
+
+def frame_times(t_e: float, opts: AnimationOptions) -> tuple[np.ndarray, float]:
+    """(trajectory times [F] of the frames, playing time of the video in s)."""
+    start, end = (-opts.settle, t_e + opts.tail) if opts.replay else (0.0, t_e)
+    play = opts.duration if opts.duration is not None else end - start
+    n = max(2, int(round(play * opts.fps)))
+    return np.linspace(start, end, n), n / opts.fps
+
+
+def _chain_fn(robot):
+    import jax
+    import jax.numpy as jnp
+
+    from ..dynamics.kinematics import ee_pose, link_poses, tray_pose
+    from ..verification.replay import sample
+
+    anchor = jnp.asarray(np.asarray(robot.joint_anchor, dtype=float))
+
+    def one(traj, t):
+        q = sample(traj, t)[0]
+        poses = link_poses(robot, q)
+        centres = poses.pos + jnp.einsum("nij,nj->ni", poses.rot, anchor)
+        foot = jnp.concatenate([centres[0, :2], jnp.zeros(1, dtype=centres.dtype)])
+        tray = tray_pose(robot, q)
+        pts = jnp.concatenate([foot[None], centres, ee_pose(robot, q).pos[None], tray.pos[None]])
+        return pts, tray.rot, tray.pos
+
+    return jax.jit(jax.vmap(one, in_axes=(None, 0)))
+
+
+def _tray_corners(scenario) -> np.ndarray:
+    """Corners of the tray's extent in frame E; an unbounded side ends 5 cm beyond the cups."""
+    ext = np.asarray(scenario.tray_extent, dtype=float)
+    pos = np.asarray(scenario.cups.position, dtype=float).reshape(-1, 2) if scenario.n_cups else np.zeros((1, 2))
+    r0 = float(np.max(np.asarray(scenario.cups.footprint_radius))) if scenario.n_cups else 0.1
+    reach = np.max(np.abs(pos), axis=0) + r0 + 0.05
+    x0, x1, y0, y1 = (v if abs(v) < 1e6 else np.sign(v) * reach[i // 2] for i, v in enumerate(ext))
+    return np.array([[x0, y0, 0.0], [x1, y0, 0.0], [x1, y1, 0.0], [x0, y1, 0.0]])
+
+
+def replay_cup_poses(scenario, solution, times: np.ndarray, settle: float, tail: float):
+    """(com [F, k, 3], rot [F, k, 3, 3]) of MuJoCo's free cups at the trajectory times [F]
+    (the verification scene and replay of the nominal case, C MuJoCo)."""
+    from ..verification import cpu
+    from ..verification import replay as rp
+    from ..verification.metrics import quat_to_matrix
+    from ..verification.scene import build_scene
+
+    scene = build_scene(scenario)
+    dt = scene.params.timestep
+    traj = rp.trajectory_from_solution(solution)
+    cases = rp.nominal_cases(scenario)
+    T = rp.n_steps(traj, cases, dt, settle, tail)
+    ctrl = rp.xfrc_controls(scene, rp.case_controls(scene, scenario, traj, cases, 0, T, settle)[None])
+    qpos, _ = cpu.rollout(scene.model, rp.case_model_fields(scene, scenario, cases), rp.initial_qpos(scene, scenario, cases), ctrl, nthread=1)
+    steps = np.clip(np.round((times + settle) / dt).astype(int), 0, T)
+    q = qpos[0, steps]
+    com = np.stack([q[:, a : a + 3] for a in scene.cup_qpos], axis=1)
+    rot = quat_to_matrix(np.stack([q[:, a + 3 : a + 7] for a in scene.cup_qpos], axis=1))
+    return com, rot
+
+
+def motion(scenario, solution, times: np.ndarray, replay: bool = False, settle: float = 0.2, tail: float = 0.5) -> Motion:
+    """The ``Motion`` of a solution at the trajectory times [F] (s)."""
+    import jax.numpy as jnp
+
+    from ..verification.replay import trajectory_from_solution
+
+    traj = trajectory_from_solution(solution)
+    chain, rot, pos = (np.asarray(x) for x in _chain_fn(scenario.robot)(traj, jnp.asarray(times, dtype=float)))
+    k = scenario.n_cups
+    r0 = np.asarray(scenario.cups.footprint_radius, dtype=float).reshape(k)
+    h_c = np.asarray(scenario.cups.com_height, dtype=float).reshape(k)
+    if replay and k:
+        com, cup_rot = replay_cup_poses(scenario, solution, np.asarray(times, dtype=float), settle, tail)
+    else:
+        rest = np.concatenate([np.asarray(scenario.cups.position, dtype=float).reshape(k, 2), h_c[:, None]], axis=1)
+        com = pos[:, None, :] + np.einsum("fij,kj->fki", rot, rest)
+        cup_rot = np.repeat(rot[:, None], k, axis=1)
+    return Motion(
+        time=np.asarray(times, dtype=float), chain=chain, tray_rot=rot, tray_pos=pos, tray_corners=_tray_corners(scenario),
+        cup_com=com, cup_rot=cup_rot, cup_radius=r0, cup_com_height=h_c,
+    )
