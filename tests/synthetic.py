@@ -14,17 +14,21 @@ from jaxwaiter.solver.solution import Solution
 
 
 def smooth_motion(scenario, t_e: float, N: int):
-    """(time, q, qd, qdd, u) of the quintic rest-to-rest motion q0 -> qe in t_e, N intervals;
-    u is the mean jerk of each interval."""
+    """(time, q, qd, qdd, u) of the triple integrator whose jerk u on each of the N intervals is
+    the mean jerk of the quintic rest-to-rest motion q0 -> qe in t_e: the nodes are integrated
+    exactly from q0, so that the piecewise-cubic q(t) is continuous (ends near qe at rest)."""
     time = np.linspace(0.0, t_e, N + 1)
     s = time / t_e
     dq = np.asarray(scenario.qe, dtype=float) - np.asarray(scenario.q0, dtype=float)
-    p = 10 * s**3 - 15 * s**4 + 6 * s**5
-    dp = (30 * s**2 - 60 * s**3 + 30 * s**4) / t_e
     ddp = (60 * s - 180 * s**2 + 120 * s**3) / t_e**2
-    q = np.asarray(scenario.q0, dtype=float) + p[:, None] * dq
-    qd, qdd = dp[:, None] * dq, ddp[:, None] * dq
-    u = np.diff(qdd, axis=0) / (t_e / N)
+    h = t_e / N
+    u = np.diff(ddp[:, None] * dq, axis=0) / h
+    q, qd, qdd = (np.zeros((N + 1, len(dq))) for _ in range(3))
+    q[0] = np.asarray(scenario.q0, dtype=float)
+    for k in range(N):
+        q[k + 1] = q[k] + h * qd[k] + h * h / 2 * qdd[k] + h**3 / 6 * u[k]
+        qd[k + 1] = qd[k] + h * qdd[k] + h * h / 2 * u[k]
+        qdd[k + 1] = qdd[k] + h * u[k]
     return time, q, qd, qdd, u
 
 

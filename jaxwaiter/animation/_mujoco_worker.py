@@ -26,6 +26,8 @@ def _add(mujoco, scn, kind, size, pos, mat, rgba):
 
 _BACKGROUND = (242, 243, 246)
 """Colour of the empty background."""
+_DIVIDER = (170, 172, 178)
+"""Colour of the line between two views."""
 _LINK_RGBA, _JOINT_RGBA, _FLOOR_RGBA = (0.35, 0.37, 0.42, 1.0), (0.95, 0.55, 0.15, 1.0), (0.82, 0.84, 0.86, 1.0)
 """Colours of the links, the joints and the floor."""
 
@@ -80,7 +82,10 @@ def main(job_path: str, frames_path: str) -> int:
             z = _draw(mujoco, depth[c], data, cam, job, f)
             rgb[z >= 0.99 * far_plane] = _BACKGROUND  # nothing drawn there
             views.append(rgb)
-        out[f] = np.concatenate(views, axis=1)
+        frame = np.concatenate(views, axis=1)
+        for x in np.cumsum(widths)[:-1]:
+            frame[:, x - 1 : x + 1] = _DIVIDER
+        out[f] = frame
     out.flush()
     for r in colour + depth:
         r.close()

@@ -9,6 +9,7 @@ from typing import Iterator
 import numpy as np
 
 from .motion import Motion, scene_points
+from .style import CUP_RGBA
 from .video import time_label
 
 _SIDES = 16
@@ -75,7 +76,7 @@ def frames(m: Motion, width: int, height: int, title: str = "") -> Iterator[np.n
     lo, hi = _bounds(m)
     half = 0.75 * float(np.max(np.ptp(m.tray_corners, axis=0)))
     centre = m.tray_pos + np.einsum("fij,j->fi", m.tray_rot, m.tray_corners.mean(axis=0))
-    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    colours = CUP_RGBA
     step = float(m.time[1] - m.time[0]) if len(m.time) > 1 else 0.0
     try:
         for f in range(len(m.time)):

@@ -11,6 +11,7 @@ at rest). Without a replay the cups move with the tray; with one they are MuJoCo
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 
@@ -56,25 +57,39 @@ def frame_times(t_e: float, opts: AnimationOptions) -> tuple[np.ndarray, float]:
     return np.linspace(start, end, n), n / opts.fps
 
 
-def _chain_fn(robot):
+_CHUNK = 64
+"""Frames per compiled batch of poses (one compilation per robot structure)."""
+
+
+@functools.cache
+def _chain_program():
+    """jit(vmap) of (robot, trajectory, times [_CHUNK]) -> (chain, tray rot, tray pos)."""
     import jax
     import jax.numpy as jnp
 
     from ..dynamics.kinematics import ee_pose, link_poses, tray_pose
     from ..verification.replay import sample
 
-    anchor = jnp.asarray(np.asarray(robot.joint_anchor, dtype=float))
-
-    def one(traj, t):
+    def one(robot, traj, t):
         q = sample(traj, t)[0]
         poses = link_poses(robot, q)
-        centres = poses.pos + jnp.einsum("nij,nj->ni", poses.rot, anchor)
+        centres = poses.pos + jnp.einsum("nij,nj->ni", poses.rot, jnp.asarray(robot.joint_anchor))
         foot = jnp.concatenate([centres[0, :2], jnp.zeros(1, dtype=centres.dtype)])
         tray = tray_pose(robot, q)
         pts = jnp.concatenate([foot[None], centres, ee_pose(robot, q).pos[None], tray.pos[None]])
         return pts, tray.rot, tray.pos
 
-    return jax.jit(jax.vmap(one, in_axes=(None, 0)))
+    return jax.jit(jax.vmap(one, in_axes=(None, None, 0)))
+
+
+def _chain_poses(robot, traj, times: np.ndarray):
+    """(chain [F, P, 3], tray rot [F, 3, 3], tray pos [F, 3]) at the trajectory times [F]."""
+    import jax.numpy as jnp
+
+    F = len(times)
+    pad = np.concatenate([times, np.full((-F) % _CHUNK, times[-1])])
+    parts = [_chain_program()(robot, traj, jnp.asarray(pad[c : c + _CHUNK])) for c in range(0, len(pad), _CHUNK)]
+    return tuple(np.concatenate([np.asarray(p[i]) for p in parts])[:F] for i in range(3))
 
 
 def _tray_corners(scenario) -> np.ndarray:
@@ -111,12 +126,10 @@ def replay_cup_poses(scenario, solution, times: np.ndarray, settle: float, tail:
 
 def motion(scenario, solution, times: np.ndarray, replay: bool = False, settle: float = 0.2, tail: float = 0.5) -> Motion:
     """The ``Motion`` of a solution at the trajectory times [F] (s)."""
-    import jax.numpy as jnp
-
     from ..verification.replay import trajectory_from_solution
 
     traj = trajectory_from_solution(solution)
-    chain, rot, pos = (np.asarray(x) for x in _chain_fn(scenario.robot)(traj, jnp.asarray(times, dtype=float)))
+    chain, rot, pos = _chain_poses(scenario.robot, traj, np.asarray(times, dtype=float))
     k = scenario.n_cups
     r0 = np.asarray(scenario.cups.footprint_radius, dtype=float).reshape(k)
     h_c = np.asarray(scenario.cups.com_height, dtype=float).reshape(k)

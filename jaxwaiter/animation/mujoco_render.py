@@ -20,14 +20,13 @@ import numpy as np
 
 from ..errors import JaxwaiterError
 from .motion import Motion, scene_points
+from .style import CUP_RGBA
 
 GL_PLATFORMS = ("egl", "osmesa")
 """OpenGL platforms tried, in order, after the environment's MUJOCO_GL."""
 
 _TRAY_RGBA = (0.72, 0.74, 0.78, 1.0)
 """Colour of the tray."""
-_CUP_RGBA = ((0.12, 0.47, 0.71, 1.0), (1.0, 0.5, 0.05, 1.0), (0.17, 0.63, 0.17, 1.0), (0.84, 0.15, 0.16, 1.0), (0.58, 0.4, 0.74, 1.0))
-"""Colours of the cups (matplotlib's first five)."""
 
 
 class RendererUnavailable(JaxwaiterError):
@@ -108,7 +107,7 @@ def frames(m: Motion, scenario, width: int, height: int) -> Iterator[np.ndarray]
             job, model_path=np.array(model_path), size=np.array([height, width]), qpos=_qpos(model, m, scenario, cup_qpos, patch_qpos),
             chain=m.chain, cup_body=np.asarray(cup_body, dtype=int),
             cup_size=np.stack([m.cup_radius, m.cup_com_height, np.zeros(k)], axis=1) if k else np.zeros((0, 3)),
-            cup_rgba=np.array([_CUP_RGBA[i % len(_CUP_RGBA)] for i in range(k)]).reshape(k, 4),
+            cup_rgba=np.array([CUP_RGBA[i % len(CUP_RGBA)] for i in range(k)]).reshape(k, 4),
             floor=floor, camera=camera, radii=np.array([0.016 * scale, 0.022 * scale]), extent=np.array(scale),
         )
         out = os.path.join(tmp, "frames.npy")

@@ -41,7 +41,7 @@ def stamp(frame: np.ndarray, text: str) -> np.ndarray:
 
 def time_label(t: float, step: float) -> str:
     """'t = 0.60 s' with enough decimals to tell frames ``step`` s apart."""
-    decimals = max(2, int(np.ceil(-np.log10(step))) + 1) if step > 0 else 2
+    decimals = max(2, int(np.ceil(-np.log10(step)))) if step > 0 else 2
     return f"t = {t:.{decimals}f} s"
 
 
