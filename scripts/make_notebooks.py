@@ -188,7 +188,20 @@ def execute(path: str, timeout: int = 3600) -> None:
 
     nb = nbformat.read(path, as_version=4)
     NotebookClient(nb, timeout=timeout, kernel_name="python3", resources={"metadata": {"path": os.path.dirname(NB_DIR)}}).execute()
-    nbformat.write(nb, path)
+    nbformat.write(relative_paths(nb), path)
+
+
+def relative_paths(nb: nbformat.NotebookNode) -> nbformat.NotebookNode:
+    """The committed outputs name files relative to the installed package (``<jaxwaiter>/...``),
+    not by this machine's absolute path (warnings print their source file)."""
+    import jaxwaiter
+
+    package_dir = os.path.dirname(os.path.abspath(jaxwaiter.__file__))
+    for cell in nb.cells:
+        for out in cell.get("outputs", []):
+            if out.get("output_type") == "stream":
+                out["text"] = out["text"].replace(package_dir, "<jaxwaiter>")
+    return nb
 
 
 def main(argv=None) -> int:
