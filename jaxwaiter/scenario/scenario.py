@@ -192,7 +192,7 @@ def _build_cups(raw: list, field: str = "cups") -> tuple[list[Cup], list[str]]:
 
 
 def scenario_from_dict(data: dict, base_dir: str = ".", source: str = "", check_static: bool = True) -> Scenario:
-    """Build and validate a ``Scenario`` from a parsed scenario table (see the module doc)."""
+    """Build and validate a ``Scenario`` from a parsed scenario table (format: docs/scenario.md)."""
     _check_keys(data, _TOP_KEYS, "")
     rob = data.get("robot")
     if not isinstance(rob, dict) or "file" not in rob:
