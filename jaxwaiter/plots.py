@@ -16,8 +16,8 @@ import numpy as np
 
 from .dynamics.contact import TWIST_FACTOR
 
-_LIMIT_STYLE = {"color": "tab:red", "ls": "--", "lw": 0.9}
-"""Style of a joint limit line."""
+_LIMIT_STYLE = {"color": "0.1", "ls": "--", "lw": 0.9}
+"""Style of a limit line that is no cup's (black dashed: no joint colour is black)."""
 _LEGEND = {"fontsize": 7, "frameon": False}
 """Style of every legend."""
 
@@ -88,7 +88,8 @@ def figures(scenario, solution) -> dict[str, object]:
     for j, nm in enumerate(names):
         (line,) = ax[0].plot(t, q[:, j], label=nm)
         qd_max = float(lim["qd_max"][j])
-        ax[1].plot(t, qd[:, j] / qd_max if np.isfinite(qd_max) else np.zeros_like(t), color=line.get_color(), label=nm)
+        speed = qd[:, j] / qd_max if np.isfinite(qd_max) else np.full_like(t, np.nan)  # no limit: nothing to normalise by
+        ax[1].plot(t, speed, color=line.get_color(), label=nm if np.isfinite(qd_max) else f"{nm} (no qd_max)")
     ax[1].axhline(1.0, gid="qd_max:+", label="+qd_max (limit)", **_LIMIT_STYLE)
     ax[1].axhline(-1.0, gid="qd_max:-", label="-qd_max (limit)", **_LIMIT_STYLE)
     ax[0].set(xlabel="time t (s)", ylabel="joint position q (rad)", title="Joint coordinates")
