@@ -38,7 +38,7 @@ def summary(scenario) -> str:
         f"scenario  {scenario.name}   ({scenario.source})",
         f"robot     {r.name}   file {r.source}",
         f"          {r.n_joints} joints, EE link {r.ee_link!r}, tray offset xyz {np.round(np.asarray(r.tray_pos), 4).tolist()}",
-        f"ocp       N = {scenario.N}, k = {float(scenario.k):g}",
+        f"ocp       N = {scenario.N}, k = {float(scenario.k):g}, contact model {scenario.contact_model}",
         "",
         (f"{'joint':<10}{'q_min':>9}{'q_max':>9}{'qd_max':>9}{'qdd_max':>9}{'qddd_max':>10}{'tau_max':>9}"
         f"{'visc':>8}{'coul':>8}{'arm':>8}{'q0':>9}{'qe':>9}"),
@@ -108,15 +108,13 @@ def _scenario_with_n(args):
             print(f"jaxwaiter: error: --N = {args.N} is invalid: an integer >= 2", file=sys.stderr)
             return None
         scen = replace(scen, N=args.N)
-    coupling = getattr(args, "slip_twist_coupling", None)
-    if coupling is not None:
-        if not 0.0 <= coupling <= 1.0:
-            print(f"jaxwaiter: error: --slip-twist-coupling = {coupling} is invalid: a number in [0, 1] "
-                  "(0: the paper's separate slip and twist conditions, 1: conservative coupling)", file=sys.stderr)
-            return None
+    model = getattr(args, "contact_model", None)
+    if model is not None:
         import jax.numpy as jnp
 
-        scen = replace(scen, slip_twist_coupling=jnp.asarray(float(coupling)))
+        from .dynamics.contact import contact_model_coupling
+
+        scen = replace(scen, slip_twist_coupling=jnp.asarray(contact_model_coupling(model, "--contact-model")))
     return scen
 
 
@@ -136,7 +134,8 @@ def _cmd_solve(args) -> int:
         scen = replace(scen, path_following=True)
     opts = SolverOptions(verbose=0 if args.quiet else 1, method=args.method, max_outer=args.max_outer, ip_max_iterations=args.max_iterations)
     mode = "path following on the joint-space line q0 -> qe" if scen.path_following else "point to point"
-    print(f"solving {scen.name} ({mode}): {scen.robot.n_joints} joints, {scen.n_cups} cups, N = {scen.N} (first call compiles)", flush=True)
+    print(f"solving {scen.name} ({mode}): {scen.robot.n_joints} joints, {scen.n_cups} cups, N = {scen.N}, "
+          f"{scen.contact_model} contact model (first call compiles)", flush=True)
     t0 = time.perf_counter()
     sol = solve(scen, options=opts)
     wall = time.perf_counter() - t0
@@ -162,9 +161,17 @@ def _cmd_solve(args) -> int:
         f"kkt         {float(sol.kkt):.2e}\n"
         f"time        {float(sol.solve_time):.2f} s solve, {float(sol.compile_time):.1f} s compile, {wall:.1f} s in all\n"
         f"active      {act or 'none'} of the nodes\n"
+        f"{_min_friction_line(scen, sol)}\n"
         f"wrote       {files['json']}, {files['csv']}" + (f", {len(figs)} figures" if figs else "")
     )
     return 0 if int(sol.status) in (0, 4) else 1
+
+
+def _min_friction_line(scen, sol) -> str:
+    """The solve summary's line on the smallest friction each cup needs by the contact model."""
+    mu = np.asarray(sol.min_friction, dtype=float) if sol.min_friction is not None else np.full(scen.n_cups, np.nan)
+    cups = ", ".join(f"{nm} {m:.4f} (mu0 {float(m0):g})" for nm, m, m0 in zip(scen.cup_names, mu, np.asarray(scen.cups.mu0)))
+    return f"friction    holds by the {scen.contact_model} contact model from mu = {cups or 'no cups'}"
 
 
 def _cmd_sweep(args) -> int:
@@ -291,14 +298,17 @@ def _add_identify_parser(sub) -> None:
 # --- end identify --------------------------------------------------------------------------
 # ---- verify (physics verification in MuJoCo) ------------------------------------------------
 def _cmd_verify(args) -> int:
+    import dataclasses
     import json
     import os
 
     from .io import read_solution
     from .verification.api import verify
     from .verification.sweep import Sweep, parse_sweep
+    from .verification.verdict import Thresholds, case_verdict, verdict
 
     scen, sol = read_solution(args.solution)
+    th = Thresholds(args.max_slip, args.max_tilt, args.max_twist)  # bad thresholds fail before the replay
     axes = dict(parse_sweep(s) for s in args.sweep)
     sweep = Sweep(**axes) if axes else None
     out = args.out or (os.path.dirname(os.path.abspath(args.solution)) if not os.path.isdir(args.solution) else args.solution)
@@ -306,9 +316,13 @@ def _cmd_verify(args) -> int:
     n = 1
     for v in axes.values():
         n *= len(v)
-    print(f"verifying {scen.name} (t_e = {float(sol.t_e):.4f} s) in MuJoCo, backend {args.backend}, {n} cases", flush=True)
+    print(f"verifying {scen.name} (t_e = {float(sol.t_e):.4f} s, {scen.contact_model} contact model) in MuJoCo, backend {args.backend}, {n} cases", flush=True)
     res = verify(scen, sol, backend=args.backend, sweep=sweep, record_every=args.record_every)
+    held, line = verdict(res, th)
     d = res.to_dict()
+    d["verdict"] = {"holds": held, "line": line, "thresholds": dataclasses.asdict(th)}
+    for b, case in enumerate(d["cases"]):
+        case["verdict"] = case_verdict(res, b, th).word
     with open(os.path.join(out, "verify.json"), "w") as fh:
         json.dump(d, fh, indent=1)
     worst = np.max(res.slip_mm, axis=1)
@@ -323,7 +337,8 @@ def _cmd_verify(args) -> int:
           f"moment / (m g r0) = {np.round(res.moment_rms, 4).tolist()}")
     figs = [] if args.no_plots else _verify_plots(res, out)
     print(f"wrote {os.path.join(out, 'verify.json')}" + (f", {', '.join(figs)}" if figs else ""))
-    return 0
+    print(line)
+    return 1 if args.check and not held else 0
 
 
 def _verify_plots(res, out: str) -> list[str]:
@@ -393,8 +408,9 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--max-iterations", type=int, default=200, help="interior-point iteration limit")
     v.add_argument("--max-outer", type=int, default=40, help="augmented-Lagrangian outer iteration limit (--method al)")
     v.add_argument("--path-following", action="store_true", help="time-optimal along the straight joint-space line (the paper's baseline)")
-    v.add_argument("--slip-twist-coupling", type=float, default=None,
-                   help="c in [0, 1]: slip condition |f_t| + c |M_z| / ((2/3) r0) <= mu0 f_z (0 paper, 1 holds in MuJoCo at mu0)")
+    v.add_argument("--contact-model", choices=("coupled", "paper"), default=None,
+                   help="override [ocp] contact_model: coupled (default; |f_t| + |M_z| / ((2/3) r0) <= mu0 f_z, holds in MuJoCo "
+                        "at mu0) or paper (separate slip and twist conditions)")
     v.add_argument("--quiet", action="store_true", help="no progress lines")
     v.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     v.add_argument("--fill", type=float, default=None, help="filling height (m) of the last cup: slosh-aware optimum (jaxwaiter.liquid)")
@@ -407,6 +423,8 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--param", action="append", help="NAME=START:STOP:COUNT, e.g. x.cup1=0.0:0.25:6 (names: jaxwaiter.studies.params)")
     w.add_argument("--zip", action="store_true", help="pair the axes element by element instead of the Cartesian product")
     w.add_argument("--N", type=int, default=None, help="override the number of intervals")
+    w.add_argument("--contact-model", choices=("coupled", "paper"), default=None,
+                   help="override [ocp] contact_model: coupled (default) or paper")
     w.add_argument("--chunk-size", type=int, default=64, help="cases per compiled batch (written to disk after each)")
     w.add_argument("--method", choices=("ip", "al"), default="ip", help="interior point (default) or augmented Lagrangian")
     w.add_argument("--max-iterations", type=int, default=200, help="interior-point iteration limit")
@@ -426,6 +444,10 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--out", default=None, help="output directory (default: the solution's)")
     w.add_argument("--record-every", type=int, default=1, help="keep every n-th simulation step for the metrics")
     w.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    w.add_argument("--max-slip", type=float, default=1.0, help="verdict: largest slip of a held cup (mm)")
+    w.add_argument("--max-tilt", type=float, default=1.0, help="verdict: largest tilt of a held cup (deg)")
+    w.add_argument("--max-twist", type=float, default=1.0, help="verdict: largest twist of a held cup (deg)")
+    w.add_argument("--check", action="store_true", help="exit with status 1 unless the cups hold in every case")
     w.set_defaults(func=_cmd_verify)
     return p
 

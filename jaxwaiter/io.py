@@ -38,6 +38,9 @@ def solution_to_dict(scenario, sol) -> dict:
         "max_violation_nodes": float(sol.max_violation),
         "max_violation_fine_grid": float(sol.max_violation_fine),
         "kkt": float(sol.kkt),
+        "contact_model": scenario.contact_model,
+        "min_friction": None if sol.min_friction is None else [  # per cup; null: the cup lifts (no mu holds it)
+            float(x) if np.isfinite(x) else None for x in np.asarray(sol.min_friction, dtype=float)],
         "rho": float(sol.rho),
         "stationarity": float(sol.stationarity),
         "complementarity": float(sol.complementarity),
@@ -73,6 +76,23 @@ def write_solution(scenario, sol, out_dir: str) -> dict[str, str]:
     return {"json": jpath, "csv": cpath}
 
 
+def _stored_ocp(ocp: dict, path: str) -> dict:
+    """The [ocp] table stored with a solution, completed for files that predate its fields: the
+    contact model by name (``contact_model``), else by its coupling number (files that stored only
+    ``slip_twist_coupling``), else the paper's separate conditions (files older than both)."""
+    from .dynamics.contact import contact_model_coupling, contact_model_name
+
+    ocp = dict(ocp)
+    if "contact_model" in ocp:
+        coupling = contact_model_coupling(ocp["contact_model"], f"{path}: scenario_resolved.ocp.contact_model")
+        if "slip_twist_coupling" in ocp and float(ocp["slip_twist_coupling"]) != coupling:
+            raise field_error(f"{path}: scenario_resolved.ocp.slip_twist_coupling", ocp["slip_twist_coupling"],
+                              f"{coupling:g}, the coupling of contact_model {ocp['contact_model']!r}")
+    else:
+        coupling = float(ocp.get("slip_twist_coupling", 0.0))
+    return {**ocp, "contact_model": contact_model_name(coupling), "slip_twist_coupling": coupling}
+
+
 def read_solution(path: str):
     """Read a solution.json written by ``write_solution``: returns ``(scenario, solution)``.
 
@@ -98,11 +118,11 @@ def read_solution(path: str):
         raise field_error("solution", path, f"a solution.json with the fields {missing} (written by jaxwaiter >= 0.1; re-run the solve)")
     src = d["scenario_source"]
     scen = load_scenario(src, check_static=False)
-    coupling = float(d["scenario_resolved"].get("ocp", {}).get("slip_twist_coupling", 0.0))
-    scen = replace(scen, N=int(d["N"]), path_following=bool(d["path_following"]), slip_twist_coupling=jnp.asarray(coupling))
-    now = scenario_to_dict(scen)
     stored = dict(d["scenario_resolved"])
-    stored["ocp"] = {"slip_twist_coupling": 0.0, **stored.get("ocp", {})}  # files written before the field existed
+    stored["ocp"] = _stored_ocp(stored.get("ocp", {}), path)
+    scen = replace(scen, N=int(d["N"]), path_following=bool(d["path_following"]),
+                   slip_twist_coupling=jnp.asarray(stored["ocp"]["slip_twist_coupling"]))
+    now = scenario_to_dict(scen)
     for key in ("cups", "start", "goal", "ocp"):
         if now[key] != stored[key]:
             raise field_error(
@@ -127,6 +147,7 @@ def read_solution(path: str):
         outer_iterations=jnp.asarray(int(d["outer_iterations"])),
         inner_iterations=jnp.asarray(int(d["inner_iterations"])),
         rho=jnp.asarray(float(d.get("rho", np.nan))),
+        min_friction=None if d.get("min_friction") is None else arr([np.inf if x is None else x for x in d["min_friction"]]),
         compile_time=float(d["compile_time_s"]),
         solve_time=float(d["solve_time_s"]),
         constraint_names=tuple(d["constraint_names"]),

@@ -141,7 +141,11 @@ def test_coupled_slip_condition_in_a_closed_form_spin(gantry, coupling):
     expect = (mass * alpha * R + coupling * izz * alpha / (2 / 3 * r0) - mu0 * mass * G) / (mass * G)
     np.testing.assert_allclose(m.slip[0], expect, atol=1e-5)
     np.testing.assert_allclose(m.twist[0], contact_margins(w, cups).twist[0], atol=1e-15)
-    # a scenario sets it under [ocp]; outside [0, 1] is an error that names the field
+
+
+def test_contact_model_is_named_in_the_scenario_and_coupled_by_default():
+    """[ocp] contact_model picks the coupling: "coupled" (the default) c = 1, "paper" c = 0; an
+    unknown name, or the old numeric key, is an error that names the field and what is valid."""
     import os
     import tomllib
 
@@ -150,9 +154,38 @@ def test_coupled_slip_condition_in_a_closed_form_spin(gantry, coupling):
     path = builtin_scenario_path("paper")
     with open(path, "rb") as fh:
         data = tomllib.load(fh)
-    data.setdefault("ocp", {})["slip_twist_coupling"] = coupling
-    scen = scenario_from_dict(data, base_dir=os.path.dirname(path))
-    assert float(scen.slip_twist_coupling) == coupling
-    data["ocp"]["slip_twist_coupling"] = 1.5
-    with pytest.raises(ValueError, match="ocp.slip_twist_coupling"):
+    data.setdefault("ocp", {}).pop("contact_model", None)
+    default = scenario_from_dict(data, base_dir=os.path.dirname(path))
+    assert default.contact_model == "coupled" and float(default.slip_twist_coupling) == 1.0
+    for name, c in (("coupled", 1.0), ("paper", 0.0)):
+        data["ocp"]["contact_model"] = name
+        scen = scenario_from_dict(data, base_dir=os.path.dirname(path))
+        assert scen.contact_model == name and float(scen.slip_twist_coupling) == c
+    data["ocp"]["contact_model"] = "coulomb"
+    with pytest.raises(ValueError, match=r"ocp.contact_model = 'coulomb' is invalid: one of \['coupled', 'paper'\]"):
         scenario_from_dict(data, base_dir=os.path.dirname(path))
+    del data["ocp"]["contact_model"]
+    data["ocp"]["slip_twist_coupling"] = 1.0
+    with pytest.raises(ValueError, match="ocp.slip_twist_coupling.*ocp.contact_model"):
+        scenario_from_dict(data, base_dir=os.path.dirname(path))
+
+
+def test_required_friction_is_where_the_margins_change_sign(gantry):
+    """The smallest mu at which a cup holds (``required_friction``) against the margins: with mu0
+    a hair above it the slip and twist margins hold, a hair below one of them fails, for both
+    contact models; a lifting cup needs infinite friction."""
+    from jaxwaiter._pytree import replace
+    from jaxwaiter.dynamics.contact import contact_margins, required_friction
+
+    cups = _cup(position=(0.2, 0.0), mass=0.25, r0=0.03, mu0=0.6)
+    w = jw.contact_wrenches_tray(gantry, cups, jnp.zeros(4), jnp.zeros(4), jnp.asarray([1.5, -0.8, 0.0, 6.0]))
+    for c in (0.0, 1.0):
+        mu = required_friction(w, cups, c)
+        # by hand: (|f_t| + c |M_z| / ((2/3) r0)) / f_z, or twisting alone, whichever needs more
+        f_t, f_z, m_z = float(jnp.linalg.norm(w[0, :2])), float(w[0, 2]), float(abs(w[0, 5]))
+        np.testing.assert_allclose(mu[0], max(f_t + c * m_z / (2 / 3 * 0.03), m_z / (2 / 3 * 0.03)) / f_z, rtol=1e-12)
+        for f, holds in ((1 + 1e-4, True), (1 - 1e-4, False)):
+            m = contact_margins(w, replace(cups, mu0=mu * f), eps=0.0, slip_twist_coupling=c)
+            assert bool(m.slip[0] <= 0 and m.twist[0] <= 0) == holds, (c, f, m)
+    lifted = w.at[0, 2].set(-1.0)
+    assert np.isinf(np.asarray(required_friction(lifted, cups))[0])

@@ -177,7 +177,7 @@ def test_unreachable_tray_pose_is_a_clear_error(paper_dict):
 def test_show_json_has_every_number(paper_dict):
     s = _load(paper_dict)
     d = json.loads(json.dumps(scenario_to_dict(s)))
-    assert d["ocp"] == {"N": 150, "k": 1e-6, "slip_twist_coupling": 0.0}
+    assert d["ocp"] == {"N": 150, "k": 1e-6, "contact_model": "coupled", "slip_twist_coupling": 1.0}
     assert len(d["robot"]["tau_max"]) == 6 and d["robot"]["file"].endswith("rx160.xml")
     assert d["cups"][0]["mu0"] == 0.5
     np.testing.assert_allclose(d["robot"]["mass"], np.asarray(s.robot.mass))

@@ -145,12 +145,14 @@ def test_cpu_and_mjx_backends_agree(tmp_path):
 
 @pytest.fixture(scope="module")
 def paper30():
-    """The paper scenario at N = 30 with the coupled slip condition (slip_twist_coupling = 1),
-    solved and replayed over simulated friction mu_sim = f mu0 and time scalings 1 and 1.1."""
+    """The paper scenario at N = 30 with its default contact model ("coupled": |f_t| + |M_z| /
+    ((2/3) r0) <= mu0 f_z), solved and replayed over simulated friction mu_sim = f mu0 and time
+    scalings 1 and 1.1."""
     from jaxwaiter.solver.options import SolverOptions
     from jaxwaiter.solver.solve import solve
 
-    scen = replace(load_scenario("paper"), N=30, slip_twist_coupling=jnp.asarray(1.0))
+    scen = replace(load_scenario("paper"), N=30)
+    assert scen.contact_model == "coupled" and float(scen.slip_twist_coupling) == 1.0
     sol = solve(scen, options=SolverOptions(verbose=0, max_outer=40))
     assert int(sol.status) in (0, 4)
     mu0 = float(scen.cups.mu0[0])
@@ -188,18 +190,27 @@ def test_paper_optimum_rides_the_friction_limit(paper30):
 
 
 def test_paper_conditions_alone_let_the_cups_creep_at_mu0(paper30):
-    """Why the coupling: with the paper's separate slip and twist conditions (coupling 0) the
-    optimum uses the full friction cone while also twisting, and MuJoCo's footprint (whose
-    friction couples both, like any real one) slides at mu_sim = mu0; 5 % more friction holds."""
+    """Why the coupled default: with the paper's separate slip and twist conditions (contact
+    model "paper", coupling 0) the optimum uses the full friction cone while also twisting, and
+    MuJoCo's footprint (whose friction couples both, like any real one) slides at mu_sim = mu0;
+    5 % more friction holds. Its smallest friction by the coupled model lies above mu0."""
+    from jaxwaiter.dynamics.contact import required_friction
     from jaxwaiter.solver.solve import solve
 
     scen, sol_c, _v, _f = paper30
     paper = replace(scen, slip_twist_coupling=jnp.asarray(0.0))
+    assert paper.contact_model == "paper"
     sol = solve(paper)  # same structure: no new compile
     assert float(sol.t_e) < float(sol_c.t_e) < 1.01 * float(sol.t_e)  # the coupling costs < 1 %
     mu0 = float(scen.cups.mu0[0])
     v = verify(paper, sol, sweep=Sweep(mu=(mu0, 1.05 * mu0)))
     assert np.max(v.slip_mm[0]) > 1.0 and np.max(v.slip_mm[1]) < 1.0, v.slip_mm
+    # both optima ride the friction limit of their own model ...
+    for s_ in (sol, sol_c):
+        np.testing.assert_allclose(np.max(np.asarray(s_.min_friction)), mu0, rtol=2e-3)
+    # ... but at the paper's nodes the coupled condition needs more than mu0
+    coupled_need = np.max(np.asarray(required_friction(jnp.asarray(sol.wrench), scen.cups, 1.0)), axis=0)
+    assert np.max(coupled_need) > 1.02 * mu0, coupled_need
 
 
 def test_mujoco_contact_wrench_matches_the_model_where_cups_stick(paper30):
@@ -213,6 +224,51 @@ def test_mujoco_contact_wrench_matches_the_model_where_cups_stick(paper30):
     r0 = np.asarray(scen.cups.footprint_radius)
     use = (np.linalg.norm(w[..., :2], axis=-1) + np.abs(w[..., 5]) / (2 / 3 * r0)) / w[..., 2]
     assert np.max(use) > 0.95 * float(scen.cups.mu0[0]), np.max(use)
+
+
+def test_min_friction_is_the_largest_need_over_the_nodes_and_the_fine_grid(paper30):
+    """``Solution.min_friction`` against the wrenches recomputed at the exact trajectory
+    (``replay.reference``, independent of the solver's interpolation) on a grid 10x finer than
+    the nodes: it is their maximum of the coupled model's need, to the exactness of the grid."""
+    from jaxwaiter.dynamics.contact import required_friction
+    from jaxwaiter.verification.replay import trajectory_from_solution
+
+    scen, sol, _v, _f = paper30
+    traj = trajectory_from_solution(sol)
+    ts = jnp.linspace(0.0, float(sol.t_e), 10 * scen.N + 1)
+    w = jax.vmap(lambda t: contact_wrenches_tray(scen.robot, scen.cups, *reference(traj, 1.0, t, 0.0)))(ts)
+    need = np.max(np.asarray(required_friction(w, scen.cups, 1.0)), axis=0)
+    np.testing.assert_allclose(np.asarray(sol.min_friction), need, rtol=1e-6)
+    # at the nodes alone the need stays within mu0 (the constraints hold there); between them it may exceed it
+    at_nodes = np.max(np.asarray(required_friction(jnp.asarray(sol.wrench), scen.cups, 1.0)), axis=0)
+    assert np.all(at_nodes <= float(scen.cups.mu0[0]) * (1 + 1e-5)) and np.all(np.asarray(sol.min_friction) >= at_nodes)
+
+
+def test_verdict_names_the_worst_failure_and_cup():
+    from jaxwaiter.verification.verdict import Thresholds, case_verdict, verdict
+
+    def res(slip, tilt, twist, fallen):
+        a = lambda x: np.asarray(x, dtype=float)
+        return SimpleNamespace(slip_mm=a(slip), tilt_deg=a(tilt), twist_deg=a(twist), fallen=np.asarray(fallen),
+                               cup_names=("cup1", "cup2"), cases=SimpleNamespace(n_cases=len(slip)))
+
+    held = res([[0.42, 0.17]], [[0.03, 0.01]], [[0.2, 0.5]], [[False, False]])
+    ok, line = verdict(held)
+    assert ok and line == ("verdict: holds — worst slip 0.42 mm (cup1) <= 1 mm, tilt 0.03 deg (cup1) <= 1 deg, "
+                           "twist 0.5 deg (cup2) <= 1 deg, none fallen")
+    four = res([[0.1, 57.0], [0.1, 0.2], [0.1, 0.2], [0.3, 0.2], [0.1, 0.2]],
+               [[0.1, 0.2], [0.1, 3.0], [0.1, 0.2], [0.1, 0.2], [0.1, 0.2]],
+               [[0.1, 9.5], [0.1, 0.2], [0.1, 0.2], [1.5, 0.2], [0.1, 0.2]],
+               [[False, False], [False, False], [True, False], [False, False], [False, False]])
+    assert [case_verdict(four, b).word for b in range(5)] == ["slips", "tips", "falls", "twists", "holds"]
+    assert "fallen: cup1" in case_verdict(four, 2).text
+    ok, line = verdict(four)
+    assert not ok and line.startswith("verdict: does not hold in 4 of 5 cases (cases 0, 1, 2, 3); case 0 slips — worst slip 57 mm (cup2) > 1 mm")
+    # thresholds are options; slip 57 mm holds under a 60 mm threshold, and 0 or NaN is refused
+    assert case_verdict(four, 0, Thresholds(slip_mm=60.0, twist_deg=10.0)).holds
+    for bad in (0.0, float("nan"), -1.0):
+        with pytest.raises(ValueError, match="threshold slip_mm"):
+            Thresholds(slip_mm=bad)
 
 
 def test_sweep_parsing_and_bad_input():
@@ -247,6 +303,21 @@ def test_cli_verify_writes_json_and_plots(paper30, tmp_path):
     assert slip[(0.6, 1.0)] < 1.0 < slip[(0.45, 1.0)]
     for fig in ("slip_vs_mu.png", "slip_vs_scale.png", "slip_vs_time.png"):
         assert (tmp_path / "v" / fig).stat().st_size > 10_000
+    # the verdict: per case in verify.json, for the sweep on the last line; mu = 0.45 slips, so
+    # --check exits 1 (without it 0, above)
+    for c in d["cases"]:
+        held = max(c["slip_mm"]) <= 1.0 and max(c["tilt_deg"]) <= 1.0 and max(c["twist_deg"]) <= 1.0 and not any(c["fallen"])
+        assert (c["verdict"] == "holds") == held, c
+    bad = [i for i, c in enumerate(d["cases"]) if c["verdict"] != "holds"]
+    assert bad and not d["verdict"]["holds"] and d["verdict"]["thresholds"] == {"slip_mm": 1.0, "tilt_deg": 1.0, "twist_deg": 1.0}
+    last = res.stdout.strip().splitlines()[-1]
+    assert last == d["verdict"]["line"] and last.startswith(f"verdict: does not hold in {len(bad)} of 4 cases"), last
+    res = subprocess.run(
+        [sys.executable, "-m", "jaxwaiter.cli", "verify", str(tmp_path / "solution.json"), "--sweep", "mu=0.45", "--check",
+         "--no-plots", "--out", str(tmp_path / "w")],
+        capture_output=True, text=True, timeout=600, env={**os.environ, "JAX_PLATFORMS": "cpu"}, check=False,
+    )
+    assert res.returncode == 1 and "verdict: slips" in res.stdout.strip().splitlines()[-1], res.stdout + res.stderr
     res = subprocess.run([sys.executable, "-m", "jaxwaiter.cli", "verify", str(tmp_path / "solution.json"), "--sweep", "mu=a:b"],
                          capture_output=True, text=True, timeout=300, check=False)
     assert res.returncode == 2 and "--sweep" in res.stderr and "Traceback" not in res.stderr

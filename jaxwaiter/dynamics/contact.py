@@ -13,6 +13,7 @@ from typing import Any, NamedTuple
 import jax.numpy as jnp
 
 from .._config import G_REF
+from ..errors import field_error
 from ..model.cup import Cup
 from ..model.robot import Robot
 from .inverse_dynamics import cup_wrenches_from_motion
@@ -21,6 +22,44 @@ from .kinematics import link_motion
 TWIST_FACTOR = 2.0 / 3.0
 """Torsional friction of a uniformly loaded disc: |M_z| <= (2/3) mu0 r0 f_z."""
 
+CONTACT_MODELS = {"coupled": 1.0, "paper": 0.0}
+"""Named contact models -> the slip-twist coupling c of ``contact_margins``. "coupled" (the
+default): |f_t| + |M_z| / ((2/3) r0) <= mu0 f_z, the straight line between pure sliding and pure
+twisting, which holds the cups of a real (or MuJoCo's) footprint at mu0; "paper": the paper's
+separate conditions |f_t| <= mu0 f_z and |M_z| <= (2/3) mu0 r0 f_z, whose optimum uses both at
+once and slides at mu0."""
+
+DEFAULT_CONTACT_MODEL = "coupled"
+"""The contact model of a scenario that names none."""
+
+
+def contact_model_coupling(name, field: str = "ocp.contact_model") -> float:
+    """The coupling c of the contact model ``name``; an unknown name is an error naming ``field``."""
+    if not isinstance(name, str) or name not in CONTACT_MODELS:
+        raise field_error(field, name, f"one of {sorted(CONTACT_MODELS)} (coupled: |f_t| + |M_z| / ((2/3) r0) <= mu0 f_z, "
+                          "holds in MuJoCo at mu0; paper: the paper's separate slip and twist conditions)")
+    return CONTACT_MODELS[name]
+
+
+def contact_model_name(slip_twist_coupling) -> str:
+    """The name of the contact model with coupling c (``"coupling c"`` for a c between the named ones)."""
+    c = float(slip_twist_coupling)
+    for name, value in CONTACT_MODELS.items():
+        if c == value:
+            return name
+    return f"coupling {c:g}"
+
+
+def required_friction(wrench_tray, cups: Cup, slip_twist_coupling=1.0):
+    """[..., k] smallest friction coefficient at which each wrench [..., k, 6] (tray frame) meets
+    the slip and twist conditions of coupling c: max((|f_t| + c |M_z| / ((2/3) r0)) / f_z,
+    |M_z| / ((2/3) r0 f_z)) (exact norms, no eps); inf where f_z <= 0 (the cup lifts)."""
+    f_t = jnp.linalg.norm(wrench_tray[..., 0:2], axis=-1)
+    f_z = wrench_tray[..., 2]
+    twist_use = jnp.abs(wrench_tray[..., 5]) / (TWIST_FACTOR * cups.footprint_radius)
+    need = jnp.maximum(f_t + slip_twist_coupling * twist_use, twist_use)
+    return jnp.where(f_z > 0, need / jnp.where(f_z > 0, f_z, 1.0), jnp.inf)
+
 
 class ContactMargins(NamedTuple):
     """Normalised margins [..., k] of the four conditions; each holds where <= 0."""
@@ -28,7 +67,7 @@ class ContactMargins(NamedTuple):
     lift: Any
     """-f_z / (m g): non-lifting."""
     slip: Any
-    """(|f_t| + c |M_z| / ((2/3) r0) - mu0 f_z) / (m g): non-slipping (c: slip_twist_coupling, 0 in the paper)."""
+    """(|f_t| + c |M_z| / ((2/3) r0) - mu0 f_z) / (m g): non-slipping (c: slip_twist_coupling, ``CONTACT_MODELS``)."""
     tip: Any
     """(|(M_x, M_y)| - r0 f_z) / (m g r0): non-tipping."""
     twist: Any
@@ -47,7 +86,7 @@ def _smooth_norm(x, eps):
     return jnp.sqrt(jnp.sum(x * x, axis=-1) + eps * eps)
 
 
-def contact_margins(wrench_tray, cups: Cup, eps: float = 1e-6, slip_twist_coupling=0.0) -> ContactMargins:
+def contact_margins(wrench_tray, cups: Cup, eps: float = 1e-6, slip_twist_coupling=1.0) -> ContactMargins:
     """The four conditions (problem.md section 4) from wrenches [k, 6] in the tray frame.
 
     ``slip_twist_coupling`` c in [0, 1] couples sliding and twisting in the slip condition:
@@ -55,7 +94,7 @@ def contact_margins(wrench_tray, cups: Cup, eps: float = 1e-6, slip_twist_coupli
     is the straight line between pure sliding (mu0 f_z) and pure twisting ((2/3) mu0 r0 f_z),
     which lies inside the true limit surface of any convex footprint (convexity), so it is
     conservative. A real footprint lies between the two: with both at their separate limits it
-    slides (MuJoCo's footprint does at mu_sim = mu0, issue 4's note)."""
+    slides (MuJoCo's footprint does at mu_sim = mu0). ``CONTACT_MODELS`` names c = 1 and c = 0."""
     f_t, f_z = wrench_tray[..., 0:2], wrench_tray[..., 2]
     m_t, m_z = wrench_tray[..., 3:5], wrench_tray[..., 5:6]
     fs = cups.mass * G_REF
@@ -68,7 +107,7 @@ def contact_margins(wrench_tray, cups: Cup, eps: float = 1e-6, slip_twist_coupli
     return ContactMargins(lift, slip, tip, twist)
 
 
-def margins_at(robot: Robot, cups: Cup, q, qd, qdd, eps: float = 1e-6) -> ContactMargins:
+def margins_at(robot: Robot, cups: Cup, q, qd, qdd, eps: float = 1e-6, slip_twist_coupling=1.0) -> ContactMargins:
     """Contact margins of every cup at one state."""
-    return contact_margins(contact_wrenches_tray(robot, cups, q, qd, qdd), cups, eps)
+    return contact_margins(contact_wrenches_tray(robot, cups, q, qd, qdd), cups, eps, slip_twist_coupling)
 

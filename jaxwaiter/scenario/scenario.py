@@ -39,7 +39,8 @@ to the scenario file. Unknown keys are errors.
     [ocp]
     N = 150                             # shooting intervals
     k = 1e-6                            # weight of the jerk term in J = t_e + k sum h u^T u
-    slip_twist_coupling = 0.0           # optional, c in [0, 1]: slip condition |f_t| + c |M_z| / ((2/3) r0) <= mu0 f_z
+    contact_model = "coupled"           # optional: "coupled" (default) |f_t| + |M_z| / ((2/3) r0) <= mu0 f_z,
+                                        # or "paper": |f_t| <= mu0 f_z and |M_z| <= (2/3) mu0 r0 f_z separately
 
     [assumptions]                       # optional: field -> one-line reason, printed by check
     "cups.mu0" = "not published; ..."
@@ -69,7 +70,7 @@ _TOP_KEYS = {"name", "description", "robot", "tray", "cups", "start", "goal", "o
 _ROBOT_KEYS = {"file", "ee_link", "tray_offset", "coulomb_eps", "gravity", "limits"}
 _CUP_KEYS = {"name", "position", "mass", "footprint_radius", "mu0", "height", "com_height", "inertia"}
 _POSE_KEYS = {"q", "position", "cardan", "q_guess"}
-_OCP_KEYS = {"N", "k", "slip_twist_coupling"}
+_OCP_KEYS = {"N", "k", "contact_model"}
 _TRAY_KEYS = {"extent"}
 
 
@@ -92,9 +93,10 @@ class Scenario:
     """[] weight of the jerk term in the objective."""
     tray_extent: Any
     """[4] usable tray surface (x_min, x_max, y_min, y_max) in frame E (m)."""
-    slip_twist_coupling: Any = 0.0
-    """[] c in [0, 1] of the coupled slip condition |f_t| + c |M_z| / ((2/3) r0) <= mu0 f_z
-    (``dynamics.contact.contact_margins``): 0 the paper's separate conditions, 1 conservative."""
+    slip_twist_coupling: Any = 1.0
+    """[] c in [0, 1] of the slip condition |f_t| + c |M_z| / ((2/3) r0) <= mu0 f_z
+    (``dynamics.contact.contact_margins``): the number behind ``contact_model``, 1 "coupled"
+    (the default), 0 "paper" (the paper's separate slip and twist conditions)."""
     N: int = static_field(default=150)
     """Number of shooting intervals."""
     cup_names: tuple = static_field(default=())
@@ -113,6 +115,13 @@ class Scenario:
     def n_cups(self) -> int:
         """Number of cups k."""
         return len(self.cup_names)
+
+    @property
+    def contact_model(self) -> str:
+        """Name of the contact model ("coupled" or "paper"; ``dynamics.contact.CONTACT_MODELS``)."""
+        from ..dynamics.contact import contact_model_name
+
+        return contact_model_name(self.slip_twist_coupling)
 
 
 def builtin_scenario_path(name: str) -> str:
@@ -294,6 +303,9 @@ def scenario_from_dict(data: dict, base_dir: str = ".", source: str = "", check_
             )
 
     ocp = data.get("ocp", {})
+    if isinstance(ocp, dict) and "slip_twist_coupling" in ocp:
+        raise field_error("ocp.slip_twist_coupling", ocp["slip_twist_coupling"],
+                          'a key replaced by ocp.contact_model = "coupled" (coupling 1) or "paper" (coupling 0)')
     _check_keys(ocp, _OCP_KEYS, "ocp.")
     N = ocp.get("N", 150)
     if isinstance(N, bool) or not isinstance(N, int) or N < 2:
@@ -302,10 +314,9 @@ def scenario_from_dict(data: dict, base_dir: str = ".", source: str = "", check_
     if isinstance(k, bool) or not isinstance(k, (int, float)) or k < 0:
         raise field_error("ocp.k", k, "a number >= 0 (the paper uses 1e-6; 0 is pure time-optimal)")
 
-    coupling = ocp.get("slip_twist_coupling", 0.0)
-    if isinstance(coupling, bool) or not isinstance(coupling, (int, float)) or not 0.0 <= coupling <= 1.0:
-        raise field_error("ocp.slip_twist_coupling", coupling,
-                          "a number in [0, 1] (0: the paper's separate slip and twist conditions, 1: conservative coupling)")
+    from ..dynamics.contact import DEFAULT_CONTACT_MODEL, contact_model_coupling
+
+    coupling = contact_model_coupling(ocp.get("contact_model", DEFAULT_CONTACT_MODEL), "ocp.contact_model")
 
     assumptions = data.get("assumptions", {})
     if not isinstance(assumptions, dict):
@@ -412,7 +423,8 @@ def scenario_to_dict(scenario: Scenario) -> dict:
         "cups": cups,
         "start": {"q": shaped(scenario.q0)},
         "goal": {"q": shaped(scenario.qe)},
-        "ocp": {"N": scenario.N, "k": float(scenario.k), "slip_twist_coupling": float(scenario.slip_twist_coupling)},
+        "ocp": {"N": scenario.N, "k": float(scenario.k), "contact_model": scenario.contact_model,
+                "slip_twist_coupling": float(scenario.slip_twist_coupling)},
         "assumptions": dict(scenario.assumptions),
     }
 

@@ -66,6 +66,10 @@ class Solution:
     """Seconds spent compiling for this call (0 when the cached solver was reused)."""
     solve_time: Any = None
     """Seconds the compiled solve ran (host wall clock)."""
+    min_friction: Any = None
+    """[k] smallest friction coefficient at which each cup holds by the scenario's contact model:
+    the largest over the nodes and the fine grid of the mu its slip and twist conditions need
+    (``dynamics.contact.required_friction``); inf if a cup lifts; None where not computed."""
     constraint_names: tuple = static_field(default=())
     """Name of each node-constraint row (group:joint or group:cup)."""
     joint_names: tuple = static_field(default=())

@@ -18,6 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._xla import jit as xla_jit
+from ..dynamics.contact import required_friction
 from ..problem import (
     constraint_names, interpolate, interval_constraints, joint_physical, n_dof, node_constraints_from, objective, start_state,
     terminal_residual, torques_and_wrenches,
@@ -131,6 +132,8 @@ def postprocess(scen: Scenario, st: SolverState, fine_factor: int) -> dict:
     fine_c = c_all[N + 1 :]
     viol = violation(c)
     fine_viol = jnp.maximum(viol, jnp.max(jnp.maximum(fine_c, 0.0)))
+    # smallest mu at which each cup's slip and twist conditions hold at every node and fine-grid state
+    min_friction = jnp.max(required_friction(wrench_all, scen.cups, scen.slip_twist_coupling), axis=0)
     from .al import kkt_residual
 
     stat, comp = kkt_residual(scen, s, v, st.lam, c)
@@ -149,6 +152,7 @@ def postprocess(scen: Scenario, st: SolverState, fine_factor: int) -> dict:
         objective=objective(scen, s, v),
         max_violation=viol,
         max_violation_fine=fine_viol,
+        min_friction=min_friction,
         stationarity=stat,
         complementarity=comp,
     )
