@@ -200,7 +200,7 @@ def _cmd_sweep(args) -> int:
     n_cases = 1
     for v in axes.values():
         n_cases = n_cases * len(v) if not args.zip else len(v)
-    print(f"sweep {scen.name}: {n_cases} cases over {', '.join(axes)} (N = {scen.N}, chunks of {args.chunk_size}); "
+    print(f"sweep {scen.name}: {n_cases} cases over {', '.join(axes)} (N = {scen.N}, {scen.contact_model} contact model, chunks of {args.chunk_size}); "
           f"rows -> {os.path.join(args.out, 'rows.jsonl')}", flush=True)
     res = sweep(scen, axes, product=not args.zip, out=args.out, chunk_size=args.chunk_size,
                 options=SolverOptions(method=args.method, max_outer=args.max_outer, ip_max_iterations=args.max_iterations), progress=not args.quiet)
@@ -208,7 +208,7 @@ def _cmd_sweep(args) -> int:
     print(table)
     with open(os.path.join(args.out, "table.txt"), "w") as fh:
         fh.write(table + "\n")
-    figs, summary = [], {"n_cases": res.n_cases, "n_ok": int(res.ok.sum()), "seconds": res.seconds}
+    figs, summary = [], {"n_cases": res.n_cases, "n_ok": int(res.ok.sum()), "seconds": res.seconds, "contact_model": scen.contact_model}
     if args.plots:
         names = list(axes)
         if len(names) == 1:

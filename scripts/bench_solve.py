@@ -29,14 +29,23 @@ def main() -> None:
     ap.add_argument("--skip-ipopt", action="store_true")
     ap.add_argument("--methods", default="ip,al", help="jaxwaiter methods to time, the first is the one compared (ip, al)")
     ap.add_argument("--N", type=int, default=None, help="override the number of intervals")
+    ap.add_argument("--contact-model", choices=("coupled", "paper"), default=None,
+                    help="override the scenario's contact model (both solvers use the same)")
     args = ap.parse_args()
+
+    from jaxwaiter._pytree import replace
 
     scen = jw.load_scenario(args.scenario)
     if args.N:
-        from jaxwaiter._pytree import replace
-
         scen = replace(scen, N=args.N)
-    res = {"scenario": args.scenario, "N": scen.N}
+    if args.contact_model:
+        import jax.numpy as jnp
+
+        from jaxwaiter.dynamics.contact import contact_model_coupling
+
+        scen = replace(scen, slip_twist_coupling=jnp.asarray(contact_model_coupling(args.contact_model, "--contact-model")))
+    res = {"scenario": args.scenario, "N": scen.N, "contact_model": scen.contact_model}
+    print(f"{args.scenario}, N = {scen.N}, {scen.contact_model} contact model (jaxwaiter and CasADi alike)")
     methods = [m for m in args.methods.split(",") if m]
     for method in methods:
         opts = jw.SolverOptions(method=method)

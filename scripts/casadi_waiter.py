@@ -21,6 +21,24 @@ def _rot(axis, angle):
     return ca.DM.eye(3) + ca.sin(angle) * k + (1 - ca.cos(angle)) * (k @ k)
 
 
+def contact_rows(scen, c: int, w, eps: float = 1e-6) -> list:
+    """The four normalised contact conditions (lift, slip, tip, twist; each holds where <= 0) of
+    cup c from its wrench rows w [6, ...]: the same as jaxwaiter.dynamics.contact.contact_margins
+    under the scenario's contact model (scen.contact_model: "coupled" adds |M_z| / ((2/3) r0) to
+    the slip condition's |f_t|, "paper" keeps the conditions separate)."""
+    cups = scen.cups
+    m, r0, mu = float(cups.mass[c]), float(cups.footprint_radius[c]), float(cups.mu0[c])
+    coupling = float(scen.slip_twist_coupling)
+    fs, ms = m * G_REF, m * G_REF * r0
+    twist_use = ca.sqrt(w[5, :] ** 2 + (eps * ms) ** 2) / (2.0 / 3.0 * r0)
+    return [
+        -w[2, :] / fs,
+        (ca.sqrt(w[0, :] ** 2 + w[1, :] ** 2 + (eps * fs) ** 2) + coupling * twist_use - mu * w[2, :]) / fs,
+        (ca.sqrt(w[3, :] ** 2 + w[4, :] ** 2 + (eps * ms) ** 2) - r0 * w[2, :]) / ms,
+        (ca.sqrt(w[5, :] ** 2 + (eps * ms) ** 2) - 2.0 / 3.0 * mu * r0 * w[2, :]) / ms,
+    ]
+
+
 def node_function(scen) -> ca.Function:
     """CasADi Function (q, qd, qdd) -> (tau [n], wrench [6k]) of the scenario's robot and cups."""
     r = scen.robot
@@ -146,19 +164,9 @@ def solve_ipopt(scen, x_init=None, tol: float = 1e-10, hessian: str = "exact", p
         opti.subject_to(opti.bounded(-1, X[2 * n + j, :] * inv["qdd_max"][j], 1))
         opti.subject_to(opti.bounded(-1, U[j, :] * inv["qddd_max"][j], 1))
         opti.subject_to(opti.bounded(-1, tau[j, :] * inv["tau_max"][j], 1))
-    cups = scen.cups
-    eps = 1e-6
-    coupling = float(scen.slip_twist_coupling)
     for c in range(k):
-        m = float(cups.mass[c]); r0 = float(cups.footprint_radius[c]); mu = float(cups.mu0[c])
-        fs, ms = m * G_REF, m * G_REF * r0
-        w = wr[6 * c : 6 * c + 6, :]
-        opti.subject_to(-w[2, :] / fs <= 0)
-        # same slip condition as jaxwaiter.dynamics.contact.contact_margins, coupling included
-        twist_use = ca.sqrt(w[5, :] ** 2 + (eps * ms) ** 2) / (2.0 / 3.0 * r0)
-        opti.subject_to((ca.sqrt(w[0, :] ** 2 + w[1, :] ** 2 + (eps * fs) ** 2) + coupling * twist_use - mu * w[2, :]) / fs <= 0)
-        opti.subject_to((ca.sqrt(w[3, :] ** 2 + w[4, :] ** 2 + (eps * ms) ** 2) - r0 * w[2, :]) / ms <= 0)
-        opti.subject_to((ca.sqrt(w[5, :] ** 2 + (eps * ms) ** 2) - 2.0 / 3.0 * mu * r0 * w[2, :]) / ms <= 0)
+        for row in contact_rows(scen, c, wr[6 * c : 6 * c + 6, :]):
+            opti.subject_to(row <= 0)
     opti.subject_to(T >= 1e-3)
     opti.minimize(T + float(scen.k) * h * ca.sumsqr(U))
     if x_init is not None:
@@ -181,6 +189,7 @@ def solve_ipopt(scen, x_init=None, tol: float = 1e-10, hessian: str = "exact", p
     wall = time.perf_counter() - t0
     stats = opti.stats()
     return {
+        "contact_model": scen.contact_model,
         "t_e": float(sol.value(T)),
         "success": ok and stats.get("success", False),
         "return_status": stats.get("return_status"),

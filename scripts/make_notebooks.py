@@ -155,10 +155,12 @@ display(Image(filename=os.path.join(OUT, "layout_design.png"), width=480))"""),
     ("md", """## Verification in MuJoCo
 
 Both layouts' optimal motions replayed with free cups in C MuJoCo (`jw.verify`, CPU), at the
-optimiser's friction mu0 and slightly above it. Known limitation (issue 4's note): the optimum
-rides the slip limit and the simulated contact (16 footprint spheres, elliptic cones) couples
-sliding with twisting, so at exactly mu_sim = mu0 the cups creep; a few per cent more friction
-holds them. The design is verified when the designed layout holds wherever the paper's does."""),
+optimiser's friction mu0 and slightly above it. The optimum rides the slip limit, and the
+simulated contact (16 footprint spheres, elliptic cones) couples sliding with twisting like a
+real footprint: the default contact model ("coupled", |f_t| + |M_z| / ((2/3) r0) <= mu0 f_z)
+holds the cups at mu_sim = mu0, while under the paper's separate conditions
+(`contact_model = "paper"`) they creep there and a few per cent more friction holds them. The
+design is verified when the designed layout holds wherever the paper's does."""),
     ("code", """from jaxwaiter.verification.sweep import Sweep
 mu0 = float(np.asarray(scen.cups.mu0)[0])
 mus = (mu0, 1.05 * mu0, 1.10 * mu0)

@@ -16,7 +16,7 @@ def test_check_paper_prints_summary_and_static_margins():
     res = _run("check", "paper")
     assert res.returncode == 0, res.stderr
     out = res.stdout
-    for word in ("joint_1", "cup1", "cup2", "slip", "tip", "twist", "lift", "OK", "cups.mu0"):
+    for word in ("joint_1", "cup1", "cup2", "slip", "tip", "twist", "lift", "OK", "cups.mu0", "contact model coupled"):
         assert word in out
 
 
@@ -103,3 +103,36 @@ def test_solve_writes_solution_feedforward_and_figures(tmp_path):
     # the stored margins are those of the stored state in the re-loaded scenario
     marg = np.asarray(jax.vmap(lambda x: node_constraints(scen, x))(sol.s))
     np.testing.assert_allclose(marg, np.asarray(sol.node_margins), atol=1e-9)
+    # the contact model (the default, coupled) and the smallest friction that holds each cup by it,
+    # in the file, the summary and read back
+    assert d["contact_model"] == "coupled" == scen.contact_model and d["scenario_resolved"]["ocp"]["contact_model"] == "coupled"
+    assert len(d["min_friction"]) == 2 and 0.45 < max(d["min_friction"]) <= 0.5 * 1.01
+    np.testing.assert_allclose(np.asarray(sol.min_friction), d["min_friction"], rtol=0)
+    line = next(ln for ln in res.stdout.splitlines() if ln.startswith("friction"))
+    assert "coupled contact model" in line and f"cup1 {d['min_friction'][0]:.4f}" in line, line
+    # files that predate the contact model's name read by their coupling number, or as the paper's model
+    for ocp, model in (({"slip_twist_coupling": 1.0}, "coupled"), ({"slip_twist_coupling": 0.0}, "paper"), ({}, "paper")):
+        old = json.loads(json.dumps(d))
+        old["scenario_resolved"]["ocp"] = {"N": 30, "k": 1e-6, **ocp}
+        del old["contact_model"], old["min_friction"]
+        (tmp_path / "old.json").write_text(json.dumps(old))
+        scen_old, sol_old = read_solution(str(tmp_path / "old.json"))
+        assert scen_old.contact_model == model and sol_old.min_friction is None
+    old["scenario_resolved"]["ocp"] = {"N": 30, "k": 1e-6, "contact_model": "coupled", "slip_twist_coupling": 0.0}
+    (tmp_path / "old.json").write_text(json.dumps(old))
+    try:
+        read_solution(str(tmp_path / "old.json"))
+        raise AssertionError("a contact model that contradicts its coupling number was accepted")
+    except ValueError as exc:
+        assert "slip_twist_coupling" in str(exc) and "coupled" in str(exc)
+
+
+def test_contact_model_option_and_bad_name(tmp_path):
+    res = _run("solve", "paper", "--contact-model", "coulomb", "--out", str(tmp_path))
+    assert res.returncode == 2 and "--contact-model" in res.stderr and "coupled" in res.stderr and "Traceback" not in res.stderr
+    from test_solver import SPINNER
+
+    (tmp_path / "spinner.urdf").write_text(SPINNER.format(vel=50.0, radius=0.2))
+    (tmp_path / "s.toml").write_text(SPINNER_TOML.replace("k = 0.0", 'k = 0.0\ncontact_model = "rigid"'))
+    res = _run("check", str(tmp_path / "s.toml"))
+    assert res.returncode == 2 and "ocp.contact_model = 'rigid' is invalid" in res.stderr and "'paper'" in res.stderr, res.stderr

@@ -32,7 +32,12 @@ AXES = ("mu0", "x.cup1", "tau_max_scale")
 
 @pytest.fixture(scope="module")
 def scen():
-    return replace(jw.load_scenario("paper"), N=N)
+    """The paper scenario at N = 30 under the paper's contact model (separate slip and twist
+    conditions; the figures quoted below were measured with it). Sweeps and sensitivities do not
+    depend on the model; the design check below takes the default, coupled one."""
+    sc = replace(jw.load_scenario("paper"), N=N, slip_twist_coupling=jnp.asarray(0.0))
+    assert sc.contact_model == "paper"
+    return sc
 
 
 def _zipped(scen, **vals):
@@ -219,15 +224,16 @@ def test_reverse_mode_gradient_equals_forward_mode(scen):
 
 
 def test_layout_design_is_faster_admissible_and_holds_its_cups_in_mujoco(scen):
-    """Issue 5's design check, with the coupled slip condition (slip_twist_coupling = 1, under
-    which the paper's optimum holds its cups in MuJoCo at mu0: test_verification): the designed
+    """The design check, with the default contact model ("coupled", under which the paper's
+    optimum holds its cups in MuJoCo at mu0: test_verification): the designed
     layout is inside the tray, its cups keep their distance, it is faster than the paper's
     layout, and its optimum, replayed in C MuJoCo with free cups at mu_sim = mu0, neither slips
     more than 1 mm, tilts more than 1 deg nor lifts (the thresholds of the verification tests)."""
     from jaxwaiter.verification.api import verify
     from jaxwaiter.verification.sweep import Sweep
 
-    coupled = replace(scen, slip_twist_coupling=jnp.asarray(1.0))  # a traced number: same programs
+    coupled = replace(scen, slip_twist_coupling=jnp.asarray(1.0))  # the default model; a traced number: same programs
+    assert coupled.contact_model == jw.load_scenario("paper").contact_model == "coupled"
     opts = LayoutOptions(steps=4, learning_rate=0.01)
     res = design_layout(coupled, options=opts)
     r0 = float(np.max(np.asarray(scen.cups.footprint_radius)))
@@ -296,7 +302,8 @@ def test_sweep_shards_over_four_host_devices(tmp_path):
 
 def test_cli_sweep_writes_rows_table_summary_and_figure(tmp_path, friction_sweep):
     out = tmp_path / "sw"
-    cmd = [sys.executable, "-m", "jaxwaiter.cli", "sweep", "paper", "--N", str(N), "--mu0", "0.4,0.6", "--chunk-size", "2", "--out", str(out)]
+    cmd = [sys.executable, "-m", "jaxwaiter.cli", "sweep", "paper", "--N", str(N), "--mu0", "0.4,0.6", "--chunk-size", "2", "--out", str(out),
+           "--contact-model", "paper"]  # the model of the in-process sweep it is compared with
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=1500, check=False)
     assert res.returncode == 0, res.stdout + res.stderr[-3000:]
     assert "cases/s" in res.stderr  # the progress bar
@@ -304,6 +311,7 @@ def test_cli_sweep_writes_rows_table_summary_and_figure(tmp_path, friction_sweep
     assert [r["mu0"] for r in rows] == [0.4, 0.6]
     _, _, ref = friction_sweep  # the same cases solved in this process (mu0 0.4 and 0.6)
     assert rows[0]["t_e"] == pytest.approx(ref.t_e[1], rel=1e-6) and rows[1]["t_e"] == pytest.approx(ref.t_e[3], rel=1e-6)
-    assert json.loads((out / "summary.json").read_text())["n_ok"] == 2
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["n_ok"] == 2 and summary["contact_model"] == "paper"
     assert (out / "t_e_vs_mu0.png").stat().st_size > 10_000
     assert "t_e [s]" in (out / "table.txt").read_text()

@@ -346,7 +346,7 @@ def static_margins(scenario: Scenario, q) -> dict[str, np.ndarray]:
     from ..dynamics.contact import margins_at
 
     z = jnp.zeros(scenario.robot.n_joints)
-    m = margins_at(scenario.robot, scenario.cups, jnp.asarray(q), z, z)
+    m = margins_at(scenario.robot, scenario.cups, jnp.asarray(q), z, z, slip_twist_coupling=scenario.slip_twist_coupling)
     return {key: np.asarray(v) for key, v in m._asdict().items()}
 
 
