@@ -308,7 +308,11 @@ def _cmd_verify(args) -> int:
     from .verification.verdict import Thresholds, case_verdict, verdict
 
     scen, sol = read_solution(args.solution)
-    th = Thresholds(args.max_slip, args.max_tilt, args.max_twist)  # bad thresholds fail before the replay
+    for flag, v in (("--max-slip", args.max_slip), ("--max-tilt", args.max_tilt), ("--max-twist", args.max_twist)):
+        if not (np.isfinite(v) and v > 0):  # before the replay
+            print(f"jaxwaiter: error: {flag} = {v} is invalid: a positive number (mm for slip, deg for tilt and twist)", file=sys.stderr)
+            return 2
+    th = Thresholds(args.max_slip, args.max_tilt, args.max_twist)
     axes = dict(parse_sweep(s) for s in args.sweep)
     sweep = Sweep(**axes) if axes else None
     out = args.out or (os.path.dirname(os.path.abspath(args.solution)) if not os.path.isdir(args.solution) else args.solution)

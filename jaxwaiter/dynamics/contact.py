@@ -54,7 +54,8 @@ def required_friction(wrench_tray, cups: Cup, slip_twist_coupling=1.0):
     """[..., k] smallest friction coefficient at which each wrench [..., k, 6] (tray frame) meets
     the slip and twist conditions of coupling c: max((|f_t| + c |M_z| / ((2/3) r0)) / f_z,
     |M_z| / ((2/3) r0 f_z)) (exact norms, no eps); inf where f_z <= 0 (the cup lifts)."""
-    f_t = jnp.linalg.norm(wrench_tray[..., 0:2], axis=-1)
+    sq = jnp.sum(wrench_tray[..., 0:2] ** 2, axis=-1)
+    f_t = jnp.where(sq > 0, jnp.sqrt(jnp.where(sq > 0, sq, 1.0)), 0.0)  # |f_t| with a finite derivative at 0
     f_z = wrench_tray[..., 2]
     twist_use = jnp.abs(wrench_tray[..., 5]) / (TWIST_FACTOR * cups.footprint_radius)
     need = jnp.maximum(f_t + slip_twist_coupling * twist_use, twist_use)

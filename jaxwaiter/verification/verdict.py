@@ -1,8 +1,8 @@
 """Whether the cups held: a verification's figures against thresholds, per case and in one line.
 
 A case holds when no cup fell and every cup's largest slip, tilt and twist stay within the
-thresholds. Otherwise its verdict names the worst failure, checked in the order falls, tips
-(tilt), slips, twists.
+thresholds. Otherwise its verdict is "falls" where a cup fell, else the figure furthest past its
+threshold (as a ratio): "slips", "tips" (tilt) or "twists".
 """
 
 from __future__ import annotations
@@ -64,7 +64,10 @@ def case_verdict(res, b: int, th: Thresholds = Thresholds()) -> CaseVerdict:
     tilt_bad, tilt = worst("tilt_deg", "deg", th.tilt_deg)
     twist_bad, twist = worst("twist_deg", "deg", th.twist_deg)
     fell = f"fallen: {', '.join(n for n, f in zip(names, fallen) if f)}" if fallen.any() else "none fallen"
-    word = "falls" if fallen.any() else "tips" if tilt_bad else "slips" if slip_bad else "twists" if twist_bad else "holds"
+    ratios = {"slips": np.max(fig["slip_mm"]) / th.slip_mm, "tips": np.max(fig["tilt_deg"]) / th.tilt_deg,
+              "twists": np.max(fig["twist_deg"]) / th.twist_deg}
+    worst_word = max(ratios, key=ratios.get)
+    word = "falls" if fallen.any() else worst_word if (slip_bad or tilt_bad or twist_bad) else "holds"
     return CaseVerdict(b, word, f"{word} — worst {slip}, {tilt}, {twist}, {fell}")
 
 
