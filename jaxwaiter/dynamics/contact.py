@@ -57,7 +57,7 @@ def required_friction(wrench_tray, cups: Cup, slip_twist_coupling=1.0):
     sq = jnp.sum(wrench_tray[..., 0:2] ** 2, axis=-1)
     f_t = jnp.where(sq > 0, jnp.sqrt(jnp.where(sq > 0, sq, 1.0)), 0.0)  # |f_t| with a finite derivative at 0
     f_z = wrench_tray[..., 2]
-    twist_use = jnp.abs(wrench_tray[..., 5]) / (TWIST_FACTOR * cups.footprint_radius)
+    twist_use = jnp.abs(wrench_tray[..., 5]) / jnp.broadcast_to(TWIST_FACTOR * cups.footprint_radius, f_z.shape)
     need = jnp.maximum(f_t + slip_twist_coupling * twist_use, twist_use)
     return jnp.where(f_z > 0, need / jnp.where(f_z > 0, f_z, 1.0), jnp.inf)
 
