@@ -106,7 +106,8 @@ def test_solve_writes_solution_feedforward_and_figures(tmp_path):
     # the contact model (the default, coupled) and the smallest friction that holds each cup by it,
     # in the file, the summary and read back
     assert d["contact_model"] == "coupled" == scen.contact_model and d["scenario_resolved"]["ocp"]["contact_model"] == "coupled"
-    assert len(d["min_friction"]) == 2 and 0.45 < max(d["min_friction"]) <= 0.5 * 1.01
+    # it rides mu0 = 0.5 at the nodes; between them, at N = 30, it needs up to 1.9 % more (measured)
+    assert len(d["min_friction"]) == 2 and 0.5 * (1 - 2e-3) < max(d["min_friction"]) <= 0.5 * 1.05
     np.testing.assert_allclose(np.asarray(sol.min_friction), d["min_friction"], rtol=0)
     line = next(ln for ln in res.stdout.splitlines() if ln.startswith("friction"))
     assert "coupled contact model" in line and f"cup1 {d['min_friction'][0]:.4f}" in line, line

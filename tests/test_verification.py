@@ -205,9 +205,12 @@ def test_paper_conditions_alone_let_the_cups_creep_at_mu0(paper30):
     mu0 = float(scen.cups.mu0[0])
     v = verify(paper, sol, sweep=Sweep(mu=(mu0, 1.05 * mu0)))
     assert np.max(v.slip_mm[0]) > 1.0 and np.max(v.slip_mm[1]) < 1.0, v.slip_mm
-    # both optima ride the friction limit of their own model ...
-    for s_ in (sol, sol_c):
-        np.testing.assert_allclose(np.max(np.asarray(s_.min_friction)), mu0, rtol=2e-3)
+    # both optima ride the friction limit of their own model at the nodes (between them, at
+    # N = 30, they need up to about 2 % more: min_friction includes the fine grid) ...
+    for s_, c in ((sol, 0.0), (sol_c, 1.0)):
+        at_nodes = np.max(np.asarray(required_friction(jnp.asarray(s_.wrench), scen.cups, c)))
+        np.testing.assert_allclose(at_nodes, mu0, rtol=2e-3)
+        assert at_nodes <= np.max(np.asarray(s_.min_friction)) < 1.05 * mu0
     # ... but at the paper's nodes the coupled condition needs more than mu0
     coupled_need = np.max(np.asarray(required_friction(jnp.asarray(sol.wrench), scen.cups, 1.0)), axis=0)
     assert np.max(coupled_need) > 1.02 * mu0, coupled_need
