@@ -29,12 +29,18 @@ def main() -> None:
     ap.add_argument("--skip-ipopt", action="store_true")
     ap.add_argument("--methods", default="ip,al", help="jaxwaiter methods to time, the first is the one compared (ip, al)")
     ap.add_argument("--N", type=int, default=None, help="override the number of intervals")
+    ap.add_argument("--contact-model", choices=("coupled", "paper"), default=None,
+                    help="override the scenario's contact model (both solvers use the same)")
     args = ap.parse_args()
+
 
     scen = jw.load_scenario(args.scenario)
     if args.N:
         scen = scen.replace(N=args.N)
-    res = {"scenario": args.scenario, "N": scen.N}
+    if args.contact_model:
+        scen = scen.replace(contact_model=args.contact_model)
+    res = {"scenario": args.scenario, "N": scen.N, "contact_model": scen.contact_model}
+    print(f"{args.scenario}, N = {scen.N}, {scen.contact_model} contact model (jaxwaiter and CasADi alike)")
     methods = [m for m in args.methods.split(",") if m]
     for method in methods:
         opts = jw.SolverOptions(method=method)

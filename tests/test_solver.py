@@ -173,7 +173,6 @@ def test_warm_start_from_a_neighbour_that_cannot_start_the_interior_point_falls_
     makes slip worse (the tray is tilted against the inertia), so the interior point cannot
     start there. The solve must not report INFEASIBLE: it starts from the default guess, says
     so, and finds the cold optimum. From its own optimum the warm start takes fewer steps."""
-    from dataclasses import replace
     from jaxwaiter.studies.params import with_params
 
     scen = jw.load_scenario("paper").replace(N=30)
@@ -194,7 +193,6 @@ def test_warm_start_from_a_neighbour_that_cannot_start_the_interior_point_falls_
 
 def test_path_following_equals_point_to_point_for_one_joint(tmp_path):
     """With one joint the straight line is the only path: both formulations agree."""
-    from dataclasses import replace
 
     cup = {"position": [0.0, 0.0], "mass": 0.2, "footprint_radius": 0.03, "mu0": 0.4, "height": 0.05}
     scen = _spinner(tmp_path, radius=0.2, vel=50.0, jerk=5000.0, cups=[cup], q_goal=1.5, N=40)  # as the friction test
@@ -209,7 +207,6 @@ def test_path_following_equals_point_to_point_for_one_joint(tmp_path):
 def test_paper_point_to_point_beats_path_following_and_both_are_feasible():
     """The paper's comparison at reduced size (N = 30): the PtP optimum is no slower than the
     time-optimal motion along the straight joint-space line, and friction is active."""
-    from dataclasses import replace
 
     scen = jw.load_scenario("paper").replace(N=30)
     ptp = jw.solve(scen)

@@ -33,7 +33,7 @@ _TOP_KEYS = {"name", "description", "robot", "tray", "cups", "start", "goal", "o
 _ROBOT_KEYS = {"file", "ee_link", "tray_offset", "coulomb_eps", "gravity", "limits"}
 _CUP_KEYS = {"name", "position", "mass", "footprint_radius", "mu0", "height", "com_height", "inertia"}
 _POSE_KEYS = {"q", "position", "cardan", "q_guess"}
-_OCP_KEYS = {"N", "k", "slip_twist_coupling"}
+_OCP_KEYS = {"N", "k", "contact_model"}
 
 
 @pytree_dataclass
@@ -55,9 +55,10 @@ class Scenario:
     """[] weight of the jerk term in the objective."""
     tray_extent: Any
     """[4] usable tray surface (x_min, x_max, y_min, y_max) in frame E (m)."""
-    slip_twist_coupling: Any = 0.0
-    """[] c in [0, 1] of the coupled slip condition |f_t| + c |M_z| / ((2/3) r0) <= mu0 f_z
-    (``dynamics.contact.contact_margins``): 0 the paper's separate conditions, 1 conservative."""
+    slip_twist_coupling: Any = 1.0
+    """[] c in [0, 1] of the slip condition |f_t| + c |M_z| / ((2/3) r0) <= mu0 f_z
+    (``dynamics.contact.contact_margins``): the number behind ``contact_model``, 1 "coupled"
+    (the default), 0 "paper" (the paper's separate slip and twist conditions)."""
     N: int = static_field(default=150)
     """Number of shooting intervals."""
     cup_names: tuple = static_field(default=())
@@ -77,9 +78,16 @@ class Scenario:
         """Number of cups k."""
         return len(self.cup_names)
 
+    @property
+    def contact_model(self) -> str:
+        """Name of the contact model ("coupled" or "paper"; ``dynamics.contact.CONTACT_MODELS``)."""
+        from ..dynamics.contact import contact_model_name
+
+        return contact_model_name(self.slip_twist_coupling)
     def replace(self, **changes: Any) -> "Scenario":
         """A copy with the given fields changed, e.g. ``scen.replace(N=60)`` or
-        ``scen.replace(path_following=True, slip_twist_coupling=1.0)``.
+        ``scen.replace(path_following=True, contact_model="paper")`` (a contact model by name sets
+        ``slip_twist_coupling``).
 
         Concrete values are checked (a ``ScenarioError`` names the field, the value and what is
         valid) and numbers become float64 arrays, so that a changed number never changes the
@@ -147,7 +155,12 @@ def replace_scenario(scen: Scenario, changes: dict) -> Scenario:
     """``scen`` with ``changes`` applied and checked (``Scenario.replace``)."""
     import dataclasses
 
-    valid = [f.name for f in dataclasses.fields(Scenario)]
+    valid = [f.name for f in dataclasses.fields(Scenario)] + ["contact_model"]
+    if "contact_model" in changes:  # the named model stands for its coupling number
+        from ..dynamics.contact import contact_model_coupling
+
+        changes = dict(changes)
+        changes["slip_twist_coupling"] = contact_model_coupling(changes.pop("contact_model"), "Scenario.replace(contact_model=...)")
     for field in changes:
         if field not in valid:
             raise field_error(f"Scenario.replace({field}=...)", changes[field], f"an unknown field; valid fields: {valid}")
@@ -357,6 +370,9 @@ def scenario_from_dict(data: dict, base_dir: str = ".", source: str = "", check_
             )
 
     ocp = data.get("ocp", {})
+    if isinstance(ocp, dict) and "slip_twist_coupling" in ocp:
+        raise field_error("ocp.slip_twist_coupling", ocp["slip_twist_coupling"],
+                          'a key replaced by ocp.contact_model = "coupled" (coupling 1) or "paper" (coupling 0)')
     _check_keys(ocp, _OCP_KEYS, "ocp.")
     N = ocp.get("N", 150)
     if isinstance(N, bool) or not isinstance(N, int) or N < 2:
@@ -365,10 +381,9 @@ def scenario_from_dict(data: dict, base_dir: str = ".", source: str = "", check_
     if isinstance(k, bool) or not isinstance(k, (int, float)) or k < 0:
         raise field_error("ocp.k", k, "a number >= 0 (the paper uses 1e-6; 0 is pure time-optimal)")
 
-    coupling = ocp.get("slip_twist_coupling", 0.0)
-    if isinstance(coupling, bool) or not isinstance(coupling, (int, float)) or not 0.0 <= coupling <= 1.0:
-        raise field_error("ocp.slip_twist_coupling", coupling,
-                          "a number in [0, 1] (0: the paper's separate slip and twist conditions, 1: conservative coupling)")
+    from ..dynamics.contact import DEFAULT_CONTACT_MODEL, contact_model_coupling
+
+    coupling = contact_model_coupling(ocp.get("contact_model", DEFAULT_CONTACT_MODEL), "ocp.contact_model")
 
     assumptions = data.get("assumptions", {})
     if not isinstance(assumptions, dict):
@@ -398,7 +413,7 @@ def static_margins(scenario: Scenario, q) -> dict[str, np.ndarray]:
     from ..dynamics.contact import margins_at
 
     z = jnp.zeros(scenario.robot.n_joints)
-    m = margins_at(scenario.robot, scenario.cups, jnp.asarray(q), z, z)
+    m = margins_at(scenario.robot, scenario.cups, jnp.asarray(q), z, z, slip_twist_coupling=scenario.slip_twist_coupling)
     return {key: np.asarray(v) for key, v in m._asdict().items()}
 
 
@@ -514,7 +529,8 @@ def scenario_to_dict(scenario: Scenario) -> dict:
         "cups": cups,
         "start": {"q": shaped(scenario.q0)},
         "goal": {"q": shaped(scenario.qe)},
-        "ocp": {"N": scenario.N, "k": float(scenario.k), "slip_twist_coupling": float(scenario.slip_twist_coupling)},
+        "ocp": {"N": scenario.N, "k": float(scenario.k), "contact_model": scenario.contact_model,
+                "slip_twist_coupling": float(scenario.slip_twist_coupling)},
         "assumptions": dict(scenario.assumptions),
     }
 
