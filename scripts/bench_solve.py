@@ -1,15 +1,20 @@
-"""Benchmark: jaxwaiter's solver against the paper's method (CasADi + Ipopt, multiple
-shooting, RK4) on the same scenario, in one run. Prints a table and writes JSON.
+"""Benchmark: jaxwaiter's solver against CasADi + Ipopt (``casadi_waiter.py``: the same problem,
+exact Hessian, MUMPS) on several built-in scenarios, in one run, both from jaxwaiter's initial
+guess. Prints a table and writes JSON (date, commit, hardware, per-scenario results).
 
-    python scripts/bench_solve.py [--scenario paper] [--warm 5] [--out bench_solve.json]
+    python scripts/bench_solve.py [--scenarios paper,ur5e] [--N 150] [--warm 5] [--ipopt-runs 3]
+                                  [--out benchmarks/bench_solve_<date>.json]
 """
 
 from __future__ import annotations
 
 import argparse
+import datetime
 import json
 import os
+import platform
 import statistics
+import subprocess
 import sys
 import time
 
@@ -20,97 +25,132 @@ import numpy as np  # noqa: E402
 import jaxwaiter as jw  # noqa: E402
 
 
+def hardware() -> dict:
+    """CPU model and core count of this machine."""
+    model = platform.processor() or "unknown"
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    model = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return {"cpu": model, "cores": os.cpu_count(), "platform": platform.platform(), "load_average_1min": os.getloadavg()[0]}
+
+
+def git_commit() -> str:
+    """Commit of the checkout the script runs from ('unknown' outside git)."""
+    try:
+        root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+        return subprocess.run(["git", "-C", root, "rev-parse", "HEAD"], capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def bench_jaxwaiter(scen, warm: int) -> tuple[dict, object]:
+    """Compile time (first call less the solve), warm solve times and the solution."""
+    t0 = time.perf_counter()
+    first = jw.solve(scen)
+    first_wall = time.perf_counter() - t0
+    walls = []
+    for _ in range(warm):
+        t0 = time.perf_counter()
+        sol = jw.solve(scen)
+        walls.append(time.perf_counter() - t0)
+    med = statistics.median(walls)
+    steps = int(sol.inner_iterations)
+    return {
+        "status": jw.Status(int(sol.status)).name,
+        "t_e": float(sol.t_e),
+        "compile_s": float(first.compile_time),
+        "first_call_s": first_wall,
+        "warm_median_s": med,
+        "warm_all_s": walls,
+        "iterations": steps,
+        "outer_iterations": int(sol.outer_iterations),
+        "per_iteration_s": med / max(steps, 1),
+        "max_violation": float(sol.max_violation),
+        "kkt": float(sol.kkt),
+    }, sol
+
+
+def bench_ipopt(scen, runs: int, **ipopt_options) -> dict:
+    """Build the CasADi model once, then solve it ``runs`` times from jaxwaiter's initial guess."""
+    import jax
+
+    import casadi_waiter as cw
+    from jaxwaiter.solver.init import initial_guess
+
+    g = jax.jit(initial_guess)(scen)
+    n = scen.robot.n_joints
+    s0, v0 = np.asarray(g.s), np.asarray(g.v)
+    model = cw.build(scen, float(s0[0, 3 * n]), **ipopt_options)
+    results = [cw.solve(model, s0, v0) for _ in range(runs)]
+    r = results[-1]
+    wall = statistics.median(x["solve_time_s"] for x in results)
+    return {
+        "options": ipopt_options,
+        "return_status": r["return_status"],
+        "success": r["success"],
+        "t_e": r["t_e"],
+        "build_s": model.build_s,
+        "solve_median_s": wall,
+        "solve_all_s": [x["solve_time_s"] for x in results],
+        "iterations": r["iterations"],
+        "per_iteration_s": wall / max(r["iterations"], 1),
+        "function_eval_s": r["function_eval_s"],
+        "max_violation": r["max_violation"],
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scenario", default="paper")
-    ap.add_argument("--warm", type=int, default=5, help="number of warm (compiled) solves")
-    ap.add_argument("--out", default="bench_solve.json")
-    ap.add_argument("--ipopt-tol", type=float, default=1e-10)
-    ap.add_argument("--skip-ipopt", action="store_true")
-    ap.add_argument("--methods", default="ip,al", help="jaxwaiter methods to time, the first is the one compared (ip, al)")
-    ap.add_argument("--N", type=int, default=None, help="override the number of intervals")
+    ap.add_argument("--scenarios", default="paper,ur5e", help="comma-separated built-in scenarios")
+    ap.add_argument("--N", type=int, default=150, help="number of intervals (0: the scenario's own)")
+    ap.add_argument("--warm", type=int, default=5, help="number of warm (compiled) jaxwaiter solves")
+    ap.add_argument("--ipopt-runs", type=int, default=3, help="number of Ipopt solves of the built model")
+    ap.add_argument("--ipopt-tol", type=float, default=1e-8)
+    ap.add_argument("--mu-strategy", default="adaptive", choices=("adaptive", "monotone"))
+    ap.add_argument("--out", default=None, help="JSON file (default benchmarks/bench_solve_<date>.json)")
     args = ap.parse_args()
+    if args.warm < 1 or args.ipopt_runs < 1:
+        ap.error(f"--warm {args.warm} / --ipopt-runs {args.ipopt_runs}: both must be >= 1")
+    today = datetime.date.today().isoformat()
+    out = args.out or os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "benchmarks", f"bench_solve_{today}.json")
+    res = {"date": today, "git_commit": git_commit(), "hardware": hardware(), "scenarios": {}}
+    for name in [s for s in args.scenarios.split(",") if s]:
+        scen = jw.load_scenario(name)
+        if args.N:
+            from jaxwaiter._pytree import replace
 
-    scen = jw.load_scenario(args.scenario)
-    if args.N:
-        from jaxwaiter._pytree import replace
-
-        scen = replace(scen, N=args.N)
-    res = {"scenario": args.scenario, "N": scen.N}
-    methods = [m for m in args.methods.split(",") if m]
-    for method in methods:
-        opts = jw.SolverOptions(method=method)
-        t0 = time.perf_counter()
-        first = jw.solve(scen, options=opts)
-        first_wall = time.perf_counter() - t0
-        warm = []
-        for _ in range(args.warm):
-            t0 = time.perf_counter()
-            sol = jw.solve(scen, options=opts)
-            warm.append(time.perf_counter() - t0)
-        # warm-started from its own optimum; the first call also pays the first dispatch of the
-        # host-side roll-out of the warm start, so the later calls are the number
-        ws_walls = []
-        for _ in range(3):
-            t0 = time.perf_counter()
-            ws = jw.solve(scen, options=opts, init=sol)
-            ws_walls.append(time.perf_counter() - t0)
-        warm_started = statistics.median(ws_walls[1:])
-        res["jaxwaiter" if method == methods[0] else f"jaxwaiter_{method}"] = {
-            "method": method,
-            "status": jw.Status(int(sol.status)).name,
-            "t_e": float(sol.t_e),
-            "compile_s": float(first.compile_time),
-            "first_solve_s": first_wall,
-            "warm_median_s": statistics.median(warm),
-            "warm_all_s": warm,
-            "outer_iterations": int(sol.outer_iterations),
-            "newton_steps": int(sol.inner_iterations),
-            "max_violation": float(sol.max_violation),
-            "kkt": float(sol.kkt),
-            "warm_started_from_own_optimum_s": warm_started,
-            "warm_started_all_s": ws_walls,
-            "warm_started_newton_steps": int(ws.inner_iterations),
-            "warm_started_t_e": float(ws.t_e),
+            scen = replace(scen, N=args.N)
+        jwr, _ = bench_jaxwaiter(scen, args.warm)
+        ipr = bench_ipopt(scen, args.ipopt_runs, tol=args.ipopt_tol, mu_strategy=args.mu_strategy)
+        res["scenarios"][name] = {
+            "N": int(scen.N),
+            "n_joints": int(scen.robot.n_joints),
+            "n_cups": int(scen.n_cups),
+            "jaxwaiter": jwr,
+            "ipopt": ipr,
+            "t_e_relative_difference": (jwr["t_e"] - ipr["t_e"]) / ipr["t_e"],
+            "speed_ratio_ipopt_over_jaxwaiter": ipr["solve_median_s"] / jwr["warm_median_s"],
+            "per_iteration_ratio": ipr["per_iteration_s"] / jwr["per_iteration_s"],
         }
-        if method == methods[0]:
-            compared = sol  # the solution Ipopt is compared with and warm-started from
-    sol = compared
-    if not args.skip_ipopt:
-        from casadi_waiter import solve_ipopt
-
-        init = {"t_e": float(sol.t_e) * 1.0, "q": np.asarray(sol.q), "qd": np.asarray(sol.qd), "qdd": np.asarray(sol.qdd), "u": np.asarray(sol.u)}
-        # the paper's method from the same slow initial guess jaxwaiter starts from
-        from jaxwaiter.solver.init import initial_guess
-        from jaxwaiter.problem import physical
-        import jax
-
-        g = initial_guess(scen)
-        n = scen.robot.n_joints
-        ph = jax.vmap(lambda x: physical(x, n))(g.s)
-        te0 = float(g.s[0, 3 * n])
-        cold = {"t_e": te0, "q": np.asarray(ph.q), "qd": np.asarray(ph.qd), "qdd": np.asarray(ph.qdd), "u": np.asarray(g.v) / te0**3}
-        ip = solve_ipopt(scen, x_init=cold, tol=args.ipopt_tol)
-        ip_warm = solve_ipopt(scen, x_init=init, tol=args.ipopt_tol)
-        res["ipopt"] = {k: v for k, v in ip.items() if k != "q"}
-        res["ipopt_from_jaxwaiter_solution"] = {k: v for k, v in ip_warm.items() if k != "q"}
-        res["t_e_relative_difference"] = (float(sol.t_e) - ip["t_e"]) / ip["t_e"]
-        res["speed_ratio_ipopt_over_jaxwaiter_warm"] = ip["solve_time_s"] / res["jaxwaiter"]["warm_median_s"]
-    print(f"{'':32s}{'t_e (s)':>12s}{'solve (s)':>12s}{'iters':>8s}{'status':>16s}")
-    for key in [k for k in res if k.startswith("jaxwaiter")]:
-        j = res[key]
-        print(f"{'jaxwaiter ' + j['method'] + ' (warm median)':32s}{j['t_e']:12.6f}{j['warm_median_s']:12.3f}{j['newton_steps']:8d}{j['status']:>16s}")
-        print(f"{'jaxwaiter ' + j['method'] + ' from own optimum':32s}{j['warm_started_t_e']:12.6f}{j['warm_started_from_own_optimum_s']:12.3f}{j['warm_started_newton_steps']:8d}")
-        print(f"{'jaxwaiter ' + j['method'] + ' compile':32s}{'':12s}{j['compile_s']:12.1f}")
-    if "ipopt" in res:
-        for key, label in (("ipopt", "CasADi+Ipopt (cold)"), ("ipopt_from_jaxwaiter_solution", "CasADi+Ipopt (from jw)")):
-            i = res[key]
-            print(f"{label:32s}{i['t_e']:12.6f}{i['solve_time_s']:12.3f}{i['iterations']:8d}{str(i['return_status'])[:15]:>16s}")
-        print(f"relative t_e difference (jaxwaiter - ipopt) / ipopt: {res['t_e_relative_difference']:+.2e}")
-        print(f"speed ratio ipopt / jaxwaiter warm: {res['speed_ratio_ipopt_over_jaxwaiter_warm']:.2f}")
-    with open(args.out, "w") as fh:
+        print(f"{name}: done", flush=True)
+    hw = res["hardware"]
+    print(f"\n{hw['cpu']}, {hw['cores']} cores, commit {res['git_commit'][:10]}, {today}")
+    head = f"{'scenario':10s}{'solver':12s}{'t_e (s)':>14s}{'solve (s)':>11s}{'iters':>7s}{'s/iter':>9s}{'compile/build (s)':>19s}{'status':>18s}"
+    print(head)
+    for name, r in res["scenarios"].items():
+        j, i = r["jaxwaiter"], r["ipopt"]
+        print(f"{name:10s}{'jaxwaiter':12s}{j['t_e']:14.9f}{j['warm_median_s']:11.3f}{j['iterations']:7d}{j['per_iteration_s']:9.4f}{j['compile_s']:19.1f}{j['status']:>18s}")
+        print(f"{'':10s}{'Ipopt':12s}{i['t_e']:14.9f}{i['solve_median_s']:11.3f}{i['iterations']:7d}{i['per_iteration_s']:9.4f}{i['build_s']:19.1f}{i['return_status'][:17]:>18s}")
+        print(f"{'':10s}t_e rel. diff {r['t_e_relative_difference']:+.1e}; Ipopt / jaxwaiter: solve {r['speed_ratio_ipopt_over_jaxwaiter']:.1f}x, "
+              f"per iteration {r['per_iteration_ratio']:.1f}x")
+    with open(out, "w") as fh:
         json.dump(res, fh, indent=2)
-    print(f"wrote {args.out}")
+    print(f"wrote {out}")
 
 
 if __name__ == "__main__":

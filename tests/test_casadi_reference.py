@@ -1,29 +1,57 @@
-"""The benchmark's CasADi model (scripts/casadi_waiter.py) must be the same physics as
-jaxwaiter's, or the solver comparison would compare two different problems."""
+"""The benchmark's CasADi + Ipopt model (scripts/casadi_waiter.py) must be the same problem as
+jaxwaiter's, or the solver comparison would compare two different problems: same torques and
+cup wrenches, same normalised constraints, and the same optimum."""
 
 import importlib.util
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 from isolated import run_oracle
 
 import jaxwaiter as jw
-from jaxwaiter.problem import torques_and_wrenches
+from jaxwaiter._pytree import replace
+from jaxwaiter.problem import node_constraints, torques_and_wrenches
+from jaxwaiter.solver.init import initial_guess
 
 if importlib.util.find_spec("casadi") is None:
     pytest.skip("casadi is not installed", allow_module_level=True)
 
 
 @pytest.mark.parametrize("name", ["paper", "panda"])
-def test_casadi_node_function_equals_jax(name):
-    scen = jw.load_scenario(name)
+def test_casadi_node_and_stage_functions_equal_jax(name):
+    scen = replace(jw.load_scenario(name), N=20)
     rng = np.random.default_rng(7)
-    n = scen.robot.n_joints
+    n, k = scen.robot.n_joints, scen.n_cups
     q, qd, qdd = rng.uniform(-1, 1, (5, n)), rng.uniform(-2, 2, (5, n)), rng.uniform(-6, 6, (5, n))
+    te = rng.uniform(0.5, 3.0, (5, 1))
+    s = np.concatenate([q, qd * te, qdd * te * te, te], axis=1)  # normalised node states
     # CasADi runs in its own process (tests/isolated.py says why)
-    ref = run_oracle("casadi_node.py", scenario=name, q=q, qd=qd, qdd=qdd)
+    ref = run_oracle("casadi_node.py", scenario=name, N=scen.N, q=q, qd=qd, qdd=qdd, s=s)
+    r = scen.robot
+    finite = [np.isfinite(np.asarray(lim)) for lim in (r.qd_max, r.qdd_max, r.tau_max)]
     for i in range(q.shape[0]):
         tau_j, w_j = torques_and_wrenches(scen, jnp.asarray(q[i]), jnp.asarray(qd[i]), jnp.asarray(qdd[i]))
         np.testing.assert_allclose(ref["tau"][i], np.asarray(tau_j), rtol=1e-12, atol=1e-10)
         np.testing.assert_allclose(ref["wrench"][i], np.asarray(w_j).ravel(), rtol=1e-12, atol=1e-12)
+        # jaxwaiter's rows: q_max, q_min, then (x / x_max - 1, -x / x_max - 1) per group, then cups
+        c = np.asarray(node_constraints(scen, jnp.asarray(s[i])))
+        groups = [c[(2 + 2 * gi) * n : (3 + 2 * gi) * n][finite[gi]] + 1.0 for gi in range(3)]
+        np.testing.assert_allclose(ref["g_rates"][i], np.concatenate(groups[:2]), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(ref["g_tau"][i], groups[2], rtol=1e-12, atol=1e-12)
+        cups = c[8 * n :].reshape(4, k).T.ravel()  # per cup: lift, slip, tip, twist
+        np.testing.assert_allclose(ref["g_cups"][i], cups, rtol=1e-10, atol=1e-12)
+
+
+def test_ipopt_optimum_equals_jaxwaiter():
+    # the independent check of the solver: Ipopt on the CasADi model finds the same final time
+    scen = replace(jw.load_scenario("paper"), N=20)
+    sol = jw.solve(scen)
+    assert jw.Status(int(sol.status)) == jw.Status.CONVERGED
+    g = jax.jit(initial_guess)(scen)
+    s, v = np.asarray(g.s), np.asarray(g.v)
+    ref = run_oracle("casadi_node.py", scenario="paper", N=scen.N, q=s[:1, :6], qd=s[:1, :6], qdd=s[:1, :6], s=s[:1],
+                     solve=1, s0=s, v0=v)
+    assert bool(ref["success"]) and float(ref["max_violation"]) < 1e-6
+    assert abs(float(sol.t_e) - float(ref["t_e"])) <= 1e-6 * float(ref["t_e"])

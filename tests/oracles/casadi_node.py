@@ -1,7 +1,9 @@
-"""CasADi oracle: the benchmark's node function (scripts/casadi_waiter.py) of a built-in
-scenario at given states.
+"""CasADi oracle: the reference model of scripts/casadi_waiter.py on a built-in scenario.
 
-inputs.npz: scenario (str), q, qd, qdd [B, n]; outputs.npz: tau [B, n], wrench [B, 6k].
+inputs.npz: scenario (str), N (int), q, qd, qdd [B, n], s [B, 3n+1] (normalised node states),
+and optionally solve (int, nonzero: solve the OCP with Ipopt from s0 [N+1, 3n+1], v0 [N, n]).
+outputs.npz: tau [B, n], wrench [B, 6k] of the node function; g_rates, g_tau, g_cups [B, .]
+of the stage function at s; with solve: t_e, success, max_violation of the Ipopt optimum.
 """
 
 import os
@@ -15,17 +17,26 @@ sys.path.insert(0, os.path.join(ROOT, "scripts"))
 
 def main(tmp: str) -> None:
     import jaxwaiter as jw
-    from casadi_waiter import node_function
+    from jaxwaiter._pytree import replace
+    import casadi_waiter as cw
 
     with np.load(os.path.join(tmp, "inputs.npz")) as f:
-        name, q, qd, qdd = str(f["scenario"]), f["q"], f["qd"], f["qdd"]
-    fn = node_function(jw.load_scenario(name))
-    taus, wrenches = [], []
-    for i in range(q.shape[0]):
-        tau, w = fn(q[i], qd[i], qdd[i])
-        taus.append(np.asarray(tau).ravel())
-        wrenches.append(np.asarray(w).ravel())
-    np.savez(os.path.join(tmp, "outputs.npz"), tau=np.stack(taus), wrench=np.stack(wrenches))
+        inp = {k: f[k] for k in f.files}
+    scen = replace(jw.load_scenario(str(inp["scenario"])), N=int(inp["N"]))
+    n = scen.robot.n_joints
+    fn, st = cw.node_function(scen), cw.stage_function(scen)
+    out = {k: [] for k in ("tau", "wrench", "g_rates", "g_tau", "g_cups")}
+    for i in range(inp["q"].shape[0]):
+        tau, w = fn(inp["q"][i], inp["qd"][i], inp["qdd"][i])
+        gr, gt, gc = st(inp["s"][i, : 3 * n], inp["s"][i, 3 * n])
+        for k, val in zip(out, (tau, w, gr, gt, gc)):
+            out[k].append(np.asarray(val).ravel())
+    res = {k: np.stack(v) for k, v in out.items()}
+    if int(inp.get("solve", 0)):
+        s0, v0 = inp["s0"], inp["v0"]
+        r = cw.solve(cw.build(scen, float(s0[0, 3 * n])), s0, v0)
+        res.update(t_e=r["t_e"], success=r["success"], max_violation=r["max_violation"])
+    np.savez(os.path.join(tmp, "outputs.npz"), **res)
 
 
 if __name__ == "__main__":
