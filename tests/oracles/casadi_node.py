@@ -1,8 +1,9 @@
-"""CasADi oracle: the benchmark's node function and contact conditions (scripts/casadi_waiter.py)
-of a built-in scenario at given states, under a named contact model.
+"""CasADi oracle: the reference model of scripts/casadi_waiter.py on a built-in scenario.
 
-inputs.npz: scenario (str), contact_model (str), q, qd, qdd [B, n]; outputs.npz: tau [B, n],
-wrench [B, 6k], margins [B, k, 4] (lift, slip, tip, twist).
+inputs.npz: scenario (str), contact_model (str), N (int), q, qd, qdd [B, n], s [B, 3n+1] (normalised node states),
+and optionally solve (int, nonzero: solve the OCP with Ipopt from s0 [N+1, 3n+1], v0 [N, n]).
+outputs.npz: tau [B, n], wrench [B, 6k] of the node function; g_rates, g_tau, g_cups [B, .]
+of the stage function at s; with solve: t_e, success, max_violation of the Ipopt optimum.
 """
 
 import os
@@ -16,26 +17,25 @@ sys.path.insert(0, os.path.join(ROOT, "scripts"))
 
 def main(tmp: str) -> None:
     import jaxwaiter as jw
-    import casadi as ca
-    import jax.numpy as jnp
-    from casadi_waiter import contact_rows, node_function
-
-    from jaxwaiter._pytree import replace
-    from jaxwaiter.dynamics.contact import contact_model_coupling
+    import casadi_waiter as cw
 
     with np.load(os.path.join(tmp, "inputs.npz")) as f:
-        name, model, q, qd, qdd = str(f["scenario"]), str(f["contact_model"]), f["q"], f["qd"], f["qdd"]
-    scen = jw.load_scenario(name)
-    scen = replace(scen, slip_twist_coupling=jnp.asarray(contact_model_coupling(model)))
-    fn = node_function(scen)
-    taus, wrenches, margins = [], [], []
-    for i in range(q.shape[0]):
-        tau, w = fn(q[i], qd[i], qdd[i])
-        taus.append(np.asarray(tau).ravel())
-        wrenches.append(np.asarray(w).ravel())
-        w = ca.DM(w)
-        margins.append([[float(r) for r in contact_rows(scen, c, w[6 * c : 6 * c + 6, :])] for c in range(scen.n_cups)])
-    np.savez(os.path.join(tmp, "outputs.npz"), tau=np.stack(taus), wrench=np.stack(wrenches), margins=np.asarray(margins))
+        inp = {k: f[k] for k in f.files}
+    scen = jw.load_scenario(str(inp["scenario"])).replace(N=int(inp["N"]), contact_model=str(inp["contact_model"]))
+    n = scen.robot.n_joints
+    fn, st = cw.node_function(scen), cw.stage_function(scen)
+    out = {k: [] for k in ("tau", "wrench", "g_rates", "g_tau", "g_cups")}
+    for i in range(inp["q"].shape[0]):
+        tau, w = fn(inp["q"][i], inp["qd"][i], inp["qdd"][i])
+        gr, gt, gc = st(inp["s"][i, : 3 * n], inp["s"][i, 3 * n])
+        for k, val in zip(out, (tau, w, gr, gt, gc)):
+            out[k].append(np.asarray(val).ravel())
+    res = {k: np.stack(v) for k, v in out.items()}
+    if int(inp.get("solve", 0)):
+        s0, v0 = inp["s0"], inp["v0"]
+        r = cw.solve(cw.build(scen, float(s0[0, 3 * n])), s0, v0)
+        res.update(t_e=r["t_e"], success=r["success"], max_violation=r["max_violation"])
+    np.savez(os.path.join(tmp, "outputs.npz"), **res)
 
 
 if __name__ == "__main__":
