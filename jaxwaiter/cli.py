@@ -134,12 +134,18 @@ def _cmd_solve(args) -> int:
         return 2
     if args.path_following:
         scen = replace(scen, path_following=True)
+    from . import progress
+
+    # progress (phases with elapsed seconds, one line per iteration) on a terminal only; the
+    # iterations run as host-side chunks of cacheable programs (``solver/solve.py``)
+    progress.configure(quiet=args.quiet)
     opts = SolverOptions(verbose=0 if args.quiet else 1, method=args.method, max_outer=args.max_outer, ip_max_iterations=args.max_iterations)
     mode = "path following on the joint-space line q0 -> qe" if scen.path_following else "point to point"
-    print(f"solving {scen.name} ({mode}): {scen.robot.n_joints} joints, {scen.n_cups} cups, N = {scen.N} (first call compiles)", flush=True)
+    print(f"solving {scen.name} ({mode}): {scen.robot.n_joints} joints, {scen.n_cups} cups, N = {scen.N}", flush=True)
     t0 = time.perf_counter()
     sol = solve(scen, options=opts)
     wall = time.perf_counter() - t0
+    print(progress.summary("compile", "programs"), flush=True)
     if getattr(args, "fill", None) is not None:  # liquid-filled cup: slosh-aware optimum (jaxwaiter.liquid)
         from .liquid.cli import solve_filled
 

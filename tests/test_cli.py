@@ -59,21 +59,43 @@ k = 0.0
 """
 
 
-def test_solve_prints_progress_from_inside_the_compiled_solver(tmp_path):
-    """Progress lines (iteration, t_e, violation, KKT) come from host callbacks inside the
-    compiled solver; such a program is never put in the persistent compilation cache, so this
-    runs on the cheap one-joint arm of the solver tests from a TOML file."""
+def test_solve_prints_progress_between_cached_programs_and_a_second_process_loads_them(tmp_path):
+    """The iterations run as host-side chunks of one cacheable program, with a progress line
+    (iteration, t_e, violation, KKT) after each: shown on a terminal, or with
+    JAXWAITER_PROGRESS=on, and off a terminal only the one summary line. A second process with
+    the same cache directory loads every program (serialized StableHLO, then JAX's persistent
+    compilation cache) instead of tracing and compiling it. The cheap one-joint arm of the
+    solver tests, from a TOML file, in a fresh cache directory."""
+    import os
+    import re
+
     from test_solver import SPINNER
 
     (tmp_path / "spinner.urdf").write_text(SPINNER.format(vel=50.0, radius=0.2))
     (tmp_path / "spinner.toml").write_text(SPINNER_TOML)
-    res = _run("solve", str(tmp_path / "spinner.toml"), "--out", str(tmp_path / "out"))
-    assert res.returncode == 0, res.stdout + res.stderr
-    lines = [ln for ln in res.stdout.splitlines() if ln.strip().startswith("iter ")]  # one per interior-point iteration
-    assert lines and all("t_e" in ln and "violation" in ln and "kkt" in ln for ln in lines), res.stdout
-    d = json.loads((tmp_path / "out" / "solution.json").read_text())
+    env = dict(os.environ, JAXWAITER_CACHE_DIR=str(tmp_path / "cache"))
+    env.pop("JAXWAITER_PROGRESS", None)
+
+    def run(out, **extra):
+        cmd = [sys.executable, "-m", "jaxwaiter.cli", "solve", str(tmp_path / "spinner.toml"), "--out", str(tmp_path / out), "--no-plots"]
+        return subprocess.run(cmd, capture_output=True, text=True, timeout=1500, env=dict(env, **extra))
+
+    first = run("first")  # stdout is a pipe: no progress lines, one summary of the programs
+    assert first.returncode == 0, first.stdout + first.stderr
+    assert not any(ln.strip().startswith("iter ") for ln in first.stdout.splitlines()), first.stdout
+    assert re.search(r"^programs: 4 in [\d.]+ s", first.stdout, re.M), first.stdout
+    second = run("second", JAXWAITER_PROGRESS="on")
+    assert second.returncode == 0, second.stdout + second.stderr
+    out = second.stdout
+    assert "tracing" not in out, out  # every program deserialized, none traced again
+    assert re.search(r"^loading solver: [\d.]+ s \(from the cache\)$", out, re.M), out
+    lines = [ln for ln in out.splitlines() if ln.strip().startswith("iter ")]  # one per interior-point iteration
+    assert lines and all("t_e" in ln and "violation" in ln and "kkt" in ln for ln in lines), out
+    d1 = json.loads((tmp_path / "first" / "solution.json").read_text())
+    d2 = json.loads((tmp_path / "second" / "solution.json").read_text())
     # one line per evaluated iterate: the start, one per step, and the converged point
-    assert d["status"] == "converged" and d["outer_iterations"] == len(lines) - 1
+    assert d2["status"] == "converged" and d2["outer_iterations"] == len(lines) - 1
+    assert d2["t_e"] == d1["t_e"] and d2["outer_iterations"] == d1["outer_iterations"]
 
 
 def test_solve_writes_solution_feedforward_and_figures(tmp_path):

@@ -276,12 +276,6 @@ def _inner(scen: Scenario, s, v, lam, rho, reg, tol, opts: SolverOptions):
     return s, v, reg, it
 
 
-def _print_progress(outer, inner, te, viol, stat, comp, rho, reg):
-    print(f"  outer {int(outer):3d}  inner {int(inner):4d}  t_e {float(te):.6f} s  violation {float(viol):.2e}  "
-          f"kkt {float(max(stat, comp)):.2e} (stationarity {float(stat):.1e}, complementarity {float(comp):.1e})  "
-          f"rho {float(rho):.0e}  reg {float(reg):.0e}", flush=True)
-
-
 def _maybe_polish(scen: Scenario, st: SolverState, opts: SolverOptions) -> SolverState:
     """Hand the iterate to the active-set Newton polish (``polish.py``) once its violation is
     below ``opts.polish_handoff``, and always when the loop ends here (done or out of outer
@@ -307,10 +301,15 @@ def _maybe_polish(scen: Scenario, st: SolverState, opts: SolverOptions) -> Solve
 
 
 def run(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOptions) -> SolverState:
-    """The outer augmented-Lagrangian loop from the iterate (s0, v0)."""
-    n = n_dof(scen)
+    """The outer augmented-Lagrangian loop from the iterate (s0, v0): ``al_start``, then
+    ``al_iterations`` up to ``opts.max_outer`` (a host loop may run it in chunks instead)."""
+    return al_iterations(scen, al_start(scen, s0, v0, lam0, rho0, opts), opts.max_outer, opts)
+
+
+def al_start(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOptions) -> SolverState:
+    """The outer loop's state before its first iteration."""
     c0 = constraints(scen, s0, v0)
-    state = SolverState(
+    return SolverState(
         s=s0,
         v=v0,
         lam=lam0,
@@ -325,6 +324,12 @@ def run(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOptions) ->
         stall=jnp.zeros((), jnp.int32),
         still=jnp.zeros((), jnp.int32),
     )
+
+
+def al_iterations(scen: Scenario, state: SolverState, stop_at, opts: SolverOptions) -> SolverState:
+    """Outer iterations from ``state`` until it is done, ``opts.max_outer`` is reached, or the
+    outer count reaches ``stop_at`` ([] int, traced: one program serves every chunk length)."""
+    n = n_dof(scen)
 
     def body(st: SolverState) -> SolverState:
         tol_in = jnp.maximum(opts.tol_inner * jnp.minimum(1.0, st.violation), 0.01 * opts.tol_kkt)
@@ -361,8 +366,6 @@ def run(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOptions) ->
                 jnp.where(infeasible, int(Status.INFEASIBLE), jnp.where(acceptable, int(Status.ACCEPTABLE), int(Status.MAX_ITERATIONS))),
             ),
         )
-        if opts.verbose:
-            jax.debug.callback(_print_progress, st.outer + 1, st.inner_total + it, s[0, 3 * n], viol, stat, comp, st.rho, reg)
         new = SolverState(
             s=s, v=v, lam=lam, rho=rho, reg=reg, outer=st.outer + 1,
             inner_total=st.inner_total + it, violation=viol, kkt=kkt, status=status.astype(jnp.int32),
@@ -375,6 +378,6 @@ def run(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOptions) ->
         return _maybe_polish(scen, new, opts)
 
     def cond(st):
-        return (st.outer < opts.max_outer) & ~st.done
+        return (st.outer < jnp.minimum(opts.max_outer, stop_at)) & ~st.done
 
     return jax.lax.while_loop(cond, body, state)

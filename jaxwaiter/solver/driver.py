@@ -1,32 +1,95 @@
 """The solver loop of the chosen method: ``opts.method`` = 'ip' (interior point, ``ip.py``) or
 'al' (augmented Lagrangian, ``al.py``). Both return the shared ``al.SolverState``, so the
-post-processing, the polish, the warm start and the sensitivities do not depend on the method."""
+post-processing, the polish, the warm start and the sensitivities do not depend on the method.
+
+``run`` is the whole loop in one program. ``start``, ``iterations`` and ``result`` are the same
+loop in pieces, for a host loop that runs the iterations in chunks and reports progress
+between them (``solve.py``): the iterates are those of ``run``, and no host callback sits
+inside a compiled program, so every program can go into the persistent compilation cache."""
 
 from __future__ import annotations
 
+from typing import Any
+
+import jax.numpy as jnp
+import numpy as np
+
 from ..scenario.scenario import Scenario
 from .al import Multipliers, SolverState
-from .al import run as al_run
+from .al import al_iterations, al_start
 from .options import SolverOptions
 
 METHODS = ("ip", "al")
 
 
-def run(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOptions) -> SolverState:
-    """Solve from the iterate (s0, v0) with multipliers ``lam0`` and penalty ``rho0`` (the
-    latter used by 'al' only). For 'ip' a start on the constraints' boundary (a previous
-    optimum) is first moved inside by slowing it down (``ip.interior_start``). The active-set
-    polish (``polish.py``) follows 'al' only."""
-    if opts.method == "al":
-        return al_run(scen, s0, v0, lam0, rho0, opts)
-    if opts.method != "ip":
+def _check_method(opts: SolverOptions) -> None:
+    if opts.method not in METHODS:
         raise ValueError(f"SolverOptions.method = {opts.method!r} is invalid: one of {METHODS}")
-    from .ip import interior_point, interior_start_constraints
+
+
+def max_iterations(opts: SolverOptions) -> int:
+    """The iteration cap of the chosen method (interior-point iterations or outer AL updates)."""
+    _check_method(opts)
+    return opts.ip_max_iterations if opts.method == "ip" else opts.max_outer
+
+
+def start(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOptions) -> Any:
+    """The loop state before the first iteration. For 'ip' a start on the constraints' boundary
+    (a previous optimum) is first moved inside by slowing it down (``ip.interior_start``)."""
+    _check_method(opts)
+    if opts.method == "al":
+        return al_start(scen, s0, v0, lam0, rho0, opts)
+    from .ip import interior_start_constraints, ip_start
 
     s0, v0, c0 = interior_start_constraints(scen, s0, v0)
-    # no polish after the interior point: it converges on its own, and the polish (a second
-    # Hessian assembly and dense KKT solves) would lengthen the compile
-    return interior_point(scen, s0, v0, lam0, rho0, opts, c0)
+    return ip_start(scen, s0, v0, lam0, rho0, opts, c0)
 
 
-__all__ = ["METHODS", "run"]
+def iterations(scen: Scenario, carry: Any, stop_at, opts: SolverOptions) -> Any:
+    """Iterations from the loop state ``carry`` until done, at the cap, or at ``stop_at``
+    iterations ([] int, traced)."""
+    if opts.method == "al":
+        return al_iterations(scen, carry, stop_at, opts)
+    from .ip import ip_iterations
+
+    return ip_iterations(scen, carry, stop_at, opts)
+
+
+def state(carry: Any, opts: SolverOptions) -> SolverState:
+    """The current iterate of a loop state."""
+    return carry if opts.method == "al" else carry.st
+
+
+def result(carry: Any, opts: SolverOptions, xp=jnp) -> SolverState:
+    """The solver state handed on at the end of the loop (``xp``: ``jax.numpy`` in a program,
+    ``numpy`` on the host)."""
+    if opts.method == "al":
+        return carry
+    from .ip import ip_result
+
+    return ip_result(carry, xp)
+
+
+def progress_line(before: Any, after: Any, opts: SolverOptions) -> str:
+    """One line on the iteration run between the loop states ``before`` and ``after`` (host
+    arrays): 'ip': the iterate evaluated in it (t_e, violation, KKT) and the barrier parameter
+    after it; 'al': the iterate after the outer update and its penalty."""
+    st = state(after, opts)
+    n3 = (np.shape(st.s)[1] - 1)
+    if opts.method == "al":
+        return (f"  outer {int(st.outer):3d}  inner {int(st.inner_total):4d}  t_e {float(np.asarray(st.s)[0, n3]):.6f} s  "
+                f"violation {float(st.violation):.2e}  kkt {float(st.kkt):.2e}  rho {float(st.rho):.0e}  reg {float(st.reg):.0e}")
+    st0 = state(before, opts)
+    return (f"  iter {int(st0.outer):4d}  t_e {float(np.asarray(st0.s)[0, n3]):.6f} s  violation {float(st.violation):.2e}  "
+            f"kkt {float(st.kkt):.2e}  mu {float(after.mu):.0e}  reg {float(st0.reg):.0e}")
+
+
+def run(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOptions) -> SolverState:
+    """Solve from the iterate (s0, v0) with multipliers ``lam0`` and penalty ``rho0`` (the
+    latter used by 'al' only), in one program. The active-set polish (``polish.py``) follows 'al'
+    only: the interior point converges on its own, and the polish (a second Hessian assembly
+    and dense KKT solves) would lengthen the compile."""
+    return result(iterations(scen, start(scen, s0, v0, lam0, rho0, opts), max_iterations(opts), opts), opts)
+
+
+__all__ = ["METHODS", "iterations", "max_iterations", "progress_line", "result", "run", "start", "state"]

@@ -317,12 +317,6 @@ def interior_start_constraints(scen: Scenario, s, v, n_grid: int = 24):
     return pick[0], v, pick[1]
 
 
-def _print_progress(it, te, viol, stat, comp, gap, mu, reg):
-    print(f"  iter {int(it):4d}  t_e {float(te):.6f} s  violation {float(viol):.2e}  "
-          f"kkt {float(max(stat, comp)):.2e} (stationarity {float(stat):.1e}, gap {float(gap):.1e})  "
-          f"mu {float(mu):.0e}  reg {float(reg):.0e}", flush=True)
-
-
 def _print_step(alpha, alpha_first, tries, reg, jn, rn, ji, ri, wj, zj, m):
     print(f"         step alpha {float(alpha):.3e} (first trial {float(alpha_first):.3e})  damping tries {int(tries)}  reg {float(reg):.0e}"
           f"  node row {int(jn) % int(m)} at node {int(jn) // int(m)}: {float(rn):.2e} (w {float(wj):.1e} z {float(zj):.1e}); interval {int(ji)}: {float(ri):.2e}", flush=True)
@@ -348,7 +342,10 @@ def stationarity(scen: Scenario, s, d: _Derivs, z_node, z_int, lam_terminal):
     return scaled_stationarity(scen, g_v, p0[3 * n], s[0, 3 * n])
 
 
-class _Carry(NamedTuple):
+class IPCarry(NamedTuple):
+    """The interior-point loop state: the iterate ``st``, the barrier parameter ``mu`` and the
+    best feasible evaluated iterate ``best`` (lowest KKT residual)."""
+
     st: SolverState
     mu: Any
     best: SolverState
@@ -358,17 +355,20 @@ def interior_point(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: Solver
     """The interior-point loop from the strictly feasible iterate (s0, v0); ``lam0`` are
     starting duals (raised to mu / w where smaller) and ``rho0`` is ignored (rho_T is
     ``opts.ip_rho_terminal``); ``c0``: the constraints at (s0, v0) where already known
-    (``interior_start_constraints``)."""
-    n = n_dof(scen)
+    (``interior_start_constraints``). One program: ``ip_start``, ``ip_iterations`` up to the
+    iteration cap, ``ip_result``; a host loop may run ``ip_iterations`` in chunks instead (the
+    same iterates)."""
+    carry = ip_start(scen, s0, v0, lam0, rho0, opts, c0)
+    return ip_result(ip_iterations(scen, carry, opts.ip_max_iterations, opts))
+
+
+def ip_start(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOptions, c0: Constraints | None = None) -> IPCarry:
+    """The loop state before the first interior-point iteration (arguments of ``interior_point``)."""
     dtype = s0.dtype
-    a, b = integrator_matrices(n, scen.N, dtype=dtype)
-    y0 = start_state(scen)
-    exact = opts.hessian != "gauss_newton"
     rho_t = jnp.asarray(opts.ip_rho_terminal, dtype)
     # a warm start (multipliers of a previous optimum) begins near the end of the barrier path
     warm = jnp.any(lam0.node > 0.0) | jnp.any(lam0.interval > 0.0)
     mu0 = jnp.where(warm, opts.ip_mu_warm, opts.ip_mu_init).astype(dtype)
-    mu_min = jnp.asarray(opts.ip_mu_min, dtype)
 
     c0 = constraints(scen, s0, v0) if c0 is None else c0
     w0n, w0i = jnp.maximum(-c0.node, 1e-12), jnp.maximum(-c0.interval, 1e-12)
@@ -389,8 +389,22 @@ def interior_point(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: Solver
         done=~interior, stall=jnp.zeros((), jnp.int32), still=jnp.zeros((), jnp.int32),
     )
     st0 = st0._replace(status=jnp.where(interior, st0.status, int(Status.INFEASIBLE)).astype(jnp.int32))
+    return IPCarry(st0, mu0, st0)
 
-    def body(carry: _Carry) -> _Carry:
+
+def ip_iterations(scen: Scenario, carry: IPCarry, stop_at, opts: SolverOptions) -> IPCarry:
+    """Interior-point iterations from ``carry`` until the state is done, ``opts.ip_max_iterations``
+    iterations are reached, or the iteration count reaches ``stop_at`` ([] int, traced: one
+    compiled program serves every chunk length)."""
+    n = n_dof(scen)
+    dtype = carry.st.s.dtype
+    a, b = integrator_matrices(n, scen.N, dtype=dtype)
+    y0 = start_state(scen)
+    exact = opts.hessian != "gauss_newton"
+    rho_t = jnp.asarray(opts.ip_rho_terminal, dtype)
+    mu_min = jnp.asarray(opts.ip_mu_min, dtype)
+
+    def body(carry: IPCarry) -> IPCarry:
         st, mu = carry.st, carry.mu
         s, v, z = st.s, st.v, st.lam
         te = s[0, 3 * n]
@@ -414,8 +428,6 @@ def interior_point(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: Solver
         sub_done = jnp.maximum(stat, comp_mu) <= jnp.maximum(opts.ip_kappa_eps * mu, 0.1 * opts.tol_kkt)
         mu = jnp.where(sub_done, jnp.maximum(mu_min, jnp.minimum(opts.ip_kappa_mu * mu, mu**opts.ip_theta_mu)), mu)
         lam_t = jnp.where(sub_done, lam_eff, z.terminal)
-        if opts.verbose:
-            jax.debug.callback(_print_progress, st.outer, te, viol, stat, comp0, gap, mu, st.reg)
 
         def take_step(_):
             model = _model(scen, s, d, z.node, z.interval, lam_t, rho_t, mu)
@@ -538,17 +550,21 @@ def interior_point(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: Solver
         # keep the best feasible evaluated iterate (lowest KKT residual)
         better = (viol <= opts.tol_feas) & (kkt <= carry.best.kkt)
         best = jax.tree_util.tree_map(lambda a_, b_: jnp.where(better, a_, b_), here, carry.best)
-        return _Carry(new, mu, best)
+        return IPCarry(new, mu, best)
 
-    def cond(carry: _Carry):
-        return (carry.st.outer < opts.ip_max_iterations) & ~carry.st.done
+    def cond(carry: IPCarry):
+        return (carry.st.outer < jnp.minimum(opts.ip_max_iterations, stop_at)) & ~carry.st.done
 
-    out = jax.lax.while_loop(cond, body, _Carry(st0, mu0, st0))
-    st = out.st
-    # at the iteration cap, hand back the best feasible evaluated iterate, if there is one
-    use_best = ~st.done & jnp.isfinite(out.best.kkt)
+    return jax.lax.while_loop(cond, body, carry)
+
+
+def ip_result(carry: IPCarry, xp=jnp) -> SolverState:
+    """The solver state at the end of the loop: at the iteration cap, the best feasible evaluated
+    iterate where there is one (``xp``: ``jax.numpy`` in a program, ``numpy`` on the host)."""
+    st, best = carry.st, carry.best
+    use_best = ~st.done & xp.isfinite(best.kkt)
     keep = dict(outer=st.outer, inner_total=st.inner_total, status=st.status, done=st.done)
-    return jax.tree_util.tree_map(lambda a_, b_: jnp.where(use_best, a_, b_), out.best._replace(**keep), st)
+    return jax.tree_util.tree_map(lambda a_, b_: xp.where(use_best, a_, b_), best._replace(**keep), st)
 
 
-__all__ = ["barrier_merit", "interior_point", "interior_start", "interior_start_constraints", "strictly_inside"]
+__all__ = ["IPCarry", "barrier_merit", "interior_point", "ip_iterations", "ip_result", "ip_start", "interior_start", "interior_start_constraints", "strictly_inside"]

@@ -2,13 +2,20 @@
 
 Compiled solvers are cached by problem structure (the pytree structure of the scenario, the
 shapes, and the options); every number is a traced input, so a second scenario with the same
-structure reuses the compiled code. JAX's persistent compilation cache (directory
-``$JAXWAITER_CACHE_DIR``, default ``~/.cache/jaxwaiter/jax``) lets a second process skip the
-compile too.
+structure reuses the compiled code. The programs are also stored as serialized StableHLO next
+to JAX's persistent compilation cache (directory ``$JAXWAITER_CACHE_DIR``, default
+``~/.cache/jaxwaiter/jax``), so a second process neither traces nor compiles them again
+(``programs.py``).
+
+The solver runs as a host loop over one compiled program of iterations, called with the
+iteration count at which to stop (a traced number): one call up to the cap, or, with
+``SolverOptions.verbose = 1``, one call per iteration and a progress line after each
+(``jaxwaiter.progress``). Both run the same program, so they give the same iterates.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import time
 from typing import Any
@@ -17,20 +24,20 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._xla import jit as xla_jit
+from .. import progress
 from ..problem import (
     constraint_names, interpolate, interval_constraints, joint_physical, n_dof, node_constraints_from, objective, start_state,
     terminal_residual, torques_and_wrenches,
 )
 from ..scenario.scenario import Scenario, load_scenario
 from .al import Constraints, Multipliers, SolverState, violation, zero_multipliers
-from .driver import run
+from . import driver
 from .init import initial_guess, rollout
 from .options import SolverOptions
 from .solution import Solution
+from .programs import _COMPILED, compiled
 from .status import Status, stopped_at_start
 
-_COMPILED: dict[Any, Any] = {}
 _CACHE_SET = False
 _MAP_COUNT_CHECKED = False
 
@@ -86,14 +93,18 @@ def _initial(scen: Scenario, margin):
     return g, zero_multipliers(scen, g.s, g.v)
 
 
-def _solve_core(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOptions) -> SolverState:
-    # the active-set polish runs inside the loop (``al._maybe_polish``)
-    return run(scen, s0, v0, lam0, rho0, opts)
+_LABELS = {"init": "initial guess", "start": "solver start", "steps": "solver", "post": "post-processing"}
+
+
+def _program_options(opts: SolverOptions) -> SolverOptions:
+    """The options the programs are compiled with: progress (verbose 1) is printed by the host
+    loop, so it shares the programs of a quiet solve; verbose 2 puts host callbacks inside."""
+    return dataclasses.replace(opts, verbose=0) if opts.verbose < 2 else opts
 
 
 def _default_start(scen: Scenario, opts: SolverOptions):
     """(s0, v0, lam0, rho0, feasible, reason, compile seconds) of the default initial guess."""
-    exe, ct = _compiled("init", _initial, (opts.init_margin,), scen)
+    exe, ct = _compiled("init", _initial, (opts.init_margin,), scen, show=opts.verbose >= 1)
     guess, lam0 = exe(scen)
     feasible, reason = bool(guess.feasible), ""
     if not feasible:
@@ -158,16 +169,44 @@ def _is_traced(tree) -> bool:
     return any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(tree))
 
 
-def _compiled(name: str, fn, static: tuple, *args):
-    """AOT-compile ``fn`` for the structure of ``args`` (cached); returns (executable, seconds)."""
-    leaves, tree = jax.tree_util.tree_flatten(args)
-    key = (name, tree, tuple((np.shape(x), np.result_type(x)) for x in leaves), static)
-    if key in _COMPILED:
-        return _COMPILED[key], 0.0
+def _compiled(name: str, fn, static: tuple, *args, show: bool = False, cacheable: bool = True):
+    """``programs.compiled`` with the persistent cache's directory; returns (program, seconds)."""
+    return compiled(name, fn, static, *args, cache_dir=enable_persistent_cache(), label=_LABELS.get(name, name),
+                    show=show, cacheable=cacheable)
+
+
+def _iterate(scen: Scenario, s0, v0, lam0, rho0, opts: SolverOptions):
+    """The solver loop from (s0, v0, lam0, rho0) as compiled pieces: (state, compile seconds,
+    solve seconds). With ``opts.verbose`` >= 1 one iteration per call and a progress line after
+    each (shown where ``progress.enabled()``); otherwise one call up to the iteration cap."""
+    popts = _program_options(opts)
+    show = opts.verbose >= 1
+    cacheable = opts.verbose < 2  # verbose 2: host callbacks inside the iterations
+    start_exe, ct = _compiled("start", driver.start, (popts,), scen, s0, v0, lam0, rho0, show=show, cacheable=cacheable)
     t0 = time.perf_counter()
-    exe = xla_jit(lambda *a: fn(*a, *static)).lower(*args).compile()
-    _COMPILED[key] = exe
-    return exe, time.perf_counter() - t0
+    carry = start_exe(scen, s0, v0, lam0, rho0)
+    solve_time = time.perf_counter() - t0
+    cap = driver.max_iterations(opts)
+    stop = np.asarray(cap, np.int32)
+    steps_exe, ct2 = _compiled("steps", driver.iterations, (popts,), scen, carry, stop, show=show, cacheable=cacheable)
+    ct += ct2
+    chunked = show and progress.enabled()
+    t0 = time.perf_counter()
+    while True:
+        st = driver.state(carry, opts)
+        outer = int(st.outer)
+        if bool(st.done) or outer >= cap:
+            break
+        if chunked:
+            before = carry
+            carry = steps_exe(scen, carry, np.asarray(outer + 1, np.int32))
+            progress.update(driver.progress_line(before, carry, opts))
+        else:
+            carry = steps_exe(scen, carry, stop)
+    carry = jax.block_until_ready(carry)
+    solve_time += time.perf_counter() - t0
+    st = driver.result(jax.tree_util.tree_map(np.asarray, carry), opts, np)
+    return jax.tree_util.tree_map(jnp.asarray, st), ct, solve_time
 
 
 def solve(scenario_or_problem: Any, *, options: SolverOptions | None = None, init: Solution | None = None) -> Solution:
@@ -221,11 +260,8 @@ def solve(scenario_or_problem: Any, *, options: SolverOptions | None = None, ini
         done=jnp.asarray(True), stall=jnp.asarray(0), still=jnp.asarray(0),
     ), 0.0
     if feasible:
-        exe, ct = _compiled("solve", _solve_core, (opts,), scen, s0, v0, lam0, rho0)
+        st, ct, solve_time = _iterate(scen, s0, v0, lam0, rho0, opts)
         compile_time += ct
-        t0 = time.perf_counter()
-        st = jax.block_until_ready(exe(scen, s0, v0, lam0, rho0))
-        solve_time = time.perf_counter() - t0
         if init is not None and stopped_at_start(st.status, st.outer):
             # the interior point found no strictly feasible start near the warm start (not even
             # slowed down: tighter friction, say): solve from the default guess instead
@@ -233,11 +269,11 @@ def solve(scenario_or_problem: Any, *, options: SolverOptions | None = None, ini
             s0, v0, lam0, rho0, feasible, reason, ct = _default_start(scen, opts)
             compile_time += ct
             if feasible:
-                t0 = time.perf_counter()
-                st = jax.block_until_ready(exe(scen, s0, v0, lam0, rho0))
-                solve_time += time.perf_counter() - t0
+                st, ct, more = _iterate(scen, s0, v0, lam0, rho0, opts)
+                compile_time += ct
+                solve_time += more
 
-    exe, ct = _compiled("post", postprocess, (opts.fine_factor,), scen, st)
+    exe, ct = _compiled("post", postprocess, (opts.fine_factor,), scen, st, show=opts.verbose >= 1)
     compile_time += ct
     post = exe(scen, st)
     status = int(st.status)

@@ -1,0 +1,162 @@
+"""Progress on the terminal: named phases with a ticker of the elapsed seconds, and lines.
+
+    from jaxwaiter import progress
+
+    with progress.phase("compiling solver") as ph:   # "compiling solver ... 23 s", updated live
+        exe = lowered.compile()
+        ph.note = "from the cache"                    # the phase's final line says so
+    progress.update("  iter 3  t_e 1.52 s")           # one line (clears the ticker first)
+
+Output goes to stdout and only where it is a terminal, unless ``configure(quiet=True)``
+(nothing) or the environment variable ``JAXWAITER_PROGRESS`` is ``on`` (plain lines also to a
+file or pipe, no ticker) or ``off``. Every phase is recorded whether or not it is shown
+(``history()``), so a command can still print one summary at the end (``summary()``).
+Phases are timed on the host's wall clock (seconds).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import sys
+import threading
+import time
+from contextlib import contextmanager
+
+TICK_SECONDS = 0.5
+"""How often the live ticker rewrites its line (s)."""
+
+
+@dataclasses.dataclass
+class Phase:
+    """One timed phase."""
+
+    name: str
+    """What ran, e.g. 'compiling solver'."""
+    seconds: float = 0.0
+    """Wall-clock duration (s), set when the phase ends."""
+    note: str = ""
+    """Set by the caller inside the phase; shown after the duration (e.g. 'from the cache')."""
+    kind: str = ""
+    """A tag for summaries (e.g. 'compile'); free text."""
+
+
+_QUIET = False
+_STREAM = None  # None: sys.stdout at the time of writing
+_HISTORY: list[Phase] = []
+_LOCK = threading.Lock()
+_LIVE: list[str] = []  # text of the ticker line on screen ('' or one entry)
+
+
+def configure(*, quiet: bool | None = None, stream=None) -> None:
+    """Silence all progress output (``quiet``) or send it to ``stream`` (default stdout)."""
+    global _QUIET, _STREAM
+    if quiet is not None:
+        _QUIET = bool(quiet)
+    if stream is not None:
+        _STREAM = stream
+
+
+def _out():
+    return _STREAM if _STREAM is not None else sys.stdout
+
+
+def _is_tty() -> bool:
+    try:
+        return bool(_out().isatty())
+    except (AttributeError, ValueError):
+        return False
+
+
+def enabled() -> bool:
+    """Whether progress is shown: not quiet, and stdout a terminal (or ``JAXWAITER_PROGRESS=on``)."""
+    if _QUIET:
+        return False
+    forced = os.environ.get("JAXWAITER_PROGRESS", "").strip().lower()
+    if forced in ("on", "1", "yes"):
+        return True
+    if forced in ("off", "0", "no"):
+        return False
+    return _is_tty()
+
+
+def _write(text: str) -> None:
+    out = _out()
+    out.write(text)
+    out.flush()
+
+
+def _clear_live() -> None:
+    if _LIVE and _LIVE[0]:
+        _write("\r" + " " * len(_LIVE[0]) + "\r")
+        _LIVE[0] = ""
+
+
+def update(line: str, show: bool = True) -> None:
+    """Print one progress line (where progress is shown and ``show``)."""
+    if not (show and enabled()):
+        return
+    with _LOCK:
+        _clear_live()
+        _write(line + "\n")
+
+
+@contextmanager
+def phase(name: str, kind: str = "", show: bool = True):
+    """Time the block as phase ``name``; on a terminal a ticker shows '<name> ... <s> s' while it
+    runs, and a final line '<name>: <s> s (<note>)' follows (``show=False``: recorded only).
+    Yields the ``Phase`` (set its ``note``)."""
+    ph = Phase(name=name, kind=kind)
+    show = show and enabled()
+    live = show and _is_tty()
+    t0 = time.perf_counter()
+    stop = threading.Event()
+    ticker = None
+    if live:
+
+        def tick():
+            while not stop.wait(TICK_SECONDS):
+                with _LOCK:
+                    text = f"{name} ... {time.perf_counter() - t0:.0f} s"
+                    _clear_live()
+                    _write(text)
+                    _LIVE[:] = [text]
+
+        ticker = threading.Thread(target=tick, name="jaxwaiter-progress", daemon=True)
+        ticker.start()
+    try:
+        yield ph
+    finally:
+        ph.seconds = time.perf_counter() - t0
+        stop.set()
+        if ticker is not None:
+            ticker.join()
+        _HISTORY.append(ph)
+        if show:
+            with _LOCK:
+                _clear_live()
+                _write(f"{name}: {ph.seconds:.1f} s" + (f" ({ph.note})" if ph.note else "") + "\n")
+
+
+def history() -> list[Phase]:
+    """Every phase that ended since the process started (or since ``reset()``)."""
+    return list(_HISTORY)
+
+
+def reset() -> None:
+    """Forget the recorded phases."""
+    _HISTORY.clear()
+
+
+def summary(kind: str, label: str) -> str:
+    """One line on the recorded phases of ``kind``: their count, total seconds, and how many
+    ended with each note, e.g. 'programs: 4 in 1.9 s (4 from the cache)'."""
+    phases = [p for p in _HISTORY if p.kind == kind]
+    notes: dict[str, int] = {}
+    for p in phases:
+        notes[p.note or "done"] = notes.get(p.note or "done", 0) + 1
+    detail = ", ".join(f"{n} {what}" for what, n in notes.items())
+    return f"{label}: {len(phases)} in {sum(p.seconds for p in phases):.1f} s" + (f" ({detail})" if detail else "")
+
+
+__all__ = ["Phase", "configure", "enabled", "history", "phase", "reset", "summary", "update"]

@@ -1,0 +1,181 @@
+"""Compiled programs, cached by problem structure at three levels.
+
+1. In memory, per process: keyed by the program's name, the pytree structure and the shapes
+   and dtypes of its arguments, and its static options.
+2. On disk, as serialized StableHLO (``jax.export``) in ``<cache dir>/jaxwaiter-programs/``:
+   keyed by a hash of the same, the jaxwaiter version, a digest of the package's source files,
+   and the jax version, backend and compiler options. A new process deserializes the program
+   instead of tracing the Python code again (tracing the solver takes about 10 s).
+3. JAX's persistent compilation cache (``enable_persistent_cache``): compiling the deserialized
+   program there is a cache hit once any process has compiled it.
+
+Every number is an argument (traced), so a second scenario of the same structure reuses all
+three. Programs with host callbacks (``SolverOptions.verbose = 2``) skip levels 2 and 3: JAX
+never stores them in its persistent cache.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import pickle
+import threading
+from typing import Any, Callable
+
+import jax
+import numpy as np
+
+from .. import progress
+from .._xla import compiler_options
+from .._xla import jit as xla_jit
+
+_COMPILED: dict[Any, Any] = {}
+_SOURCE_DIGEST: list[str] = []
+_CACHE_EVENTS = {"hits": 0, "misses": 0}
+_LISTENING: list[bool] = []
+_LOCK = threading.Lock()
+FORMAT = 1
+"""Version of the on-disk program format (part of the key)."""
+
+
+def _on_event(event: str, **_kwargs) -> None:
+    if event == "/jax/compilation_cache/cache_hits":
+        _CACHE_EVENTS["hits"] += 1
+    elif event == "/jax/compilation_cache/cache_misses":
+        _CACHE_EVENTS["misses"] += 1
+
+
+def _listen() -> None:
+    """Count JAX's persistent-cache hits and misses (its own monitoring events)."""
+    with _LOCK:
+        if not _LISTENING:
+            jax.monitoring.register_event_listener(_on_event)
+            _LISTENING.append(True)
+
+
+def source_digest() -> str:
+    """SHA-256 of the package's Python sources (a changed solver never loads an old program)."""
+    if not _SOURCE_DIGEST:
+        root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+        h = hashlib.sha256()
+        for dirpath, dirnames, filenames in os.walk(root):
+            dirnames.sort()
+            for fn in sorted(filenames):
+                if fn.endswith(".py"):
+                    path = os.path.join(dirpath, fn)
+                    h.update(os.path.relpath(path, root).encode())
+                    with open(path, "rb") as fh:
+                        h.update(fh.read())
+        _SOURCE_DIGEST.append(h.hexdigest())
+    return _SOURCE_DIGEST[0]
+
+
+def _avals(leaves) -> tuple:
+    return tuple((tuple(np.shape(x)), str(np.result_type(x)), bool(getattr(x, "weak_type", False))) for x in leaves)
+
+
+def disk_key(name: str, tree, avals: tuple, static: tuple) -> str:
+    """Hex digest naming a program's file on disk (structure, shapes, options, versions)."""
+    import jaxwaiter
+
+    parts = (
+        FORMAT, name, str(tree), avals, repr(static), jaxwaiter.__version__, source_digest(), jax.__version__,
+        jax.default_backend(), bool(jax.config.jax_enable_x64), sorted(compiler_options().items()),
+    )
+    return hashlib.sha256(repr(parts).encode()).hexdigest()[:32]
+
+
+class Program:
+    """A compiled program called with the pytree arguments it was compiled for."""
+
+    def __init__(self, exe, out_tree=None):
+        self._exe, self._out_tree = exe, out_tree
+
+    def __call__(self, *args):
+        if self._out_tree is None:
+            return self._exe(*args)
+        return jax.tree_util.tree_unflatten(self._out_tree, self._exe(*jax.tree_util.tree_leaves(args)))
+
+
+def _export(fn: Callable, static: tuple, tree, leaves):
+    """(serialized StableHLO, output tree) of ``fn(*args, *static)`` on flat arguments."""
+    holder = {}
+
+    def flat(*xs):
+        out = fn(*jax.tree_util.tree_unflatten(tree, xs), *static)
+        out_leaves, holder["tree"] = jax.tree_util.tree_flatten(out)
+        return out_leaves
+
+    specs = [jax.ShapeDtypeStruct(np.shape(x), np.result_type(x), weak_type=bool(getattr(x, "weak_type", False))) for x in leaves]
+    exp = jax.export.export(jax.jit(flat))(*specs)
+    return bytes(exp.serialize()), holder["tree"]
+
+
+def _read(path: str):
+    try:
+        with open(path, "rb") as fh:
+            d = pickle.load(fh)
+        return d["exported"], d["out_tree"]
+    except (OSError, EOFError, KeyError, pickle.UnpicklingError, AttributeError, ImportError, TypeError):
+        return None
+
+
+def _write(path: str, blob: bytes, out_tree) -> None:
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    tmp = f"{path}.{os.getpid()}.tmp"
+    with open(tmp, "wb") as fh:
+        pickle.dump({"exported": blob, "out_tree": out_tree}, fh)
+    os.replace(tmp, path)
+
+
+def compiled(name: str, fn: Callable, static: tuple, *args, cache_dir: str | None = None, label: str | None = None,
+             show: bool = False, cacheable: bool = True):
+    """``fn(*args, *static)`` compiled for the structure of ``args``; returns (program, seconds).
+
+    ``cache_dir``: the persistent cache's directory (None or 'off': levels 1 only); ``label``:
+    the program's name in progress output; ``show``: print the phases (``progress``);
+    ``cacheable``: False for programs with host callbacks (compiled directly, never stored)."""
+    leaves, tree = jax.tree_util.tree_flatten(args)
+    avals = _avals(leaves)
+    key = (name, tree, avals, static)
+    if key in _COMPILED:
+        return _COMPILED[key], 0.0
+    label = label or name
+    total = 0.0
+    _listen()
+    exportable = cacheable and cache_dir not in (None, "off")
+    if exportable:
+        path = os.path.join(cache_dir, "jaxwaiter-programs", f"{name}-{disk_key(name, tree, avals, static)}.jaxprog")
+        found = _read(path) if os.path.exists(path) else None
+        if found is None:
+            with progress.phase(f"tracing {label}", kind="trace", show=show) as ph:
+                try:
+                    blob, out_tree = _export(fn, static, tree, leaves)
+                    _write(path, blob, out_tree)
+                except ImportError:  # jax.export's serialization needs the flatbuffers package
+                    exportable = False
+            total += ph.seconds
+        else:
+            blob, out_tree = found
+    if not exportable:
+        # traced and compiled here (the persistent cache still serves a cacheable program)
+        with progress.phase(f"compiling {label}", kind="compile", show=show) as ph:
+            hits0, misses0 = _CACHE_EVENTS["hits"], _CACHE_EVENTS["misses"]
+            exe = xla_jit(lambda *a: fn(*a, *static)).lower(*args).compile()
+            ph.note = "from the cache" if _CACHE_EVENTS["hits"] > hits0 and _CACHE_EVENTS["misses"] == misses0 else "compiled"
+        prog = Program(exe)
+        _COMPILED[key] = prog
+        return prog, total + ph.seconds
+    with progress.phase(f"{'loading' if found is not None else 'compiling'} {label}", kind="compile", show=show) as ph:
+        hits0, misses0 = _CACHE_EVENTS["hits"], _CACHE_EVENTS["misses"]
+        exported = jax.export.deserialize(bytearray(blob))
+        exe = jax.jit(exported.call, compiler_options=compiler_options()).lower(*leaves).compile()
+        hit = _CACHE_EVENTS["hits"] > hits0 and _CACHE_EVENTS["misses"] == misses0
+        ph.note = "from the cache" if hit else "compiled"
+    total += ph.seconds
+    prog = Program(exe, out_tree)
+    _COMPILED[key] = prog
+    return prog, total
+
+
+__all__ = ["FORMAT", "Program", "compiled", "disk_key", "source_digest"]

@@ -1,0 +1,70 @@
+"""Progress without host callbacks: the solver's iterations run in chunks of one cacheable
+program, and the chunked solve is the single-program solve."""
+
+import io
+
+import numpy as np
+
+import jaxwaiter as jw
+from jaxwaiter import progress
+from jaxwaiter.solver import driver
+from test_solver import _spinner
+
+CUP = {"position": [0.0, 0.0], "mass": 0.2, "footprint_radius": 0.03, "mu0": 0.4, "height": 0.05}
+
+
+def test_chunked_solve_with_progress_equals_the_quiet_and_the_single_program_solve(tmp_path, monkeypatch):
+    scen = _spinner(tmp_path, radius=0.2, vel=50.0, jerk=5000.0, cups=[CUP], q_goal=1.5, N=20)
+    quiet = jw.solve(scen)
+    out = io.StringIO()
+    monkeypatch.setenv("JAXWAITER_PROGRESS", "on")
+    progress.configure(stream=out)
+    try:
+        loud = jw.solve(scen, options=jw.SolverOptions(verbose=1))
+    finally:
+        progress.configure(stream=None)
+    lines = [ln for ln in out.getvalue().splitlines() if ln.strip().startswith("iter ")]
+    assert quiet.status == jw.Status.CONVERGED, quiet.message
+    # one line per evaluated iterate (the start, one per step, the converged point), in order
+    assert len(lines) == int(loud.outer_iterations) + 1, out.getvalue()
+    assert [int(ln.split()[1]) for ln in lines] == list(range(len(lines)))
+    assert all("t_e" in ln and "violation" in ln and "kkt" in ln and "mu" in ln for ln in lines)
+    # the same program, one iteration per call or all in one call: the same iterates, bit for bit
+    assert int(loud.status) == int(quiet.status) and int(loud.outer_iterations) == int(quiet.outer_iterations)
+    np.testing.assert_array_equal(np.asarray(loud.s), np.asarray(quiet.s))
+    np.testing.assert_array_equal(np.asarray(loud.v), np.asarray(quiet.v))
+    assert float(loud.kkt) == float(quiet.kkt)
+    # and the whole loop compiled as one program (``driver.run``, as ``solve_jax`` runs it)
+    from jaxwaiter.solver.solve import _default_start
+
+    opts = jw.SolverOptions()
+    s0, v0, lam0, rho0, _, _, _ = _default_start(scen, opts)
+    st = jw.jit(lambda *a: driver.run(*a, opts))(scen, s0, v0, lam0, rho0)
+    assert int(st.status) == int(quiet.status) and int(st.outer) == int(quiet.outer_iterations)
+    np.testing.assert_allclose(float(st.s[0, -1]), float(quiet.t_e), rtol=1e-12)
+    np.testing.assert_allclose(np.asarray(st.v), np.asarray(quiet.v), rtol=1e-9, atol=1e-9 * float(np.max(np.abs(st.v))))
+
+
+def test_phase_records_its_note_and_is_silent_off_a_terminal(monkeypatch):
+    monkeypatch.delenv("JAXWAITER_PROGRESS", raising=False)
+    out = io.StringIO()  # not a terminal
+    progress.configure(stream=out)
+    progress.reset()
+    try:
+        with progress.phase("compiling thing", kind="compile") as ph:
+            ph.note = "from the cache"
+        progress.update("  iter 1")
+        assert out.getvalue() == ""
+        monkeypatch.setenv("JAXWAITER_PROGRESS", "on")
+        with progress.phase("compiling other", kind="compile"):
+            pass
+        progress.update("  iter 2")
+        text = out.getvalue()
+        assert text.startswith("compiling other: ") and text.endswith("\n  iter 2\n")
+        rec = progress.history()
+        assert [p.name for p in rec] == ["compiling thing", "compiling other"] and rec[0].note == "from the cache"
+        assert progress.summary("compile", "programs").startswith("programs: 2 in ")
+        assert "1 from the cache" in progress.summary("compile", "programs")
+    finally:
+        progress.configure(stream=None)
+        progress.reset()
