@@ -126,8 +126,11 @@ class SolverOptions:
     ip_reg_tries: int = 8
     """Damping increases (x10) tried within one interior-point iteration before it gives up."""
     verbose: int = 0
-    """Progress printed from inside the compiled solver: 0 none, 1 every outer iteration
-    (t_e, violation, KKT), 2 also every inner step."""
+    """Progress of ``solve``: 0 none; 1 the compile phases and one line per iteration (t_e,
+    violation, KKT), printed by the host between calls of the compiled iterations (shown where
+    ``jaxwaiter.progress.enabled()``; the programs are those of a quiet solve, cacheable); 2 also
+    every inner step, from host callbacks inside the compiled program (for debugging: such a
+    program is never stored in the persistent compilation cache)."""
 
     def __post_init__(self):
         if not 0.0 < self.ip_hessian_nodes <= 1.0:
