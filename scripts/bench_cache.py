@@ -62,8 +62,9 @@ def main() -> None:
         cmd += ["--N", str(args.N)]
     runs = []
     try:
-        for _ in range(args.runs):
+        for i in range(args.runs):
             runs.append(one_run(cmd, env))
+            print(f"run {i + 1} done: {json.dumps({k: v for k, v in runs[-1].items() if k != 'phases'})}", flush=True)
     finally:
         shutil.rmtree(cache, ignore_errors=True)
         shutil.rmtree(work, ignore_errors=True)

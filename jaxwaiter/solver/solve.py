@@ -30,12 +30,12 @@ from ..problem import (
     terminal_residual, torques_and_wrenches,
 )
 from ..scenario.scenario import Scenario, load_scenario
-from .al import Constraints, Multipliers, SolverState, violation, zero_multipliers
+from .al import Constraints, SolverState, violation, zero_multipliers
 from . import driver
 from .init import initial_guess, rollout
 from .options import SolverOptions
 from .solution import Solution
-from .programs import _COMPILED, compiled
+from .programs import _COMPILED, compiled  # noqa: F401  (_COMPILED: the in-memory programs, cleared by tests)
 from .status import Status, stopped_at_start
 
 _CACHE_SET = False
