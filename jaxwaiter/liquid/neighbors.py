@@ -7,6 +7,10 @@ sorted by cell, and every particle looks at the 3^d cells around its own, at mos
 clipped into its edge cells (their distances stay exact); inactive particles go into a dummy
 cell that no one visits. Overflow of either fixed size is reported, never silent.
 
+``cell_table`` sorts one set of particles by cell; ``search`` finds, for any query points,
+their neighbours in such a table (the SPH asks twice: fluid particles among all particles,
+and wall particles among the fluid); ``neighbor_list`` is the all-pairs case.
+
 Shapes: x [P, d], active [P] bool, list [P, K] int32 (K = max_neighbors).
 """
 
@@ -36,6 +40,8 @@ class Grid:
     """Particles looked at per cell (overflow is reported)."""
     max_neighbors: int = static_field(default=96)
     """Length of each particle's neighbour list (overflow is reported)."""
+    max_wall_neighbors: int = static_field(default=64)
+    """Length of a wall particle's list of fluid neighbours (overflow is reported)."""
 
     @property
     def n_cells(self) -> int:
@@ -43,14 +49,15 @@ class Grid:
         return int(np.prod(self.shape))
 
 
-def make_grid(lower, upper, radius: float, max_per_cell: int = 32, max_neighbors: int = 96) -> Grid:
+def make_grid(lower, upper, radius: float, max_per_cell: int = 32, max_neighbors: int = 96,
+              max_wall_neighbors: int = 64) -> Grid:
     """A grid of cells of edge ``radius`` covering the box [lower, upper]."""
     lower = tuple(float(v) for v in lower)
     upper = tuple(float(v) for v in upper)
     if radius <= 0:
         raise ValueError(f"neighbour search radius = {radius} is invalid: > 0")
     shape = tuple(max(1, int(np.ceil((u - lo) / radius))) for lo, u in zip(lower, upper))
-    return Grid(lower, float(radius), shape, int(max_per_cell), int(max_neighbors))
+    return Grid(lower, float(radius), shape, int(max_per_cell), int(max_neighbors), int(max_wall_neighbors))
 
 
 class NeighborList(NamedTuple):
@@ -58,6 +65,15 @@ class NeighborList(NamedTuple):
 
     index: Any
     overflow: Any
+
+
+class CellTable(NamedTuple):
+    """Particles sorted by cell: ``order`` [n] particle indices in cell order, ``start`` and
+    ``counts`` [n_cells + 1] (the last cell holds the particles left out)."""
+
+    order: Any
+    start: Any
+    counts: Any
 
 
 def _cell_coords(grid: Grid, x):
@@ -71,33 +87,49 @@ def _flat(grid: Grid, c):
     return jnp.sum(c * jnp.asarray(strides)[None, :], axis=-1)
 
 
-def neighbor_list(grid: Grid, x, active, radius) -> NeighborList:
-    """Neighbours j != i of every particle i with |x_i - x_j| < radius (active ones only)."""
-    p, d = x.shape
-    kc, kn = grid.max_per_cell, grid.max_neighbors
+def cell_table(grid: Grid, x, member) -> CellTable:
+    """Sort the particles x [n, d] with ``member`` [n] True by cell (the others are left out)."""
+    n = x.shape[0]
     ncell = grid.n_cells
-    coords = _cell_coords(grid, x)
-    cid = jnp.where(active, _flat(grid, coords), ncell)
-    order = jnp.argsort(cid)
-    counts = jax.ops.segment_sum(jnp.ones(p, jnp.int32), cid, num_segments=ncell + 1)
-    start = jnp.cumsum(counts) - counts
+    cid = jnp.where(member, _flat(grid, _cell_coords(grid, x)), ncell)
+    order = jnp.argsort(cid).astype(jnp.int32)
+    counts = jax.ops.segment_sum(jnp.ones(n, jnp.int32), cid, num_segments=ncell + 1)
+    return CellTable(order, jnp.cumsum(counts) - counts, counts)
+
+
+def search(grid: Grid, table: CellTable, x, q, q_on, radius, max_neighbors: int, self_index=None):
+    """Neighbours of the query points q [Q, d] (rows with ``q_on`` [Q] False stay empty)
+    among the particles x [n, d] of ``table`` within ``radius``, excluding the particle
+    ``self_index`` [Q] of each row; returns (list [Q, max_neighbors] int32 with sentinel n,
+    overflow [] bool: a list or a cell was too short)."""
+    n, d = x.shape
+    kc, kn = grid.max_per_cell, int(max_neighbors)
+    ncell = grid.n_cells
     offs = jnp.asarray(list(itertools.product((-1, 0, 1), repeat=d)), jnp.int32)  # [3^d, d]
     shape = jnp.asarray(grid.shape, jnp.int32)
+    own = jnp.full(q.shape[0], -1, jnp.int32) if self_index is None else jnp.asarray(self_index, jnp.int32)
 
-    def one(i, ci, xi, ai):
+    def one(ci, xi, ai, si):
         nc = ci[None, :] + offs
         inside = jnp.all((nc >= 0) & (nc < shape[None, :]), axis=1)
         ncid = jnp.where(inside, _flat(grid, jnp.clip(nc, 0, shape[None, :] - 1)), ncell)
         slot = jnp.arange(kc, dtype=jnp.int32)[None, :]
-        valid = inside[:, None] & (slot < counts[ncid][:, None])
-        j = order[jnp.clip(start[ncid][:, None] + slot, 0, p - 1)].reshape(-1)
+        valid = inside[:, None] & (slot < table.counts[ncid][:, None])
+        j = table.order[jnp.clip(table.start[ncid][:, None] + slot, 0, n - 1)].reshape(-1)
         valid = valid.reshape(-1)
         r2 = jnp.sum(jnp.square(x[j] - xi[None, :]), axis=1)
-        ok = valid & (j != i) & (r2 < radius * radius) & ai
+        ok = valid & (j != si) & (r2 < radius * radius) & ai
         pos = jnp.cumsum(ok.astype(jnp.int32)) - 1
-        out = jnp.full(kn, p, jnp.int32).at[jnp.where(ok, pos, kn)].set(j.astype(jnp.int32), mode="drop")
+        out = jnp.full(kn, n, jnp.int32).at[jnp.where(ok, pos, kn)].set(j, mode="drop")
         return out, jnp.sum(ok) > kn
 
-    idx, over = jax.vmap(one)(jnp.arange(p, dtype=jnp.int32), coords, x, active)
-    overflow = jnp.any(over) | jnp.any(counts[:ncell] > kc)
-    return NeighborList(idx, overflow)
+    idx, over = jax.vmap(one)(_cell_coords(grid, q), q, q_on, own)
+    return idx, jnp.any(over) | jnp.any(table.counts[:ncell] > kc)
+
+
+def neighbor_list(grid: Grid, x, active, radius) -> NeighborList:
+    """Neighbours j != i of every particle i with |x_i - x_j| < radius (active ones only)."""
+    p = x.shape[0]
+    idx, over = search(grid, cell_table(grid, x, active), x, x, active, radius, grid.max_neighbors,
+                       jnp.arange(p, dtype=jnp.int32))
+    return NeighborList(idx, over)

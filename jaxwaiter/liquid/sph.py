@@ -14,9 +14,11 @@ Method (one concept each, all standard):
   free slip (no viscous wall term).
 - Non-inertial container frame C: per unit mass b - alpha x r - 2 omega x v - omega x (omega x r)
   with b = R^T (g - a_O) (``motion``); walls need no motion.
-- Symplectic (semi-implicit) Euler time stepping with a fixed step dt = 0.2 h / c0, in
-  blocks of ``rebuild_every`` steps sharing one neighbour list of radius 2h + skin
-  (``neighbors``; the skin is checked against the largest speed and reported).
+- Symplectic (semi-implicit) Euler time stepping with a fixed step dt = 0.2 h / c0. Neighbour
+  lists of radius 2h + skin (``neighbors``) are rebuilt whenever a fluid particle has moved
+  more than half the skin since the last build, so no pair within 2h is missed. Two lists:
+  each fluid particle's neighbours among all particles (momentum, continuity) and each wall
+  particle's fluid neighbours (wall pressure); walls never need forces of their own.
 - Spill: a fluid particle leaves the cup when it is outside the inner wall radius at or above
   the rim (z >= h_cup); its time, world position and world velocity are recorded, it is
   removed from the simulation, and its landing point follows from a ballistic flight to the
@@ -28,7 +30,8 @@ compressibility ~1 %, kernel discretisation) dominate its rounding by orders of 
 Pass dtype=jnp.float64 to ``make_system`` for a float64 run.
 
 Shapes: P = Pf + Pw particles (fluid first, then walls), d = 2 or 3 dimensions; state x, v
-[P, d], rho [P]; records per block [B, ...] with B = n_steps / rebuild_every.
+[P, d], rho [P]; records per block [B, ...] with B = n_steps / record_every. Inside the time
+loop only the Pf fluid slots are carried (walls are at rest).
 """
 
 from __future__ import annotations
@@ -44,7 +47,7 @@ from .._pytree import pytree_dataclass, static_field
 from .geometry import ConicalCup, Particles
 from .kernels import wendland_grad_factor, wendland_w
 from .motion import ContainerMotion, body_force, sample
-from .neighbors import Grid, make_grid, neighbor_list
+from .neighbors import Grid, cell_table, make_grid, search
 
 
 @pytree_dataclass
@@ -103,6 +106,8 @@ class System:
     """[] rim height (m) (inf: no spill test)."""
     grid: Grid = static_field(default=None)
     """Neighbour grid (static)."""
+    n_fluid: int = static_field(default=0)
+    """Number of fluid slots Pf (fluid particles and padding come first, walls after)."""
 
 
 class SPHState(NamedTuple):
@@ -123,8 +128,10 @@ class Records(NamedTuple):
     """Per block of steps: time ``t`` [B], fluid centre of mass ``com`` [B, d] (C frame),
     highest fluid particle ``z_max`` [B] (m, C frame), its height at the wall ``z_wall`` [B]
     (highest fluid particle within 1.5 dx of the wall), particles spilled so far
-    ``n_spilled`` [B], largest speed ``v_max`` [B] (m/s), neighbour overflow ``overflow`` [B],
-    largest first coordinate of a fluid particle ``x_front`` [B] (m, e.g. a dam-break front)."""
+    ``n_spilled`` [B], largest speed ``v_max`` [B] (m/s), neighbour overflow ``overflow`` [B]
+    (a list used in the block was too short: results not to be used), largest first
+    coordinate of a fluid particle ``x_front`` [B] (m, e.g. a dam-break front), and the
+    neighbour-list builds in the block ``rebuilds`` [B]."""
 
     t: Any
     com: Any
@@ -134,16 +141,21 @@ class Records(NamedTuple):
     v_max: Any
     overflow: Any
     x_front: Any
+    rebuilds: Any
 
 
 class SPHResult(NamedTuple):
-    """Final ``state``, the ``records``, the time step ``dt`` and ``skin_ok`` (the largest
-    relative displacement in a block stayed within the neighbour-list skin)."""
+    """Final ``state``, the ``records``, the time step ``dt``, ``skin_ok`` (at every force
+    evaluation no fluid particle had moved more than half the skin since its list was built,
+    so no neighbour within the support was missed; a run with ``skin_ok`` False, or with any
+    ``records.overflow``, must not be reported) and ``n_rebuilds`` (neighbour-list builds,
+    the first one included)."""
 
     state: SPHState
     records: Records
     dt: Any
     skin_ok: Any
+    n_rebuilds: Any
 
 
 def tait_pressure(rho, rho0, c0):
@@ -160,7 +172,8 @@ def tait_density(p, rho0, c0):
 
 def make_system(particles: Particles, params: SPHParams, *, lower, upper, gravity: float = 9.81,
                 fill_height: float | None = None, cup: ConicalCup | None = None, n_fluid_max: int | None = None,
-                max_per_cell: int | None = None, max_neighbors: int | None = None, dtype=jnp.float32) -> System:
+                max_per_cell: int | None = None, max_neighbors: int | None = None,
+                max_wall_neighbors: int | None = None, dtype=jnp.float32) -> System:
     """Assemble a ``System`` from host particles. The fluid starts at hydrostatic density for
     a free surface at ``fill_height`` (default: the top fluid particle + dx/2). ``n_fluid_max``
     pads the fluid block with inactive particles so that systems of different fillings stack
@@ -187,12 +200,14 @@ def make_system(particles: Particles, params: SPHParams, *, lower, upper, gravit
     dens = (radius / particles.dx) ** d
     kc = max_per_cell or math.ceil(1.8 * dens) + 4
     kn = max_neighbors or math.ceil((math.pi if d == 2 else 4.0 * math.pi / 3.0) * dens * 1.35) + 4
-    grid = make_grid(lower, upper, radius, kc, kn)
+    # a wall particle sees fluid on one side only: at most about half the sphere
+    kw = max_wall_neighbors or math.ceil(0.6 * kn)
+    grid = make_grid(lower, upper, radius, kc, kn, kw)
     f = lambda a: jnp.asarray(a, dtype)
     inf = float("inf")
     return System(
         f(x0), f(rho), f(mass), jnp.asarray(is_fluid), jnp.asarray(on),
-        f(cup.r_bottom if cup else inf), f(cup.r_top if cup else inf), f(cup.h_cup if cup else inf), grid,
+        f(cup.r_bottom if cup else inf), f(cup.r_top if cup else inf), f(cup.h_cup if cup else inf), grid, nmax,
     )
 
 
@@ -214,73 +229,112 @@ def initial_state(sys: System) -> SPHState:
     return SPHState(sys.x0, z, sys.rho_init, active, inf, z, z)
 
 
-def _cross(a, b):
-    return jnp.cross(a, b)
-
-
 def _fictitious(fs, x, v, dim: int):
-    """[P, d] -alpha x r - 2 omega x v - omega x (omega x r) (zero in 2-D)."""
+    """[n, d] -alpha x r - 2 omega x v - omega x (omega x r) (zero in 2-D)."""
     if dim == 2:
         return jnp.zeros_like(x)
     om = jnp.broadcast_to(fs.omega[None, :], x.shape)
     al = jnp.broadcast_to(fs.alpha[None, :], x.shape)
-    return -_cross(al, x) - 2.0 * _cross(om, v) - _cross(om, _cross(om, x))
+    return -jnp.cross(al, x) - 2.0 * jnp.cross(om, v) - jnp.cross(om, jnp.cross(om, x))
 
 
-def rates(params: SPHParams, sys: System, st: SPHState, nbr, fs, gravity):
-    """(dv/dt [P, d], drho/dt [P]) of all particles (zero for walls and inactive ones)."""
-    x, v, rho = st.x, st.v, st.rho
-    p_n, dim = x.shape
+class Lists(NamedTuple):
+    """Neighbour lists of one build: ``fluid`` [Pf, K] neighbours of each fluid slot among all
+    particles (sentinel P), ``wall`` [Pw, Kw] fluid neighbours of each wall particle (sentinel
+    Pf), the fluid positions ``x_ref`` [Pf, d] at the build, ``overflow`` [] bool."""
+
+    fluid: Any
+    wall: Any
+    x_ref: Any
+    overflow: Any
+
+
+def _radius(params: SPHParams):
+    return 2.0 * params.h * (1.0 + params.skin)
+
+
+def build_lists(params: SPHParams, sys: System, x, active) -> Lists:
+    """Neighbour lists of radius 2h + skin at the positions x [P, d]."""
+    nf = sys.n_fluid
+    grid, radius = sys.grid, _radius(params)
+    xf, af = x[:nf], active[:nf]
+    fl, o1 = search(grid, cell_table(grid, x, active), x, xf, af, radius, grid.max_neighbors,
+                    jnp.arange(nf, dtype=jnp.int32))
+    xw = x[nf:]
+    wl, o2 = search(grid, cell_table(grid, xf, af), xf, xw, jnp.ones(xw.shape[0], bool), radius,
+                    grid.max_wall_neighbors)
+    return Lists(fl, wl, xf, o1 | o2)
+
+
+def _with_sentinel(table, far, rho_col: int):
+    """Append the row that sentinel indices gather: far away, unit density, no mass."""
+    row = jnp.zeros((1, table.shape[1]), table.dtype).at[0, 0].set(far).at[0, rho_col].set(1.0)
+    return jnp.concatenate([table, row], axis=0)
+
+
+def rates(params: SPHParams, sys: System, st: SPHState, lists: Lists, fs, gravity):
+    """(dv/dt [Pf, d], drho/dt [Pf]) of the fluid slots (zero for inactive ones) and the
+    wall pressure [Pw] (Adami et al. 2012); ``st`` holds the fluid slots only."""
+    xf, vf, rhof, actf = st.x, st.v, st.rho, st.active
+    nf, dim = xf.shape
     h, rho0, c0 = params.h, params.rho0, params.c0
     eta2 = 0.01 * h * h
-    j = jnp.minimum(nbr, p_n - 1)
-    rij = x[:, None, :] - x[j]
+    far = jnp.asarray(1e3, xf.dtype)
+    b = body_force(fs, gravity)
+    xw = sys.x0[nf:]
+    pf = tait_pressure(rhof, rho0, c0)
+    on = actf.astype(xf.dtype)
+
+    # Adami wall pressure: extrapolated from the fluid neighbours, with the body force at rest
+    tf = _with_sentinel(jnp.concatenate([xf, pf[:, None], rhof[:, None], on[:, None]], 1), far, dim + 1)
+    g = tf[lists.wall]  # [Pw, Kw, d + 3]: x, p, rho, present
+    rkj = xw[:, None, :] - g[..., :dim]
+    r = jnp.sqrt(jnp.sum(rkj * rkj, axis=-1))
+    w = jnp.where((g[..., dim + 2] > 0) & (r < 2.0 * h), wendland_w(r, h, dim), 0.0)
+    bw = b[None, :] + _fictitious(fs, xw, jnp.zeros_like(xw), dim)
+    sum_w = jnp.sum(w, axis=1)
+    num = jnp.sum(w * (g[..., dim] + g[..., dim + 1] * jnp.sum(bw[:, None, :] * rkj, axis=-1)), axis=1)
+    p_wall = jnp.maximum(jnp.where(sum_w > 0, num / jnp.where(sum_w > 0, sum_w, 1.0), 0.0), 0.0)
+    rho_wall = tait_density(p_wall, rho0, c0)
+
+    # fluid rows: momentum and continuity over fluid and wall neighbours
+    m_on = sys.mass * jnp.concatenate([on, jnp.ones_like(p_wall)])
+    fl = sys.is_fluid.astype(xf.dtype)
+    cols = [jnp.concatenate([xf, xw]), jnp.concatenate([vf, jnp.zeros_like(xw)]),
+            jnp.concatenate([pf / jnp.square(rhof), p_wall / jnp.square(rho_wall)])[:, None],
+            jnp.concatenate([rhof, rho_wall])[:, None], m_on[:, None], fl[:, None]]
+    ta = _with_sentinel(jnp.concatenate(cols, 1), far, 2 * dim + 1)
+    gj = ta[lists.fluid]  # [Pf, K, 2 d + 4]: x, v, p / rho^2, rho, mass (0: absent), fluid
+    xj, vj = gj[..., :dim], gj[..., dim:2 * dim]
+    prj, rhoj, mj, flj = gj[..., 2 * dim], gj[..., 2 * dim + 1], gj[..., 2 * dim + 2], gj[..., 2 * dim + 3]
+    rij = xf[:, None, :] - xj
     r2 = jnp.sum(rij * rij, axis=-1)
     r = jnp.sqrt(r2)
-    ok = (nbr < p_n) & st.active[j] & st.active[:, None] & (r < 2.0 * h)
-    w = jnp.where(ok, wendland_w(r, h, dim), 0.0)
-    fgrad = jnp.where(ok, wendland_grad_factor(r, h, dim), 0.0)
-    grad = fgrad[..., None] * rij  # [P, K, d]
-    fl_j = sys.is_fluid[j]
-    fl_i = sys.is_fluid
-    b = body_force(fs, gravity)
-    b_all = b[None, :] + _fictitious(fs, x, jnp.zeros_like(x), dim)  # body force at rest (walls)
-
-    # Adami wall pressure: extrapolated from the fluid neighbours, with the body force
-    p = tait_pressure(rho, rho0, c0)
-    wf = w * fl_j
-    sum_w = jnp.sum(wf, axis=1)
-    hyd = jnp.sum(wf * rho[j] * jnp.sum(b_all[:, None, :] * rij, axis=-1), axis=1)
-    p_wall = jnp.where(sum_w > 0, (jnp.sum(wf * p[j], axis=1) + hyd) / jnp.where(sum_w > 0, sum_w, 1.0), 0.0)
-    p_wall = jnp.maximum(p_wall, 0.0)
-    p_eff = jnp.where(fl_i, p, p_wall)
-    rho_eff = jnp.where(fl_i, rho, tait_density(p_wall, rho0, c0))
-
-    pj, rhoj, mj = p_eff[j], rho_eff[j], sys.mass[j]
-    vj = jnp.where(fl_j[..., None], v[j], 0.0)
-    vij = v[:, None, :] - vj
-    coef = -mj * (p_eff[:, None] / jnp.square(rho_eff[:, None]) + pj / jnp.square(rhoj))
-    rhobar = 0.5 * (rho_eff[:, None] + rhoj)
+    fgrad = jnp.where((mj > 0) & (r < 2.0 * h), wendland_grad_factor(r, h, dim), 0.0)
+    grad = fgrad[..., None] * rij  # [Pf, K, d]
+    rhoi = rhof[:, None]
+    vij = vf[:, None, :] - vj
+    coef = -mj * ((pf / jnp.square(rhof))[:, None] + prj)
     mu = jnp.sum(vij * rij, axis=-1) / (r2 + eta2)
-    visc_art = mj * params.alpha * c0 * h * mu / rhobar  # -m_j Pi_ij, Pi = -alpha c h mu / rhobar
+    visc_art = mj * params.alpha * c0 * h * mu / (0.5 * (rhoi + rhoj))  # -m_j Pi_ij
     rdotg = fgrad * r2  # r_ij . grad W <= 0
-    lam = mj * (rho_eff[:, None] + rhoj) * params.nu / (rho_eff[:, None] * rhoj) * rdotg / (r2 + eta2)
-    acc = jnp.sum((coef + visc_art * fl_j)[..., None] * grad, axis=1)
-    acc = acc + jnp.sum((lam * fl_j)[..., None] * vij, axis=1)
-    acc = acc + b[None, :] + _fictitious(fs, x, v, dim)
-
-    drho = rho_eff * jnp.sum(mj / rhoj * jnp.sum(vij * grad, axis=-1), axis=1)
+    lam = mj * (rhoi + rhoj) * params.nu / (rhoi * rhoj) * rdotg / (r2 + eta2)
+    acc = jnp.sum((coef + visc_art * flj)[..., None] * grad + (lam * flj)[..., None] * vij, axis=1)
+    acc = acc + b[None, :] + _fictitious(fs, xf, vf, dim)
     # density difference minus its hydrostatic part (Fourtakas et al. 2019), so that the
     # diffusion leaves a hydrostatic column alone
-    d_hyd = -rho0 * jnp.sum(b_all[:, None, :] * rij, axis=-1) * rho0 / (rho0 * c0 * c0)
-    diff = 2.0 * (rhoj - rho_eff[:, None] - d_hyd) * (-rdotg) / (r2 + eta2)
-    drho = drho + params.delta * h * c0 * jnp.sum(mj / rhoj * diff * fl_j, axis=1)
-    live = (fl_i & st.active)
-    return jnp.where(live[:, None], acc, 0.0), jnp.where(live, drho, 0.0)
+    bf = b[None, :] + _fictitious(fs, xf, jnp.zeros_like(xf), dim)
+    d_hyd = -jnp.sum(bf[:, None, :] * rij, axis=-1) * rho0 / (c0 * c0)
+    diff = 2.0 * (rhoj - rhoi - d_hyd) * (-rdotg) / (r2 + eta2)
+    mrj = mj / rhoj
+    drho = rhof * jnp.sum(mrj * jnp.sum(vij * grad, axis=-1), axis=1)
+    drho = drho + params.delta * h * c0 * jnp.sum(mrj * diff * flj, axis=1)
+    return jnp.where(actf[:, None], acc, 0.0), jnp.where(actf, drho, 0.0), p_wall
 
 
 def _spill(sys: System, st: SPHState, t, fs, dx):
-    """Mark fluid particles that left the cup over the rim (or through the wall)."""
+    """Mark fluid particles that left the cup over the rim (or through the wall); ``st``
+    holds the fluid slots."""
     x = st.x
     dim = x.shape[1]
     if dim == 2:
@@ -288,7 +342,7 @@ def _spill(sys: System, st: SPHState, t, fs, dx):
     rxy = jnp.sqrt(jnp.sum(jnp.square(x[:, :2]), axis=1))
     zc = jnp.clip(x[:, 2], 0.0, sys.h_cup)
     r_in = sys.r_bottom + (sys.r_top - sys.r_bottom) * zc / sys.h_cup
-    out = sys.is_fluid & st.active & (rxy > r_in + 0.5 * dx) & (x[:, 2] >= sys.h_cup - 0.5 * dx)
+    out = st.active & (rxy > r_in + 0.5 * dx) & (x[:, 2] >= sys.h_cup - 0.5 * dx)
     pos_w = fs.pos[None, :] + x @ fs.rot.T
     vel_w = fs.vel[None, :] + (jnp.cross(jnp.broadcast_to(fs.omega[None, :], x.shape), x) + st.v) @ fs.rot.T
     return SPHState(
@@ -299,56 +353,121 @@ def _spill(sys: System, st: SPHState, t, fs, dx):
     )
 
 
-def simulate(params: SPHParams, sys: System, motion: ContainerMotion, n_blocks: int, rebuild_every: int = 10) -> SPHResult:
-    """Run n_blocks x rebuild_every steps from rest. Pure JAX: jit / vmap over ``sys`` (and
-    ``motion``), e.g. ``jax.vmap(simulate, (None, 0, None, None, None))`` over fillings."""
+def _fluid_part(sys: System, st: SPHState) -> SPHState:
+    return SPHState(*(a[:sys.n_fluid] for a in st))
+
+
+def _full(sys: System, st: SPHState) -> SPHState:
+    """The state of all particles from the fluid slots' (walls at rest, at rest density)."""
+    nf = sys.n_fluid
+    xw = sys.x0[nf:]
+    z = jnp.zeros_like(xw)
+    inf = jnp.full(xw.shape[0], jnp.inf, xw.dtype)
+    cat = lambda a, b: jnp.concatenate([a, b])
+    return SPHState(cat(st.x, xw), cat(st.v, z), cat(st.rho, sys.rho_init[nf:]),
+                    cat(st.active, jnp.ones(xw.shape[0], bool)), cat(st.spill_time, inf),
+                    cat(st.spill_pos, z), cat(st.spill_vel, z))
+
+
+def _block_records(params: SPHParams, sys: System, st: SPHState, t):
+    """Records of one block from the fluid slots' state (all but overflow and rebuilds)."""
+    dim = st.x.shape[1]
+    fluid = st.active
+    wsum = jnp.maximum(jnp.sum(fluid), 1)
+    com = jnp.sum(jnp.where(fluid[:, None], st.x, 0.0), axis=0) / wsum
+    z = st.x[:, -1]
+    zmax = jnp.max(jnp.where(fluid, z, -jnp.inf))
+    if dim == 3:
+        rxy = jnp.sqrt(jnp.sum(jnp.square(st.x[:, :2]), axis=1))
+        zc = jnp.clip(z, 0.0, sys.h_cup)
+        r_in = sys.r_bottom + (sys.r_top - sys.r_bottom) * zc / sys.h_cup
+        near = fluid & (rxy > r_in - 1.5 * params.dx)
+        zwall = jnp.max(jnp.where(near, z, -jnp.inf))
+    else:
+        zwall = zmax
+    nsp = jnp.sum(jnp.isfinite(st.spill_time))
+    vmax = jnp.max(jnp.where(fluid, jnp.sqrt(jnp.sum(st.v * st.v, axis=1)), 0.0))
+    xf = jnp.max(jnp.where(fluid, st.x[:, 0], -jnp.inf))
+    return t, com, zmax, zwall, nsp, vmax, xf
+
+
+def simulate(params: SPHParams, sys: System, motion: ContainerMotion, n_blocks: int, record_every: int = 10,
+             rebuild: int | None = None) -> SPHResult:
+    """Run n_blocks x record_every steps from rest, one record per block.
+
+    Neighbour lists: with ``rebuild=None`` (default) they are rebuilt before any step at which
+    a fluid particle has moved more than half the skin since the last build, so no pair within
+    the support 2h is ever missed (``skin_ok`` is True by construction; ``n_rebuilds`` counts
+    the builds). ``rebuild=n`` rebuilds every n steps instead and ``skin_ok`` reports whether
+    that stayed within the skin (a run with ``skin_ok`` False may have missed neighbours, and
+    its results must not be used).
+
+    ``sys`` is one system or several stacked along a leading axis (``stack_systems``); a
+    stack runs as one batch whose lists are rebuilt together, and every result has the batch
+    axis first (as under vmap). ``jax.vmap(simulate, (None, 0, None, None, None))`` gives the
+    same numbers but rebuilds at every step (vmap turns the rebuild decision into a select):
+    pass the stack instead."""
+    batched = sys.x0.ndim == 3
     dtype = sys.x0.dtype
     params = jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype), params)
     motion = jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype), motion)
     dt = params.dt
-    dim = sys.x0.shape[1]
-    radius = 2.0 * params.h * (1.0 + params.skin)
+    half_skin = params.h * params.skin  # half of the skin 2 h skin
     gravity = motion.gravity
+    n_steps = n_blocks * record_every
+    ts = jnp.arange(n_steps + 1, dtype=dtype) * dt
+    fs_all = jax.vmap(sample, (None, 0))(motion, ts)
+    now = jax.tree_util.tree_map(lambda a: a[:-1].reshape((n_blocks, record_every) + a.shape[1:]), fs_all)
+    nxt = jax.tree_util.tree_map(lambda a: a[1:].reshape((n_blocks, record_every) + a.shape[1:]), fs_all)
+    tb = ts[1:].reshape(n_blocks, record_every)
 
-    def block(carry, b):
-        st, t = carry
-        nl = neighbor_list(sys.grid, st.x, st.active, radius)
+    bmap = (lambda f, axes: jax.vmap(f, axes)) if batched else (lambda f, axes: f)
+    build = bmap(lambda sy, st: build_lists(params, sy, _full(sy, st).x, _full(sy, st).active), (0, 0))
 
-        def step(c, _):
-            st, t = c
-            fs = sample(motion, t)
-            acc, drho = rates(params, sys, st, nl.index, fs, gravity)
-            v = st.v + dt * acc
-            x = st.x + dt * jnp.where((sys.is_fluid & st.active)[:, None], v, 0.0)
-            st = SPHState(x, v, st.rho + dt * drho, st.active, st.spill_time, st.spill_pos, st.spill_vel)
-            st = _spill(sys, st, t + dt, sample(motion, t + dt), params.dx)
-            return (st, t + dt), None
+    def advance(sy, st, lists, fs, fs1, t1):
+        acc, drho, _ = rates(params, sy, st, lists, fs, gravity)
+        v = st.v + dt * acc
+        x = st.x + dt * jnp.where(st.active[:, None], v, 0.0)
+        st = SPHState(x, v, st.rho + dt * drho, st.active, st.spill_time, st.spill_pos, st.spill_vel)
+        return _spill(sy, st, t1, fs1, params.dx)
 
-        (st, t), _ = jax.lax.scan(step, (st, t), jnp.arange(rebuild_every))
-        fluid = sys.is_fluid & st.active
-        wsum = jnp.maximum(jnp.sum(fluid), 1)
-        com = jnp.sum(jnp.where(fluid[:, None], st.x, 0.0), axis=0) / wsum
-        z = st.x[:, -1]
-        zmax = jnp.max(jnp.where(fluid, z, -jnp.inf))
-        if dim == 3:
-            rxy = jnp.sqrt(jnp.sum(jnp.square(st.x[:, :2]), axis=1))
-            zc = jnp.clip(z, 0.0, sys.h_cup)
-            r_in = sys.r_bottom + (sys.r_top - sys.r_bottom) * zc / sys.h_cup
-            near = fluid & (rxy > r_in - 1.5 * params.dx)
-            zwall = jnp.max(jnp.where(near, z, -jnp.inf))
-        else:
-            zwall = zmax
-        nsp = jnp.sum(jnp.isfinite(st.spill_time))
-        vmax = jnp.max(jnp.where(fluid, jnp.sqrt(jnp.sum(st.v * st.v, axis=1)), 0.0))
-        xf = jnp.max(jnp.where(fluid, st.x[:, 0], -jnp.inf))
-        rec = Records(t, com, zmax, zwall, nsp, vmax, nl.overflow, xf)
-        return (st, t), rec
+    advance_b = bmap(advance, (0, 0, 0, None, None, None))
+    disp_b = bmap(lambda st, lists: jnp.max(jnp.where(st.active, jnp.sum(jnp.square(st.x - lists.x_ref), axis=1), 0.0)),
+                  (0, 0))
+    records_b = bmap(lambda sy, st, t: _block_records(params, sy, st, t), (0, 0, None))
 
-    st0 = initial_state(sys)
-    (st, _), rec = jax.lax.scan(block, (st0, jnp.zeros((), sys.x0.dtype)), jnp.arange(n_blocks))
-    skin = 2.0 * params.h * params.skin
-    skin_ok = jnp.all(2.0 * rec.v_max * dt * rebuild_every < skin)
-    return SPHResult(st, rec, dt, skin_ok)
+    def step(c, xs):
+        st, lists, k, n_reb, over, d2max = c
+        fs, fs1, t1 = xs
+        d2 = jnp.max(disp_b(st, lists))
+        need = d2 > half_skin * half_skin if rebuild is None else (k > 0) & (k % rebuild == 0)
+        lists = jax.lax.cond(need, lambda: build(sys, st), lambda: lists)
+        d2 = jnp.where(need, 0.0, d2)
+        over = over | jnp.any(lists.overflow)
+        st = advance_b(sys, st, lists, fs, fs1, t1)
+        return (st, lists, k + 1, n_reb + need.astype(jnp.int32), over, jnp.maximum(d2max, d2)), None
+
+    def block(c, xs):
+        st, lists, k, n_reb, _over, d2max = c
+        c, _ = jax.lax.scan(step, (st, lists, k, n_reb, jnp.zeros((), bool), d2max), xs)
+        rec = records_b(sys, c[0], xs[2][-1])
+        return c, rec + (c[4], c[3] - n_reb)
+
+    st0 = bmap(lambda sy: _fluid_part(sy, initial_state(sy)), (0,))(sys)
+    lists0 = build(sys, st0)
+    c0 = (st0, lists0, jnp.zeros((), jnp.int32), jnp.ones((), jnp.int32), jnp.any(lists0.overflow), jnp.zeros((), dtype))
+    c, rec = jax.lax.scan(block, c0, (now, nxt, tb))
+    st, _lists, _k, n_reb, _over, d2max = c
+    t, com, zmax, zwall, nsp, vmax, xf, overflow, reb = rec
+    skin_ok = d2max <= half_skin * half_skin
+    if batched:
+        nb = sys.x0.shape[0]
+        bc = lambda a: jnp.broadcast_to(a, (nb,) + a.shape)
+        sw = lambda a: jnp.swapaxes(a, 0, 1)  # [B, nb, ...] -> [nb, B, ...]
+        records = Records(bc(t), sw(com), sw(zmax), sw(zwall), sw(nsp), sw(vmax), bc(overflow), sw(xf), bc(reb))
+        return SPHResult(jax.vmap(_full)(sys, st), records, bc(dt), bc(skin_ok), bc(n_reb))
+    records = Records(t, com, zmax, zwall, nsp, vmax, overflow, xf, reb)
+    return SPHResult(_full(sys, st), records, dt, skin_ok, n_reb)
 
 
 def landing_points(st: SPHState, ground: float = 0.0, g: float = 9.81):
