@@ -37,6 +37,39 @@ def test_neighbor_list_matches_brute_force():
     assert bool(neighbors.neighbor_list(small, jnp.asarray(x), jnp.asarray(active), radius).overflow)
 
 
+def test_sph_lists_match_brute_force():
+    """The SPH's two lists: each fluid slot's neighbours among all particles (itself and
+    spilled particles excluded) and each wall particle's fluid neighbours, within 2h + skin."""
+    dx = 0.004
+    par = sph.SPHParams(dx=dx)
+    cup = geometry.ConicalCup(0.01, 0.012, 0.02)
+    parts = geometry.cup_particles(cup, 0.012, dx)
+    r = cup.r_top + 4 * dx
+    sy = sph.make_system(parts, par, lower=(-r, -r, -4 * dx), upper=(r, r, 0.03), cup=cup)
+    rng = np.random.default_rng(1)
+    nf = sy.n_fluid
+    x = np.asarray(sy.x0).copy()
+    x[:nf] += rng.uniform(-0.3 * dx, 0.3 * dx, (nf, 3))
+    active = np.ones(len(x), bool)
+    active[rng.choice(nf, 10, replace=False)] = False
+    lists = sph.build_lists(par, sy, jnp.asarray(x, jnp.float32), jnp.asarray(active))
+    assert not bool(lists.overflow)
+    radius = 2.0 * float(par.h) * (1.0 + par.skin)
+    dist = np.linalg.norm(x[:nf, None] - x[None], axis=-1)
+    want = (dist < radius) & active[None, :] & active[:nf, None]
+    want[np.arange(nf), np.arange(nf)] = False
+    got = np.zeros_like(want)
+    for i, row in enumerate(np.asarray(lists.fluid)):
+        got[i, row[row < len(x)]] = True
+    np.testing.assert_array_equal(got, want)
+    dist_w = np.linalg.norm(x[nf:, None] - x[None, :nf], axis=-1)
+    want_w = (dist_w < radius) & active[None, :nf]
+    got_w = np.zeros_like(want_w)
+    for k, row in enumerate(np.asarray(lists.wall)):
+        got_w[k, row[row < nf]] = True
+    np.testing.assert_array_equal(got_w, want_w)
+
+
 def test_hydrostatic_pressure_still_column_2d():
     """Still 2-D column, H = 0.1 m, dx = H / 20, 0.3 s: p = rho g (H - y) within 5 % of rho g H
     (mean abs error below the top two layers), slope within 5 % of rho g, fluid at rest."""
@@ -104,8 +137,36 @@ def test_spill_detection_and_ballistic_landing():
     assert np.all(np.isnan(land[~spilled]))
 
 
+def test_adaptive_rebuild_keeps_every_neighbour_and_equals_rebuilding_every_step():
+    """A 2-D column (dx = 5 mm) in a container accelerating at 60 m/s^2 reaches 2.5 m/s in
+    400 steps, so particles move farther than half the skin within 10 steps: a fixed rebuild
+    every 10 steps fails its own check (skin_ok False). The adaptive rebuild passes, rebuilds
+    more than once but far less often than every step, and gives the same flow as a run that
+    rebuilds before every step (positions within 1e-6 m = 0.02 % of dx, densities 1e-4)."""
+    a = 0.05
+    dx = a / 10
+    par = sph.SPHParams(dx=dx, c0=10.0 * math.sqrt(2 * 9.81 * 2 * a), alpha=0.1)
+    parts = geometry.box_particles_2d(4 * a, 2.5 * a, a, 2 * a, dx)
+    sy = sph.make_system(parts, par, lower=(-4 * dx, -4 * dx), upper=(4 * a + 4 * dx, 2.6 * a))
+    run = jax.jit(sph.simulate, static_argnums=(3, 4, 5))
+    mo = motion.at_rest(2, acc=[-60.0, 0.0])
+    fixed = run(par, sy, mo, 40, 10, 10)
+    adaptive = run(par, sy, mo, 40, 10, None)
+    every = run(par, sy, mo, 40, 10, 1)
+    assert not bool(fixed.skin_ok)
+    assert bool(adaptive.skin_ok) and bool(every.skin_ok)
+    assert not bool(jnp.any(adaptive.records.overflow)) and not bool(jnp.any(every.records.overflow))
+    n_adaptive = int(adaptive.n_rebuilds)
+    assert 5 < n_adaptive < 200 and int(every.n_rebuilds) == 400
+    assert int(jnp.sum(adaptive.records.rebuilds)) == n_adaptive - 1  # the first build is before block 0
+    assert float(adaptive.records.v_max[-1]) > 2.0
+    np.testing.assert_allclose(np.asarray(adaptive.state.x), np.asarray(every.state.x), rtol=0, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(adaptive.state.rho), np.asarray(every.state.rho), rtol=1e-4)
+
+
 def test_vmap_over_fillings_equals_single_runs():
-    """Fillings padded to one particle count and vmapped give the single runs' results."""
+    """Fillings padded to one particle count, run as one stacked batch (and under vmap), give
+    the single runs' results."""
     cup = geometry.ConicalCup(0.01, 0.012, 0.02)
     dx = 0.0025
     par = sph.SPHParams(dx=dx, c0=6.0, alpha=0.1)
@@ -113,11 +174,16 @@ def test_vmap_over_fillings_equals_single_runs():
     stacked, counts = validation.stack_fillings(cup, fills, dx, par, upper_z=0.03)
     mo = validation.pulse_motion(2.0, 0.02, 0.1)
     run = jax.jit(sph.simulate, static_argnums=(3, 4))
-    batched = jax.jit(jax.vmap(sph.simulate, (None, 0, None, None, None)), static_argnums=(3, 4))(par, stacked, mo, 6, 5)
+    vmapped = jax.jit(jax.vmap(sph.simulate, (None, 0, None, None, None)), static_argnums=(3, 4))(par, stacked, mo, 6, 5)
+    batched = run(par, stacked, mo, 6, 5)
+    assert batched.state.x.shape == vmapped.state.x.shape and batched.dt.shape == (2,)
+    assert np.all(np.asarray(batched.skin_ok))
     for i in range(2):
         one = jax.tree_util.tree_map(lambda a, i=i: a[i], stacked)
         single = run(par, one, mo, 6, 5)
-        np.testing.assert_allclose(np.asarray(batched.records.com[i]), np.asarray(single.records.com), atol=2e-6)
+        for res in (batched, vmapped):
+            np.testing.assert_allclose(np.asarray(res.records.com[i]), np.asarray(single.records.com), atol=2e-6)
+            np.testing.assert_allclose(np.asarray(res.state.x[i]), np.asarray(single.state.x), atol=2e-6)
         assert int(jnp.sum(one.fluid_on)) == counts[i]
 
 

@@ -42,6 +42,8 @@ class Grid:
     """Length of each particle's neighbour list (overflow is reported)."""
     max_wall_neighbors: int = static_field(default=64)
     """Length of a wall particle's list of fluid neighbours (overflow is reported)."""
+    max_wet_walls: int = static_field(default=0)
+    """Wall particles with fluid neighbours kept per build (0: all walls; overflow is reported)."""
 
     @property
     def n_cells(self) -> int:
@@ -50,14 +52,15 @@ class Grid:
 
 
 def make_grid(lower, upper, radius: float, max_per_cell: int = 32, max_neighbors: int = 96,
-              max_wall_neighbors: int = 64) -> Grid:
+              max_wall_neighbors: int = 64, max_wet_walls: int = 0) -> Grid:
     """A grid of cells of edge ``radius`` covering the box [lower, upper]."""
     lower = tuple(float(v) for v in lower)
     upper = tuple(float(v) for v in upper)
     if radius <= 0:
         raise ValueError(f"neighbour search radius = {radius} is invalid: > 0")
     shape = tuple(max(1, int(np.ceil((u - lo) / radius))) for lo, u in zip(lower, upper))
-    return Grid(lower, float(radius), shape, int(max_per_cell), int(max_neighbors), int(max_wall_neighbors))
+    return Grid(lower, float(radius), shape, int(max_per_cell), int(max_neighbors), int(max_wall_neighbors),
+                int(max_wet_walls))
 
 
 class NeighborList(NamedTuple):

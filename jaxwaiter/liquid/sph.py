@@ -173,11 +173,15 @@ def tait_density(p, rho0, c0):
 def make_system(particles: Particles, params: SPHParams, *, lower, upper, gravity: float = 9.81,
                 fill_height: float | None = None, cup: ConicalCup | None = None, n_fluid_max: int | None = None,
                 max_per_cell: int | None = None, max_neighbors: int | None = None,
-                max_wall_neighbors: int | None = None, dtype=jnp.float32) -> System:
+                max_wall_neighbors: int | None = None, max_wet_walls: int | None = None,
+                dtype=jnp.float32) -> System:
     """Assemble a ``System`` from host particles. The fluid starts at hydrostatic density for
     a free surface at ``fill_height`` (default: the top fluid particle + dx/2). ``n_fluid_max``
     pads the fluid block with inactive particles so that systems of different fillings stack
-    (``stack_systems``) for vmap. ``lower``/``upper``: the neighbour grid's box (C frame)."""
+    (``stack_systems``) for vmap. ``lower``/``upper``: the neighbour grid's box (C frame).
+    ``max_wet_walls``: compute the wall pressure only for this many wall particles, those with
+    fluid within 2h + skin at each build (default: all walls; more wet walls than this is
+    reported as overflow)."""
     fluid, wall = np.asarray(particles.fluid, float), np.asarray(particles.wall, float)
     d = fluid.shape[1]
     nf = len(fluid)
@@ -202,7 +206,7 @@ def make_system(particles: Particles, params: SPHParams, *, lower, upper, gravit
     kn = max_neighbors or math.ceil((math.pi if d == 2 else 4.0 * math.pi / 3.0) * dens * 1.35) + 4
     # a wall particle sees fluid on one side only: at most about half the sphere
     kw = max_wall_neighbors or math.ceil(0.6 * kn)
-    grid = make_grid(lower, upper, radius, kc, kn, kw)
+    grid = make_grid(lower, upper, radius, kc, kn, kw, max_wet_walls or 0)
     f = lambda a: jnp.asarray(a, dtype)
     inf = float("inf")
     return System(
@@ -240,11 +244,14 @@ def _fictitious(fs, x, v, dim: int):
 
 class Lists(NamedTuple):
     """Neighbour lists of one build: ``fluid`` [Pf, K] neighbours of each fluid slot among all
-    particles (sentinel P), ``wall`` [Pw, Kw] fluid neighbours of each wall particle (sentinel
-    Pf), the fluid positions ``x_ref`` [Pf, d] at the build, ``overflow`` [] bool."""
+    particles (sentinel P), ``wall`` [W, Kw] fluid neighbours (sentinel Pf) of the wall
+    particles ``wet`` [W] (indices into the walls, sentinel Pw; all walls unless
+    ``Grid.max_wet_walls`` is set), the fluid positions ``x_ref`` [Pf, d] at the build,
+    ``overflow`` [] bool."""
 
     fluid: Any
     wall: Any
+    wet: Any
     x_ref: Any
     overflow: Any
 
@@ -261,9 +268,17 @@ def build_lists(params: SPHParams, sys: System, x, active) -> Lists:
     fl, o1 = search(grid, cell_table(grid, x, active), x, xf, af, radius, grid.max_neighbors,
                     jnp.arange(nf, dtype=jnp.int32))
     xw = x[nf:]
-    wl, o2 = search(grid, cell_table(grid, xf, af), xf, xw, jnp.ones(xw.shape[0], bool), radius,
+    pw = xw.shape[0]
+    wl, o2 = search(grid, cell_table(grid, xf, af), xf, xw, jnp.ones(pw, bool), radius,
                     grid.max_wall_neighbors)
-    return Lists(fl, wl, xf, o1 | o2)
+    if 0 < grid.max_wet_walls < pw:
+        wet = jnp.any(wl < nf, axis=1)
+        idx = jnp.nonzero(wet, size=grid.max_wet_walls, fill_value=pw)[0].astype(jnp.int32)
+        wl = jnp.concatenate([wl, jnp.full((1, wl.shape[1]), nf, wl.dtype)])[idx]
+        o2 = o2 | (jnp.sum(wet) > grid.max_wet_walls)
+    else:
+        idx = jnp.arange(pw, dtype=jnp.int32)
+    return Lists(fl, wl, idx, xf, o1 | o2)
 
 
 def _with_sentinel(table, far, rho_col: int):
@@ -282,19 +297,24 @@ def rates(params: SPHParams, sys: System, st: SPHState, lists: Lists, fs, gravit
     far = jnp.asarray(1e3, xf.dtype)
     b = body_force(fs, gravity)
     xw = sys.x0[nf:]
+    pw = xw.shape[0]
+    compact = lists.wet.shape[0] < pw
+    xk = jnp.concatenate([xw, jnp.full((1, dim), far, xw.dtype)])[lists.wet] if compact else xw
     pf = tait_pressure(rhof, rho0, c0)
     on = actf.astype(xf.dtype)
 
     # Adami wall pressure: extrapolated from the fluid neighbours, with the body force at rest
     tf = _with_sentinel(jnp.concatenate([xf, pf[:, None], rhof[:, None], on[:, None]], 1), far, dim + 1)
-    g = tf[lists.wall]  # [Pw, Kw, d + 3]: x, p, rho, present
-    rkj = xw[:, None, :] - g[..., :dim]
+    g = tf[lists.wall]  # [W, Kw, d + 3]: x, p, rho, present
+    rkj = xk[:, None, :] - g[..., :dim]
     r = jnp.sqrt(jnp.sum(rkj * rkj, axis=-1))
     w = jnp.where((g[..., dim + 2] > 0) & (r < 2.0 * h), wendland_w(r, h, dim), 0.0)
-    bw = b[None, :] + _fictitious(fs, xw, jnp.zeros_like(xw), dim)
+    bw = b[None, :] + _fictitious(fs, xk, jnp.zeros_like(xk), dim)
     sum_w = jnp.sum(w, axis=1)
     num = jnp.sum(w * (g[..., dim] + g[..., dim + 1] * jnp.sum(bw[:, None, :] * rkj, axis=-1)), axis=1)
     p_wall = jnp.maximum(jnp.where(sum_w > 0, num / jnp.where(sum_w > 0, sum_w, 1.0), 0.0), 0.0)
+    if compact:  # walls without fluid within 2h + skin have no pressure
+        p_wall = jnp.zeros(pw, p_wall.dtype).at[lists.wet].set(p_wall, mode="drop")
     rho_wall = tait_density(p_wall, rho0, c0)
 
     # fluid rows: momentum and continuity over fluid and wall neighbours

@@ -83,17 +83,21 @@ def sloshing_frequency(cup: geometry.ConicalCup, fill: float, dx: float, t_end: 
     return damped_sine_frequency(t[sel], cx[sel]), t, cx, res
 
 
-def stack_fillings(cup: geometry.ConicalCup, fills, dx: float, par: sph.SPHParams, upper_z=None, dtype=jnp.float32):
+def stack_fillings(cup: geometry.ConicalCup, fills, dx: float, par: sph.SPHParams, upper_z=None, dtype=jnp.float32,
+                   wet_wall_fraction: float | None = None):
     """Systems for several filling heights padded to one particle count and stacked for vmap
-    (walls up to the rim); returns (System with a leading axis, fluid counts)."""
+    (walls up to the rim); returns (System with a leading axis, fluid counts).
+    ``wet_wall_fraction``: the wall pressure is computed for at most this fraction of the
+    wall particles (``make_system``'s ``max_wet_walls``; default all)."""
     fluids = [geometry.cup_fluid(cup, float(h), dx, float(par.rho0)) for h in fills]
     nmax = max(len(f[0]) for f in fluids)
     wall = geometry.cup_walls(cup, dx)
     r = cup.r_top + 4 * dx
     top = cup.h_cup + 6 * dx if upper_z is None else upper_z
+    wet = None if wet_wall_fraction is None else max(1, math.ceil(wet_wall_fraction * len(wall)))
     systems = [
         sph.make_system(geometry.Particles(f, wall, m, dx), par, lower=(-r, -r, -4 * dx), upper=(r, r, top),
-                        fill_height=float(h), cup=cup, n_fluid_max=nmax, dtype=dtype)
+                        fill_height=float(h), cup=cup, n_fluid_max=nmax, max_wet_walls=wet, dtype=dtype)
         for (f, m), h in zip(fluids, fills)
     ]
     return sph.stack_systems(systems), [len(f[0]) for f in fluids]
