@@ -594,6 +594,9 @@ def _cmd_slosh(args) -> int:
     for name, c in result.get("sph", {}).items():
         print(f"SPH {name}: dx {args.dx * 1e3:.1f} mm, {c['steps']} steps in {c['wall_s_incl_compile']:.1f} s; "
               f"h_crit in ({c['h_crit_bracket'][0]}, {c['h_crit_bracket'][1]}]")
+        if not c.get("sound", True):
+            print(f"jaxwaiter: warning: SPH {name} failed its neighbour-list check (skin or list overflow): "
+                  "its spill figures are not results", file=sys.stderr)
         for f in c["fills"]:
             ts = f"{f['first_spill_time']:.3f} s" if f["first_spill_time"] is not None else "-"
             print(f"  fill {f['fill'] * 1e3:5.1f} mm: {f['n_spilled']:5d} of {f['n_fluid']} particles spilled, first at {ts}")

@@ -43,7 +43,9 @@ def run_case(motion_file, fills, dx, vibration, t_after, dtype_name="float32"):
     t_end = t_e + t_after
     rebuild = 10
     nb = int(np.ceil(t_end / float(par.dt) / rebuild))
-    f = jax.jit(jax.vmap(sph.simulate, (None, 0, None, None, None)), static_argnums=(3, 4))
+    # the stacked fillings run as one batch (sph.simulate decides the adaptive list rebuilds for
+    # the batch; under jax.vmap that decision would become a select and rebuild every step)
+    f = jax.jit(sph.simulate, static_argnums=(3, 4))
     t0 = time.perf_counter()
     res = jax.block_until_ready(f(par, stacked, mo, nb, rebuild))
     wall = time.perf_counter() - t0
@@ -66,6 +68,9 @@ def run_case(motion_file, fills, dx, vibration, t_after, dtype_name="float32"):
     return {"motion": os.path.basename(motion_file), "t_e": t_e, "t_end": t_end, "dx": dx, "dt": float(res.dt[0]),
                 "steps": steps, "particles_total": n_part, "wall_s_incl_compile": wall,
                 "particle_steps_per_s": n_part * steps / wall, "skin_ok": bool(np.all(np.asarray(res.skin_ok))),
+                "n_rebuilds": int(np.max(np.asarray(res.n_rebuilds))),
+                # a run that missed neighbours (skin) or dropped some (fixed list sizes) is no result
+                "sound": bool(np.all(np.asarray(res.skin_ok))) and not any(f["overflow"] for f in out),
                 "vibration": vibration, "fills": out}
 
 
