@@ -25,12 +25,10 @@ import jaxwaiter  # noqa: E402,F401
 
 
 def pytest_report_header(config):
-    from jaxwaiter.solver.solve import MAP_COUNT_NEEDED, check_map_count
+    from jaxwaiter import _cache
 
-    limit = check_map_count()  # also warns when it is too low
-    low = limit is not None and limit < MAP_COUNT_NEEDED
-    note = f"  (below {MAP_COUNT_NEEDED}: XLA may abort after a few compiles; see README)" if low else ""
-    return f"jaxwaiter compilation cache: {os.environ['JAXWAITER_CACHE_DIR']}; vm.max_map_count = {limit}{note}"
+    return (f"jaxwaiter compilation cache: {os.environ['JAXWAITER_CACHE_DIR']}; vm.max_map_count = {_cache.map_limit()}, "
+            f"compiled programs kept under {_cache.info()['budget']} mappings")
 
 
 def pytest_sessionfinish(session, exitstatus):
@@ -68,13 +66,6 @@ def _release_compiled_programs():
     22,000 mappings; README, "Memory mappings"). The next file loads what it needs again from the
     session's persistent compilation cache."""
     yield
-    import gc
+    from jaxwaiter import _cache
 
-    from jaxwaiter.solver import solve as _solve
-    from jaxwaiter.studies import sensitivities as _sens
-    from jaxwaiter.studies import sweep as _sweep
-
-    for cache in (_solve._COMPILED, _sens._FNS, _sweep._BATCHED, _sweep._SCENARIOS):
-        cache.clear()
-    jax.clear_caches()
-    gc.collect()
+    _cache.clear()

@@ -215,6 +215,80 @@ def _build_cups(raw: list, field: str = "cups") -> tuple[list[Cup], list[str]]:
     return cups, names
 
 
+LIMIT_CHECKS = ("qd_max", "qdd_max", "qddd_max", "tau_max")
+"""Joint limits that must be positive."""
+
+
+def _limit_checks(robot: Robot, names: tuple, xp) -> list:
+    checks = []
+    for key in LIMIT_CHECKS:
+        lim = xp.asarray(getattr(robot, key))
+        checks.append((lambda j, key=key: f"limits.{key}[{j}] ({names[j]})", lim, lim > 0, lambda j: "a positive limit"))
+    return checks
+
+
+def _cup_checks(cups: Cup, extent, names: tuple, xp) -> list:
+    pos, r0, ext = xp.asarray(cups.position), xp.asarray(cups.footprint_radius), xp.asarray(extent)
+    checks = []
+    for f in ("mass", "footprint_radius", "mu0", "com_height"):
+        v = xp.asarray(getattr(cups, f))
+        checks.append((lambda i, f=f: f"cups[{i}].{f} ({names[i]})", v, xp.isfinite(v) & (v > 0), lambda i: "a positive number (> 0)"))
+    inside = (pos[:, 0] - r0 >= ext[0]) & (pos[:, 0] + r0 <= ext[1]) & (pos[:, 1] - r0 >= ext[2]) & (pos[:, 1] + r0 <= ext[3])
+    where = lambda i: f"cups[{i}].position ({names[i]})"  # noqa: E731
+    checks.append((where, pos, inside, lambda i: (
+        f"a footprint (radius {float(r0[i])} m) inside the tray extent {np.asarray(ext).tolist()} (x_min, x_max, y_min, y_max)")))
+    k = len(names)
+    if k > 1:
+        # cup j overlaps an earlier cup i < j: centre distance below the two radii
+        dist = xp.sqrt(xp.sum((pos[:, None, :] - pos[None, :, :]) ** 2, axis=-1))
+        rsum = r0[:, None] + r0[None, :]
+        overlap = (xp.arange(k)[:, None] < xp.arange(k)[None, :]) & (dist < rsum)
+
+        def apart(j):
+            i = int(np.where(np.asarray(overlap)[:, j])[0][0])
+            return f"a footprint not overlapping {names[i]} (centre distance {float(dist[i, j]):.4f} m < {float(rsum[i, j]):.4f} m)"
+
+        checks.append((where, pos, ~xp.any(overlap, axis=0), apart))
+    return checks
+
+
+def value_checks(scen: Scenario) -> list:
+    """The loader's checks of the numbers a study may change (``studies.params``), computed on
+    numpy arrays, or with ``jax.numpy`` where a number is traced (jit / vmap): a list of
+    (field(i), values, ok, valid(i)), ``ok`` a bool array over the cups or joints, ``field`` and
+    ``valid`` giving the name and the valid range of element i (for concrete numbers). Cups:
+    mass, footprint_radius, mu0, com_height > 0; every footprint inside the tray extent; no two
+    footprints overlap. Joints: qd_max, qdd_max, qddd_max, tau_max > 0."""
+    import jax
+
+    traced = any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(scen))
+    xp = jnp if traced else np
+    checks = _limit_checks(scen.robot, scen.robot.joint_names, xp)
+    if scen.n_cups:
+        checks += _cup_checks(scen.cups, scen.tray_extent, scen.cup_names, xp)
+    return checks
+
+
+def scenario_valid(scen: Scenario):
+    """[] bool: every ``value_checks`` check holds (traceable: a per-case mask under vmap)."""
+    return jnp.all(jnp.stack([jnp.all(ok) for _, _, ok, _ in value_checks(scen)]))
+
+
+def check_values(scen: Scenario) -> None:
+    """Raise a ``ScenarioError`` naming the first field of ``scen`` that fails ``value_checks``,
+    its value and what is valid (concrete numbers only)."""
+    _raise_first(value_checks(scen))
+
+
+def _raise_first(checks: list) -> None:
+    for field, values, ok, valid in checks:
+        bad = np.where(~np.asarray(ok))[0]
+        if bad.size:
+            i = int(bad[0])
+            value = np.asarray(values)[i]
+            raise field_error(field(i), float(value) if value.ndim == 0 else value.tolist(), valid(i))
+
+
 def scenario_from_dict(data: dict, base_dir: str = ".", source: str = "", check_static: bool = True) -> Scenario:
     """Build and validate a ``Scenario`` from a parsed scenario table (see the module doc)."""
     _check_keys(data, _TOP_KEYS, "")
@@ -243,11 +317,7 @@ def scenario_from_dict(data: dict, base_dir: str = ".", source: str = "", check_
     _check_keys(limits, set(LIMIT_FIELDS), "robot.limits.")
     robot = robot.with_limits(**{k: _vector(v, f"robot.limits.{k}", (n,)) for k, v in limits.items()})
     lim = robot.limits()
-    for key in ("qd_max", "qdd_max", "qddd_max", "tau_max"):
-        bad = np.where(~(lim[key] > 0))[0]
-        if bad.size:
-            j = int(bad[0])
-            raise field_error(f"limits.{key}[{j}] ({robot.joint_names[j]})", float(lim[key][j]), "a positive limit")
+    _raise_first(_limit_checks(robot, robot.joint_names, np))
     if np.any(lim["q_min"] >= lim["q_max"]):
         j = int(np.where(lim["q_min"] >= lim["q_max"])[0][0])
         raise field_error(f"limits.q_min[{j}]", float(lim["q_min"][j]), f"below q_max[{j}] = {lim['q_max'][j]}")
@@ -259,25 +329,8 @@ def scenario_from_dict(data: dict, base_dir: str = ".", source: str = "", check_
         raise field_error("tray.extent", extent.tolist(), "[x_min, x_max, y_min, y_max] with x_min < x_max, y_min < y_max")
 
     cups, names = _build_cups(data.get("cups", []))
-    for i, (c, nm) in enumerate(zip(cups, names)):
-        x, y = np.asarray(c.position)
-        r0 = float(c.footprint_radius)
-        if x - r0 < extent[0] or x + r0 > extent[1] or y - r0 < extent[2] or y + r0 > extent[3]:
-            raise field_error(
-                f"cups[{i}].position ({nm})",
-                [float(x), float(y)],
-                f"a footprint (radius {r0} m) inside the tray extent {extent.tolist()} (x_min, x_max, y_min, y_max)",
-            )
-    for i in range(len(cups)):
-        for j in range(i + 1, len(cups)):
-            dist = float(np.linalg.norm(np.asarray(cups[i].position) - np.asarray(cups[j].position)))
-            rsum = float(cups[i].footprint_radius + cups[j].footprint_radius)
-            if dist < rsum:
-                raise field_error(
-                    f"cups[{j}].position ({names[j]})",
-                    np.asarray(cups[j].position).tolist(),
-                    f"a footprint not overlapping {names[i]} (centre distance {dist:.4f} m < {rsum:.4f} m)",
-                )
+    if cups:
+        _raise_first(_cup_checks(stack_cups(cups), extent, tuple(names), np))
 
     if "start" not in data or "goal" not in data:
         raise field_error("start" if "start" not in data else "goal", None, "a table with q, or position and cardan")

@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._xla import jit as xla_jit
+from .. import _cache
 from ..problem import (
     constraint_names, interpolate, interval_constraints, joint_physical, n_dof, node_constraints_from, objective, start_state,
     terminal_residual, torques_and_wrenches,
@@ -27,49 +27,33 @@ from .al import Constraints, Multipliers, SolverState, violation, zero_multiplie
 from .driver import run
 from .init import initial_guess, rollout
 from .options import SolverOptions
+from .reason import iteration_cap_reason
 from .solution import Solution
 from .status import Status, stopped_at_start
 
-_COMPILED: dict[Any, Any] = {}
 _CACHE_SET = False
-_MAP_COUNT_CHECKED = False
 
 MAP_COUNT_NEEDED = 262144
-"""vm.max_map_count that leaves room for about a dozen compiled solver programs in one process."""
+"""vm.max_map_count at which one process holds about a dozen compiled solvers at once. Not
+required: under a lower limit the program cache (``jaxwaiter._cache``) drops its least
+recently used programs before a compile would pass the limit."""
 
 
 def check_map_count(path: str = "/proc/sys/vm/max_map_count") -> int | None:
-    """Warn (once per process) when Linux's per-process limit on memory mappings is too low for
-    several compiled solvers. XLA's CPU backend maps every compiled kernel separately: one solver
-    program adds 6,000 (one joint) to 22,000 (six joints, reverse-mode gradient) mappings, so the
-    default limit of 65,530 is reached by the third or fourth large program in one process, and
-    XLA then aborts the process (SIGABRT) inside the next compile. Returns the limit (None where
-    it cannot be read)."""
-    global _MAP_COUNT_CHECKED
+    """Linux's per-process limit on memory mappings (None where it cannot be read). XLA's CPU
+    backend maps every compiled kernel separately (6,000 to 22,000 mappings per solver
+    program); ``jaxwaiter._cache`` keeps the compiled programs under this limit."""
     try:
         with open(path) as fh:
-            limit = int(fh.read().strip())
+            return int(fh.read().strip())
     except (OSError, ValueError):
         return None
-    if limit < MAP_COUNT_NEEDED and not _MAP_COUNT_CHECKED:
-        import warnings
-
-        warnings.warn(
-            f"vm.max_map_count = {limit} is below {MAP_COUNT_NEEDED}: each compiled solver maps 6,000-22,000 memory "
-            f"regions, so a process that compiles three or four solvers (solve, sweep, sensitivities, design) can be "
-            f"aborted by XLA inside a compile. Raise the limit: sudo sysctl -w vm.max_map_count=1048576",
-            RuntimeWarning,
-            stacklevel=3,
-        )
-    _MAP_COUNT_CHECKED = True
-    return limit
 
 
 def enable_persistent_cache(path: str | None = None) -> str:
     """Point JAX's persistent compilation cache at ``path`` (default: $JAXWAITER_CACHE_DIR or
     ~/.cache/jaxwaiter/jax). Returns the directory."""
     global _CACHE_SET
-    check_map_count()  # every entry point that compiles passes here
     path = path or os.environ.get("JAXWAITER_CACHE_DIR") or os.path.join(os.path.expanduser("~"), ".cache", "jaxwaiter", "jax")
     if path == "off":  # JAXWAITER_CACHE_DIR=off: no persistent cache
         return path
@@ -159,15 +143,9 @@ def _is_traced(tree) -> bool:
 
 
 def _compiled(name: str, fn, static: tuple, *args):
-    """AOT-compile ``fn`` for the structure of ``args`` (cached); returns (executable, seconds)."""
-    leaves, tree = jax.tree_util.tree_flatten(args)
-    key = (name, tree, tuple((np.shape(x), np.result_type(x)) for x in leaves), static)
-    if key in _COMPILED:
-        return _COMPILED[key], 0.0
-    t0 = time.perf_counter()
-    exe = xla_jit(lambda *a: fn(*a, *static)).lower(*args).compile()
-    _COMPILED[key] = exe
-    return exe, time.perf_counter() - t0
+    """AOT-compile ``fn`` for the structure of ``args`` (cached, ``jaxwaiter._cache``); returns
+    (executable, seconds)."""
+    return _cache.compiled(name, fn, static, *args)
 
 
 def solve(scenario_or_problem: Any, *, options: SolverOptions | None = None, init: Solution | None = None) -> Solution:
@@ -244,8 +222,9 @@ def solve(scenario_or_problem: Any, *, options: SolverOptions | None = None, ini
     # never report success with violated constraints
     if status == int(Status.CONVERGED) and float(post["max_violation"]) > opts.tol_feas:
         status, reason = int(Status.MAX_ITERATIONS), "converged flag overridden: violation above tol_feas"
-    if status == int(Status.MAX_ITERATIONS) and float(post["max_violation"]) > opts.tol_feas:
-        reason = reason or f"largest violation {float(post['max_violation']):.2e} > tol_feas {opts.tol_feas:g}"
+    if status == int(Status.MAX_ITERATIONS):  # every stop at the cap says why
+        detail = iteration_cap_reason(post, constraint_names(scen), scen.robot.joint_names, opts)
+        reason = f"{reason}; {detail}" if reason else detail
     if warm_fallback:
         note = "the warm start is not strictly feasible here (not even slowed down): solved from the default initial guess"
         reason = f"{reason}; {note}" if reason else note

@@ -20,6 +20,9 @@ class Status(enum.IntEnum):
     ACCEPTABLE = 4
     """Feasible within tol_feas and the objective stalled, but the KKT residual stayed above
     tol_kkt (below acceptable_kkt): a usable, not certified, optimum."""
+    INVALID = 5
+    """Not solved: the scenario's numbers fail a check of the scenario loader (a cup outside
+    the tray, overlapping cups, a non-positive mass, friction or limit; the reason says which)."""
 
 
 MESSAGES = {
@@ -28,6 +31,7 @@ MESSAGES = {
     Status.INFEASIBLE: "infeasible: the constraints cannot all be met",
     Status.NAN: "NaN detected: the iteration produced non-finite values; last finite iterate returned",
     Status.ACCEPTABLE: "acceptable: constraints hold and t_e stalled, but the KKT residual is above tol_kkt",
+    Status.INVALID: "invalid input: not solved, the scenario fails a check of the scenario loader",
 }
 
 

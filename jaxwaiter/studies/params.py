@@ -24,11 +24,12 @@ from __future__ import annotations
 
 from typing import Any, Mapping
 
+import jax
 import jax.numpy as jnp
 
 from .._pytree import replace
 from ..errors import field_error
-from ..scenario.scenario import Scenario
+from ..scenario.scenario import Scenario, check_values
 
 CUP_SCALARS = ("mu0", "mass", "com_height", "footprint_radius")
 LIMITS = ("qd_max", "qdd_max", "qddd_max", "tau_max")
@@ -67,7 +68,13 @@ def _cup_index(scen: Scenario, cup: str) -> int:
 
 def with_params(scen: Scenario, params: Mapping[str, Any]) -> Scenario:
     """A copy of ``scen`` with the named parameters set (module doc). Traceable: the values may
-    be JAX tracers; the names are static."""
+    be JAX tracers; the names are static.
+
+    The result passes the scenario loader's checks (``scenario.value_checks``: every footprint
+    inside the tray, no overlapping cups, positive masses, friction, heights and limits): with
+    concrete values a failing one raises a ``ScenarioError`` naming the field and the value;
+    with traced values nothing can be raised, and ``scenario.scenario_valid`` of the result is
+    the [] bool to test (``sweep`` reports a failing case as status ``invalid``)."""
     check_names(scen, params)
     cups, robot = scen.cups, scen.robot
     k = scen.n_cups
@@ -95,7 +102,10 @@ def with_params(scen: Scenario, params: Mapping[str, Any]) -> Scenario:
         else:  # a joint limit
             j = robot.joint_names.index(target)
             robot = replace(robot, **{base: getattr(robot, base).at[j].set(value)})
-    return replace(scen, cups=cups, robot=robot)
+    out = replace(scen, cups=cups, robot=robot)
+    if not any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(params)):
+        check_values(out)
+    return out
 
 
 def get_params(scen: Scenario, names) -> dict[str, Any]:

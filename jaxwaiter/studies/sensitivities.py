@@ -14,34 +14,40 @@ start, so the design loop (``design.py``), the notebooks and the tests share one
 
 from __future__ import annotations
 
-from typing import Any
+from types import SimpleNamespace
 
 import jax
 
-from .._xla import jit as xla_jit
+from .. import _cache
 from ..scenario.scenario import Scenario
 from ..solver.functional import WarmStart, default_start, solve_jax, warm_start_from
 from ..solver.options import SolverOptions
 from ..solver.solution import Solution
 from ..solver.solve import enable_persistent_cache
 
-_FNS: dict[Any, Any] = {}
+
+def _te_and_solution(sc: Scenario, warm: WarmStart, opts: SolverOptions):
+    sol = solve_jax(sc, opts, warm)
+    return sol.t_e, sol
+
+
+def _value_and_grad(sc: Scenario, warm: WarmStart, opts: SolverOptions):
+    return jax.value_and_grad(_te_and_solution, has_aux=True)(sc, warm, opts)
+
+
+def _warm_from(sc: Scenario, s, v, lam, rho) -> WarmStart:
+    # the fields of a Solution that a warm start reads (not the Solution: its reason is static)
+    return warm_start_from(sc, SimpleNamespace(s=s, v=v, multipliers=lam, rho=rho))
 
 
 def _functions(scen: Scenario, opts: SolverOptions):
-    key = (jax.tree_util.tree_structure(scen), opts)
-    if key not in _FNS:
-
-        def te(sc, warm: WarmStart):
-            sol = solve_jax(sc, opts, warm)
-            return sol.t_e, sol
-
-        _FNS[key] = (
-            xla_jit(lambda sc: default_start(sc, opts)),
-            xla_jit(warm_start_from),
-            xla_jit(jax.value_and_grad(te, has_aux=True)),
-        )
-    return _FNS[key]
+    """The three compiled programs (default start, warm start, value and gradient), held in the
+    bounded program cache (``jaxwaiter._cache``) by problem structure and options."""
+    return (
+        lambda sc: _cache.call("sens_start", default_start, (opts,), sc),
+        lambda sc, init: _cache.call("sens_warm", _warm_from, (), sc, init.s, init.v, init.multipliers, init.rho),
+        lambda sc, warm: _cache.call("sens_grad", _value_and_grad, (opts,), sc, warm),
+    )
 
 
 def optimal_time_gradient(scen: Scenario, options: SolverOptions | None = None, init: Solution | None = None):

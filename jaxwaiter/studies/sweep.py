@@ -13,7 +13,10 @@ on one GPU, several GPUs or JAX's multi-host runtime. On a single CPU device the
 go one by one through the compiled ``jaxwaiter.solve`` ('loop', see ``default_batching``). The last chunk is padded with copies of its
 last case, so every chunk reuses one compiled program. A case that fails (infeasible, NaN)
 carries its status in its row and does not spoil the rest of its batch: the solver keeps the
-last finite iterate per case and vmap keeps cases apart.
+last finite iterate per case and vmap keeps cases apart. A case whose numbers fail the scenario
+loader's checks (a footprint off the tray, overlapping cups, mu0 or a mass <= 0, a limit <= 0;
+``scenario.value_checks``) is not solved: its row has status ``invalid`` and the loader's
+message in ``reason``; a case stopped at the iteration cap says why in ``reason`` too.
 
 On disk (``out=DIR``): ``DIR/sweep.json`` (scenario, axes, options: what the sweep is) and
 ``DIR/rows.jsonl`` (one JSON row per case, appended chunk by chunk and flushed). A rerun with
@@ -36,12 +39,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._xla import jit as xla_jit
-from ..errors import field_error
+from .. import _cache
+from ..errors import ScenarioError, field_error
 from ..problem import constraint_names
-from ..scenario.scenario import Scenario
+from ..scenario.scenario import Scenario, scenario_valid
 from ..solver.functional import solve_jax
 from ..solver.options import SolverOptions
+from ..solver.reason import iteration_cap_reason
 from ..solver.solve import enable_persistent_cache
 from ..solver.status import Status
 from .params import check_names, parameter_shape, with_params
@@ -131,9 +135,6 @@ def _dominant_active(margins: np.ndarray, jerk: np.ndarray, names: list[str], to
     return best if frac[best] > 0 else ""
 
 
-_BATCHED: dict[Any, Any] = {}
-
-
 def default_batching(devices=None) -> str:
     """'vmap' on accelerators (one wide batch per step); on CPUs 'loop' for one device (the
     cases one after another through the compiled ``jaxwaiter.solve``: XLA:CPU gains nothing
@@ -143,6 +144,15 @@ def default_batching(devices=None) -> str:
     if devices[0].platform != "cpu":
         return "vmap"
     return "loop" if len(devices) == 1 else "map"
+
+
+_SUMMARY = ("t_e", "status", "max_violation", "kkt", "stationarity", "complementarity", "node_margins", "jerk_margins",
+            "terminal_residual")
+
+
+def _summary(sol) -> dict:
+    """What a sweep row needs of a solution."""
+    return {**{f: getattr(sol, f) for f in _SUMMARY}, "iterations": sol.inner_iterations}
 
 
 def batched_solver(scen: Scenario, opts: SolverOptions, batch: int, devices=None, batching: str | None = None):
@@ -156,19 +166,13 @@ def batched_solver(scen: Scenario, opts: SolverOptions, batch: int, devices=None
     batching = batching or default_batching(devices)
     if batching not in ("vmap", "map", "loop"):
         raise field_error("batching", batching, "'vmap', 'map' or 'loop'")
-    key = (jax.tree_util.tree_structure(scen), opts, batch, devices, batching)
-    if key in _BATCHED:
-        return _BATCHED[key]
     mesh = jax.sharding.Mesh(np.array(devices), ("cases",))
     spec = jax.sharding.PartitionSpec("cases")
     shard = jax.sharding.NamedSharding(mesh, spec)
 
     def one(sc):
         sol = solve_jax(sc, opts)
-        return dict(
-            t_e=sol.t_e, status=sol.status, max_violation=sol.max_violation, kkt=sol.kkt,
-            iterations=sol.inner_iterations, node_margins=sol.node_margins, jerk_margins=sol.jerk_margins,
-        )
+        return _summary(sol)
 
     def local(sc_batch):
         if batching == "vmap":
@@ -181,27 +185,28 @@ def batched_solver(scen: Scenario, opts: SolverOptions, batch: int, devices=None
         def fn(sc_batch):  # the host solver, compiled once per structure and shared with solve()
             rows = []
             for i in range(batch):
-                sol = solve(jax.tree_util.tree_map(lambda x: x[i], sc_batch), options=opts)
-                rows.append(dict(t_e=sol.t_e, status=sol.status, max_violation=sol.max_violation, kkt=sol.kkt,
-                                 iterations=sol.inner_iterations, node_margins=sol.node_margins, jerk_margins=sol.jerk_margins))
+                rows.append(_summary(solve(jax.tree_util.tree_map(lambda x: x[i], sc_batch), options=opts)))
             return jax.tree_util.tree_map(lambda *xs: jnp.stack([jnp.asarray(x) for x in xs]), *rows)
-    elif len(devices) == 1:
-        fn = xla_jit(local)
     else:
-        fn = xla_jit(jax.shard_map(local, mesh=mesh, in_specs=spec, out_specs=spec, check_vma=False))
-    _BATCHED[key] = (fn, shard)
+        whole = local if len(devices) == 1 else jax.shard_map(local, mesh=mesh, in_specs=spec, out_specs=spec, check_vma=False)
+        static = (opts, batch, devices, batching)
+
+        def fn(sc_batch):  # compiled once per structure, held in the bounded program cache
+            return _cache.call("sweep_batch", lambda sc, *_: whole(sc), static, sc_batch)
     return fn, shard
 
 
-_SCENARIOS: dict[Any, Any] = {}
+def _scenarios_and_validity(sc: Scenario, p: dict):
+    case = with_params(sc, p)
+    return case, scenario_valid(case)
 
 
 def batched_scenarios(scen: Scenario, names: tuple):
-    """Compiled ``params [B] -> scenarios [B]`` (``with_params`` under vmap; small, per name set)."""
-    key = (jax.tree_util.tree_structure(scen), names)
-    if key not in _SCENARIOS:
-        _SCENARIOS[key] = xla_jit(jax.vmap(lambda sc, p: with_params(sc, p), in_axes=(None, 0)))
-    return _SCENARIOS[key]
+    """``(scenario, params [B]) -> (scenarios [B], validity [B])``: ``with_params`` under vmap
+    (a small program per name set, in the bounded program cache) and each case's
+    ``scenario_valid`` (the loader's checks on the traced numbers)."""
+    vm = jax.vmap(_scenarios_and_validity, in_axes=(None, 0))
+    return lambda sc, p: _cache.call("sweep_cases", lambda s, q, _names: vm(s, q), (names,), sc, p)
 
 
 def _fingerprint(scen: Scenario, cases: dict, opts: SolverOptions) -> str:
@@ -313,13 +318,19 @@ def sweep(
     for c in todo:
         lo, hi = c * chunk, min(B, (c + 1) * chunk)
         idx = np.minimum(np.arange(lo, lo + chunk), hi - 1)  # pad with the last case
-        batch = make(scenario, {n: jnp.asarray(cases[n][idx]) for n in names})
+        batch, valid = make(scenario, {n: jnp.asarray(cases[n][idx]) for n in names})
+        valid = np.asarray(valid)
+        if not valid.all():  # solve the base scenario in place of a case that fails the loader's checks
+            batch = jax.tree_util.tree_map(
+                lambda b, x: np.where(valid.reshape((-1,) + (1,) * (np.ndim(b) - 1)), b, np.broadcast_to(x, np.shape(b))),
+                batch, scenario,
+            )
         res = jax.device_get(fn(jax.device_put(batch, shard)))
         new_rows = []
         for j, i in enumerate(range(lo, hi)):
-            st = int(res["status"][j])
+            st = int(res["status"][j]) if valid[j] else int(Status.INVALID)
             te = float(res["t_e"][j])
-            good = np.isfinite(te) and st != int(Status.NAN)
+            good = valid[j] and np.isfinite(te) and st != int(Status.NAN)
             row = {
                 "case": i,
                 **{n: np.asarray(cases[n][i]).tolist() for n in names},
@@ -330,6 +341,9 @@ def sweep(
                 "kkt": float(res["kkt"][j]),
                 "iterations": int(res["iterations"][j]),
                 "active": _dominant_active(np.asarray(res["node_margins"][j]), np.asarray(res["jerk_margins"][j]), cnames) if good else "",
+                "reason": _case_reason(scenario, {n: cases[n][i] for n in names}) if not valid[j] else
+                (iteration_cap_reason({f: res[f][j] for f in _SUMMARY}, cnames, scenario.robot.joint_names, opts)
+                 if st == int(Status.MAX_ITERATIONS) else ""),
             }
             rows[i] = row
             new_rows.append(row)
@@ -353,6 +367,15 @@ def sweep(
         rows=ordered,
         seconds=seconds,
     )
+
+
+def _case_reason(scenario: Scenario, params: dict) -> str:
+    """The scenario loader's message for a case that fails its checks."""
+    try:
+        with_params(scenario, params)
+    except ScenarioError as err:
+        return str(err)
+    return "fails a check of the scenario loader"
 
 
 def parse_range(text: str, field: str) -> np.ndarray:
