@@ -41,6 +41,9 @@ def main(argv=None) -> int:
     ap.add_argument("--sweep-cases", type=int, default=2, help="mu0 values of the sweep")
     ap.add_argument("--design-steps", type=int, default=3, help="design_layout steps")
     ap.add_argument("--json", default=None, help="write the rows here")
+    ap.add_argument("--limit-above-start", type=int, default=None,
+                    help="keep the program cache under this many mappings more than the process has at start "
+                         "(sets JAXWAITER_MAP_LIMIT; default: vm.max_map_count or the JAXWAITER_MAP_LIMIT given)")
     ap.add_argument("--fail-above", type=int, default=None, help="exit 1 if the mapping count reached this")
     args = ap.parse_args(argv)
 
@@ -85,6 +88,8 @@ def main(argv=None) -> int:
     ]
     rows = []
     start = _cache.map_count()
+    if args.limit_above_start is not None:
+        os.environ["JAXWAITER_MAP_LIMIT"] = str(start + args.limit_above_start)
     print(f"N = {args.N}; mapping budget {_cache.info()['budget']} (limit {_cache.map_limit()}); at start {start} mappings", flush=True)
     head = f"{'step':<20}{'maps after':>11}{'peak':>8}{'programs':>9}{'dropped':>8}{'seconds':>9}  result"
     print(head, flush=True)

@@ -23,6 +23,9 @@ from jaxwaiter.studies.params import with_params
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 HAS_PROC = _cache.map_count() is not None
+LIMIT = 2500
+"""Mappings above its start the study process may use (paper at N = 10: about 1,100 for its
+three programs, so a few programs fit and older ones must go)."""
 
 
 @pytest.fixture(scope="module")
@@ -71,24 +74,30 @@ def test_least_recently_used_programs_are_dropped_when_the_budget_is_reached(pap
 
 
 @pytest.mark.skipif(not HAS_PROC, reason="needs /proc/self/maps (Linux)")
-def test_every_study_in_one_process_stays_under_the_default_mapping_limit(tmp_path):
-    """solve paper, ur5e, panda, sweep, d t_e*/d scenario, design_layout, solve again: one
-    process under the default limit of 65,530 mappings (set for the cache whatever this
-    machine's sysctl says), never above 60,000 (sampled every 0.2 s and after each step)."""
+def test_every_study_in_one_process_stays_under_the_mapping_limit(tmp_path):
+    """solve paper, ur5e, panda, sweep, d t_e*/d scenario, design_layout, solve paper again: one
+    process whose program cache must keep under a limit of LIMIT mappings above its start (a
+    few small programs: least recently used ones are dropped and reloaded), never above it nor
+    above 60,000 (sampled every 0.2 s and after each step), with the same results."""
     out = tmp_path / "maps.json"
-    env = {**os.environ, "JAXWAITER_MAP_LIMIT": "65530", "PYTHONPATH": ROOT + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    env = {**os.environ, "PYTHONPATH": ROOT + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    env.pop("JAXWAITER_MAP_LIMIT", None)
     proc = subprocess.run(
-        [sys.executable, os.path.join(ROOT, "scripts", "memory_maps.py"), "--N", "12", "--sweep-cases", "2",
-         "--design-steps", "2", "--json", str(out), "--fail-above", "60000"],
-        env=env, capture_output=True, text=True, timeout=1500,
+        [sys.executable, os.path.join(ROOT, "scripts", "memory_maps.py"), "--N", "10", "--sweep-cases", "2",
+         "--design-steps", "2", "--json", str(out), "--limit-above-start", str(LIMIT), "--fail-above", "60000"],
+        env=env, capture_output=True, text=True, timeout=3000,
     )
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
-    rows = json.loads(out.read_text())["rows"]
-    assert [r["step"] for r in rows] == ["solve paper", "solve ur5e", "solve panda", "sweep paper mu0",
-                                         "d t_e*/d scenario", "design_layout", "solve paper again"]
-    for r in rows:
-        assert 0 < r["peak"] < 60000 and r["maps"] < 60000, r
-        assert r["status"] and "nan" not in r["status"] and "invalid" not in r["status"], r
+    data = json.loads(out.read_text())
+    rows = {r["step"]: r for r in data["rows"]}
+    assert list(rows) == ["solve paper", "solve ur5e", "solve panda", "sweep paper mu0", "d t_e*/d scenario",
+                          "design_layout", "solve paper again"]
+    assert data["map_limit"] == data["start"] + LIMIT
+    for r in rows.values():
+        assert r["maps"] < data["map_limit"] and r["peak"] < 60000, r
+        assert r["status"] and all(s in ("converged", "acceptable") for s in r["status"].split(",")), r
+    assert rows["solve paper again"]["dropped"] > 0  # the limit was reached: programs were dropped ...
+    assert rows["solve paper again"]["t_e"] == pytest.approx(rows["solve paper"]["t_e"], rel=1e-12)  # ... and reloaded
 
 
 # --- with_params validates what the loader validates ----------------------------------------
@@ -156,7 +165,7 @@ def test_sweep_reports_an_invalid_case_and_solves_the_others(paper):
     res = jw.sweep(paper, {"x.cup1": [0.185, 0.27]}, progress=False)
     good, bad = res.rows
     assert good["status"] in ("converged", "acceptable") and good["t_e"] > 0 and good["reason"] == ""
-    assert bad["status"] == "invalid" and bad["t_e"] is None and np.isnan(res.t_e[1])
+    assert bad["status"] == "invalid" and bad["t_e"] is None and np.isnan(res.t_e[1]) and bad["iterations"] == 0
     assert bad["reason"] == _loader_error(lambda d: d["cups"][0].update(position=[0.27, 0.075]))
     assert int(res.status[1]) == int(jw.Status.INVALID) and not res.ok[1]
     assert "invalid" in res.table()

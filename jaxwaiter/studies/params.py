@@ -103,7 +103,7 @@ def with_params(scen: Scenario, params: Mapping[str, Any]) -> Scenario:
             j = robot.joint_names.index(target)
             robot = replace(robot, **{base: getattr(robot, base).at[j].set(value)})
     out = replace(scen, cups=cups, robot=robot)
-    if not any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(params)):
+    if not any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(out)):
         check_values(out)
     return out
 

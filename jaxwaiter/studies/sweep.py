@@ -337,9 +337,9 @@ def sweep(
                 "t_e": te if good else None,
                 "status": Status(st).name.lower(),
                 "status_code": st,
-                "max_violation": float(res["max_violation"][j]),
-                "kkt": float(res["kkt"][j]),
-                "iterations": int(res["iterations"][j]),
+                "max_violation": float(res["max_violation"][j]) if valid[j] else float("nan"),
+                "kkt": float(res["kkt"][j]) if valid[j] else float("nan"),
+                "iterations": int(res["iterations"][j]) if valid[j] else 0,
                 "active": _dominant_active(np.asarray(res["node_margins"][j]), np.asarray(res["jerk_margins"][j]), cnames) if good else "",
                 "reason": _case_reason(scenario, {n: cases[n][i] for n in names}) if not valid[j] else
                 (iteration_cap_reason({f: res[f][j] for f in _SUMMARY}, cnames, scenario.robot.joint_names, opts)
