@@ -38,6 +38,10 @@ def paper():
 
 @pytest.mark.skipif(not HAS_PROC, reason="needs /proc/self/maps (Linux)")
 def test_dropping_a_compiled_program_gives_its_mappings_back(paper):
+    # a first program and run pay the process's one-time mappings (runtime threads, allocator)
+    warm, _ = _cache.compiled("test_warm", lambda sc: initial_guess(sc, margin=0.2), (), paper)
+    warm(paper)
+    del warm
     _cache.clear()
     base = _cache.map_count()
     exe, seconds = _cache.compiled("test_init", lambda sc: initial_guess(sc, margin=0.1), (), paper)
