@@ -291,21 +291,12 @@ def test_invalid_identification_csv_is_one_line_error_and_nothing_written(tmp_pa
     assert sorted(os.listdir(tmp_path)) == ["data.csv"]
 
 
-def test_map_count_note_is_one_plain_line_only_when_the_limit_is_at_risk(tmp_path, capsys, recwarn):
+def test_a_low_map_count_limit_is_read_without_warning(tmp_path, capsys, recwarn):
+    """The bounded program cache keeps the mappings under any limit, so a low limit is no
+    reason for a warning with a source line or a note."""
     from jaxwaiter.solver import solve as solve_mod
 
-    used = solve_mod._mapping_count()
-    assert used and used > 10
-    for limit, expect_note in ((used + solve_mod.MAPS_PER_SOLVER + 5000, False), (used + 1000, True)):
-        solve_mod._MAP_COUNT_CHECKED = False
-        (tmp_path / "max").write_text(f"{limit}\n")
-        assert solve_mod.check_map_count(str(tmp_path / "max")) == limit
-        err = capsys.readouterr().err
-        if expect_note:
-            assert err.startswith("jaxwaiter: note: ") and err.count("\n") == 1 and str(limit) in err, err
-            solve_mod.check_map_count(str(tmp_path / "max"))  # once per process
-            assert capsys.readouterr().err == ""
-        else:
-            assert err == ""
+    (tmp_path / "max").write_text("70000\n")
+    assert solve_mod.check_map_count(str(tmp_path / "max")) == 70000
+    assert capsys.readouterr().err == ""
     assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]
-    solve_mod._MAP_COUNT_CHECKED = False

@@ -1,7 +1,8 @@
 """Compiled programs, cached by problem structure at three levels.
 
 1. In memory, per process: keyed by the program's name, the pytree structure and the shapes
-   and dtypes of its arguments, and its static options.
+   and dtypes of its arguments, and its static options; held in the process's one bounded
+   cache of programs (``jaxwaiter._cache``, which keeps the memory mappings under the limit).
 2. On disk, as serialized StableHLO (``jax.export``) in ``<cache dir>/jaxwaiter-programs/``:
    keyed by a hash of the same, the jaxwaiter version, a digest of the package's source files,
    and the jax version, backend and compiler options. A new process deserializes the program
@@ -20,16 +21,15 @@ import hashlib
 import os
 import pickle
 import threading
-from typing import Any, Callable
+from typing import Callable
 
 import jax
 import numpy as np
 
-from .. import progress
+from .. import _cache, progress
 from .._xla import compiler_options
 from .._xla import jit as xla_jit
 
-_COMPILED: dict[Any, Any] = {}
 _SOURCE_DIGEST: list[str] = []
 _CACHE_EVENTS = {"hits": 0, "misses": 0}
 _LISTENING: list[bool] = []
@@ -137,9 +137,10 @@ def compiled(name: str, fn: Callable, static: tuple, *args, cache_dir: str | Non
     ``cacheable``: False for programs with host callbacks (compiled directly, never stored)."""
     leaves, tree = jax.tree_util.tree_flatten(args)
     avals = _avals(leaves)
-    key = (name, tree, avals, static)
-    if key in _COMPILED:
-        return _COMPILED[key], 0.0
+    key = ("program", name, tree, avals, static)
+    held = _cache.lookup(key)
+    if held is not None:
+        return held, 0.0
     label = label or name
     total = 0.0
     _listen()
@@ -161,20 +162,17 @@ def compiled(name: str, fn: Callable, static: tuple, *args, cache_dir: str | Non
         # traced and compiled here (the persistent cache still serves a cacheable program)
         with progress.phase(f"compiling {label}", kind="compile", show=show) as ph:
             hits0, misses0 = _CACHE_EVENTS["hits"], _CACHE_EVENTS["misses"]
-            exe = xla_jit(lambda *a: fn(*a, *static)).lower(*args).compile()
+            prog = _cache.build(key, lambda: Program(xla_jit(lambda *a: fn(*a, *static)).lower(*args).compile()))
             ph.note = "from the cache" if _CACHE_EVENTS["hits"] > hits0 and _CACHE_EVENTS["misses"] == misses0 else "compiled"
-        prog = Program(exe)
-        _COMPILED[key] = prog
         return prog, total + ph.seconds
     with progress.phase(f"{'loading' if found is not None else 'compiling'} {label}", kind="compile", show=show) as ph:
         hits0, misses0 = _CACHE_EVENTS["hits"], _CACHE_EVENTS["misses"]
         exported = jax.export.deserialize(bytearray(blob))
-        exe = jax.jit(exported.call, compiler_options=compiler_options()).lower(*leaves).compile()
+        prog = _cache.build(key, lambda: Program(
+            jax.jit(exported.call, compiler_options=compiler_options()).lower(*leaves).compile(), out_tree))
         hit = _CACHE_EVENTS["hits"] > hits0 and _CACHE_EVENTS["misses"] == misses0
         ph.note = "from the cache" if hit else "compiled"
     total += ph.seconds
-    prog = Program(exe, out_tree)
-    _COMPILED[key] = prog
     return prog, total
 
 

@@ -35,60 +35,28 @@ from .al import Constraints, SolverState, violation, zero_multipliers
 from . import driver
 from .init import initial_guess, rollout
 from .options import SolverOptions
+from .reason import iteration_cap_reason
 from .solution import Solution
-from .programs import _COMPILED, compiled  # noqa: F401  (_COMPILED: the in-memory programs, cleared by tests)
+from .programs import compiled
 from .status import Status, stopped_at_start
 
 _CACHE_SET = False
-_MAP_COUNT_CHECKED = False
-
-MAP_COUNT_NEEDED = 262144
-"""vm.max_map_count that leaves room for about a dozen compiled solver programs in one process."""
-
-
-MAPS_PER_SOLVER = 22000
-"""Memory mappings one large compiled solver program adds (six joints, reverse-mode gradient)."""
-
-
-def _mapping_count(path: str = "/proc/self/maps") -> int | None:
-    try:
-        with open(path, "rb") as fh:
-            return sum(1 for _ in fh)
-    except OSError:
-        return None
-
 
 def check_map_count(path: str = "/proc/sys/vm/max_map_count") -> int | None:
-    """Linux's per-process limit on memory mappings (None where it cannot be read); prints one
-    plain note on stderr (once per process) when the next compile may reach it.
-
-    XLA's CPU backend maps every compiled kernel separately: one solver program adds 6,000 (one
-    joint) to 22,000 (six joints, reverse-mode gradient) mappings, and XLA aborts the process
-    (SIGABRT) inside a compile that crosses the limit (default 65,530). The note comes only
-    when this process's mappings plus one more large program exceed the limit."""
-    global _MAP_COUNT_CHECKED
+    """Linux's per-process limit on memory mappings (None where it cannot be read). XLA's CPU
+    backend maps every compiled kernel separately (6,000 to 22,000 mappings per solver
+    program); ``jaxwaiter._cache`` keeps the compiled programs under this limit."""
     try:
         with open(path) as fh:
-            limit = int(fh.read().strip())
+            return int(fh.read().strip())
     except (OSError, ValueError):
         return None
-    if limit < MAP_COUNT_NEEDED and not _MAP_COUNT_CHECKED:
-        used = _mapping_count()
-        if used is not None and used + MAPS_PER_SOLVER > limit:
-            import sys
-
-            print(f"jaxwaiter: note: this process holds {used} memory mappings of vm.max_map_count = {limit}; the next "
-                  f"compiled solver may reach the limit and abort (raise it: sudo sysctl -w vm.max_map_count=1048576)",
-                  file=sys.stderr)
-            _MAP_COUNT_CHECKED = True
-    return limit
 
 
 def enable_persistent_cache(path: str | None = None) -> str:
     """Point JAX's persistent compilation cache at ``path`` (default: $JAXWAITER_CACHE_DIR or
     ~/.cache/jaxwaiter/jax). Returns the directory."""
     global _CACHE_SET
-    check_map_count()  # every entry point that compiles passes here
     path = path or os.environ.get("JAXWAITER_CACHE_DIR") or os.path.join(os.path.expanduser("~"), ".cache", "jaxwaiter", "jax")
     if path == "off":  # JAXWAITER_CACHE_DIR=off: no persistent cache
         return path
@@ -295,8 +263,9 @@ def solve(scenario_or_problem: Any, *, options: SolverOptions | None = None, ini
     # never report success with violated constraints
     if status == int(Status.CONVERGED) and float(post["max_violation"]) > opts.tol_feas:
         status, reason = int(Status.MAX_ITERATIONS), "converged flag overridden: violation above tol_feas"
-    if status == int(Status.MAX_ITERATIONS) and float(post["max_violation"]) > opts.tol_feas:
-        reason = reason or f"largest violation {float(post['max_violation']):.2e} > tol_feas {opts.tol_feas:g}"
+    if status == int(Status.MAX_ITERATIONS):  # every stop at the cap says why
+        detail = iteration_cap_reason(post, constraint_names(scen), scen.robot.joint_names, opts)
+        reason = f"{reason}; {detail}" if reason else detail
     if warm_fallback:
         note = "the warm start is not strictly feasible here (not even slowed down): solved from the default initial guess"
         reason = f"{reason}; {note}" if reason else note
