@@ -38,6 +38,16 @@ def test_cli_reference_names_every_command_and_option():
     assert not missing, f"docs/cli.md lacks: {missing}"
 
 
+def test_cli_reference_tables_are_generated_from_the_parser():
+    """docs/cli.md's option tables are what scripts/make_cli_reference.py makes of the parser."""
+    import subprocess
+    import sys
+
+    res = subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "make_cli_reference.py"), "--check"],
+                         capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+
+
 DOCS = ["README.md", *sorted(os.path.relpath(p, ROOT) for p in glob.glob(os.path.join(ROOT, "docs", "*.md")))]
 
 
