@@ -343,7 +343,10 @@ def _cmd_verify(args) -> int:
     for v in axes.values():
         n *= len(v)
     print(f"verifying {scen.name} (t_e = {float(sol.t_e):.4f} s, {scen.contact_model} contact model) in MuJoCo, backend {args.backend}, {n} cases", flush=True)
-    res = verify(scen, sol, backend=args.backend, sweep=sweep, record_every=args.record_every)
+    from . import progress
+
+    with progress.phase(f"replaying {n} case{'s' * (n != 1)} in MuJoCo ({args.backend})"):
+        res = verify(scen, sol, backend=args.backend, sweep=sweep, record_every=args.record_every)
     held, line = verdict(res, th)
     d = res.to_dict()
     d["verdict"] = {"holds": held, "line": line, "thresholds": dataclasses.asdict(th)}
@@ -584,8 +587,12 @@ def _cmd_slosh(args) -> int:
         print(f"jaxwaiter: error: --cup = {args.cup} is invalid: 0 <= index < {scen.n_cups}", file=sys.stderr)
         return 2
     out = args.out or (args.solution if os.path.isdir(args.solution) else os.path.dirname(args.solution) or ".")
-    result = slosh_check(scen, sol, fills, ci, out, solution_file=args.solution, dx=args.dx, t_after=args.t_after,
-                         vibration=vib, model_only=args.model_only, plots=not args.no_plots)
+    from . import progress
+
+    what = "sloshing model" if args.model_only else f"sloshing model and SPH of {len(fills)} fillings"
+    with progress.phase(what):
+        result = slosh_check(scen, sol, fills, ci, out, solution_file=args.solution, dx=args.dx, t_after=args.t_after,
+                             vibration=vib, model_only=args.model_only, plots=not args.no_plots)
     print(f"{scen.name}: t_e {result['t_e']:.4f} s, cup {result['cup']} (paper cup: 46/72 mm, 88 mm high)")
     print(f"{'fill mm':>8} {'model rim max mm':>17} {'at t s':>7} {'spills':>7}")
     for label, rows in (("", result["model"]), ("  (with vibration)", result.get("model_vibration", []))):

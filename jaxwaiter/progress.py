@@ -138,6 +138,35 @@ def phase(name: str, kind: str = "", show: bool = True):
                 _write(f"{name}: {ph.seconds:.1f} s" + (f" ({ph.note})" if ph.note else "") + "\n")
 
 
+class Counter:
+    """Progress through ``total`` items (sweep cases, chunks): ``advance(n)`` after each batch
+    prints '<label>: done/total, rate/s, eta' (live on a terminal, one line per batch with
+    ``JAXWAITER_PROGRESS=on``). ``done`` items were finished before (a resumed sweep)."""
+
+    def __init__(self, label: str, total: int, done: int = 0, unit: str = "cases", show: bool = True):
+        self.label, self.total, self.done, self.unit = label, int(total), int(done), unit
+        self.show = show and enabled()
+        self._t0, self._new = time.perf_counter(), 0
+
+    def advance(self, n: int) -> None:
+        """``n`` more items are finished."""
+        self.done += int(n)
+        self._new += int(n)
+        if not self.show:
+            return
+        dt = time.perf_counter() - self._t0
+        rate = self._new / dt if dt > 0 else 0.0
+        eta = (self.total - self.done) / rate if rate > 0 else float("inf")
+        text = f"{self.label}: {self.done}/{self.total} {self.unit}, {rate:.2f} {self.unit}/s, eta {eta:.0f} s"
+        with _LOCK:
+            _clear_live()
+            if _is_tty() and self.done < self.total:
+                _write(text)
+                _LIVE[:] = [text]
+            else:
+                _write(text + "\n")
+
+
 def history() -> list[Phase]:
     """Every phase that ended since the process started (or since ``reset()``)."""
     return list(_HISTORY)
@@ -159,4 +188,4 @@ def summary(kind: str, label: str) -> str:
     return f"{label}: {len(phases)} in {sum(p.seconds for p in phases):.1f} s" + (f" ({detail})" if detail else "")
 
 
-__all__ = ["Phase", "configure", "enabled", "history", "phase", "reset", "summary", "update"]
+__all__ = ["Counter", "Phase", "configure", "enabled", "history", "phase", "reset", "summary", "update"]

@@ -68,3 +68,21 @@ def test_phase_records_its_note_and_is_silent_off_a_terminal(monkeypatch):
     finally:
         progress.configure(stream=None)
         progress.reset()
+
+
+def test_counter_counts_resumed_and_new_items_and_is_silent_off_a_terminal(monkeypatch):
+    out = io.StringIO()
+    progress.configure(stream=out)
+    try:
+        monkeypatch.setenv("JAXWAITER_PROGRESS", "off")
+        progress.Counter("sweep", 10, done=4).advance(3)
+        assert out.getvalue() == ""
+        monkeypatch.setenv("JAXWAITER_PROGRESS", "on")
+        c = progress.Counter("sweep", 10, done=4)  # a resumed sweep: 4 cases were on disk
+        c.advance(3)
+        c.advance(3)
+    finally:
+        progress.configure(stream=None)
+    lines = out.getvalue().splitlines()
+    assert [ln.split(",")[0] for ln in lines] == ["sweep: 7/10 cases", "sweep: 10/10 cases"], lines
+    assert lines[-1].endswith("eta 0 s") and c.done == c.total

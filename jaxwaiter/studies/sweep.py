@@ -31,7 +31,6 @@ import hashlib
 import itertools
 import json
 import os
-import sys
 import time
 from typing import Any, Mapping
 
@@ -40,6 +39,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import _cache
+from .. import progress as progress_lines
 from ..errors import ScenarioError, field_error
 from ..problem import constraint_names
 from ..scenario.scenario import Scenario, scenario_valid
@@ -220,24 +220,6 @@ def _fingerprint(scen: Scenario, cases: dict, opts: SolverOptions) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
-class _Progress:
-    def __init__(self, total: int, done: int, enabled: bool):
-        self.total, self.done, self.enabled, self.t0, self.new = total, done, enabled, time.perf_counter(), 0
-
-    def update(self, n: int):
-        self.done += n
-        self.new += n
-        if not self.enabled:
-            return
-        dt = time.perf_counter() - self.t0
-        rate = self.new / dt if dt > 0 else 0.0
-        eta = (self.total - self.done) / rate if rate > 0 else float("inf")
-        width = 30
-        fill = int(width * self.done / max(self.total, 1))
-        print(f"\r  [{'#' * fill}{'.' * (width - fill)}] {self.done}/{self.total} cases  {rate:.2f} cases/s  eta {eta:.0f} s",
-              end="" if self.done < self.total else "\n", file=sys.stderr, flush=True)
-
-
 def sweep(
     scenario: Scenario,
     params: Mapping[str, Any] | None = None,
@@ -264,7 +246,8 @@ def sweep(
       options: ``SolverOptions`` for every case.
       devices: the devices to shard over (default: all local devices).
       batching: 'vmap' or 'map' per device (default: ``default_batching``).
-      progress: a progress bar on stderr.
+      progress: progress lines (``jaxwaiter.progress``: on a terminal, or with
+        JAXWAITER_PROGRESS=on) after every chunk.
     """
     enable_persistent_cache()
     opts = options or SolverOptions()
@@ -310,7 +293,7 @@ def sweep(
                 json.dump(meta, fh, indent=1)
 
     todo = [c for c in range(n_chunks) if not all(i in rows for i in range(c * chunk, min(B, (c + 1) * chunk)))]
-    bar = _Progress(B, B - sum(min(B, (c + 1) * chunk) - c * chunk for c in todo), progress)
+    bar = progress_lines.Counter("sweep", B, B - sum(min(B, (c + 1) * chunk) - c * chunk for c in todo), show=progress)
     t_start = time.perf_counter()
     if todo:
         fn, shard = batched_solver(scenario, opts, chunk, devices, batching)
@@ -353,7 +336,7 @@ def sweep(
                     fh.write(json.dumps(r) + "\n")
                 fh.flush()
                 os.fsync(fh.fileno())
-        bar.update(hi - lo)
+        bar.advance(hi - lo)
     seconds = time.perf_counter() - t_start
     ordered = [rows[i] for i in range(B)]
     return SweepResult(
