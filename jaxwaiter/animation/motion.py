@@ -109,11 +109,12 @@ def replay_cup_poses(scenario, solution, times: np.ndarray, settle: float, tail:
     from ..verification import replay as rp
     from ..verification.metrics import quat_to_matrix
     from ..verification.scene import build_scene
+    from ..verification.sweep import sweep_cases
 
     scene = build_scene(scenario)
     dt = scene.params.timestep
     traj = rp.trajectory_from_solution(solution)
-    cases = rp.nominal_cases(scenario)
+    cases = sweep_cases(scenario, None)  # the scenario's own case
     T = rp.n_steps(traj, cases, dt, settle, tail)
     ctrl = rp.xfrc_controls(scene, rp.case_controls(scene, scenario, traj, cases, 0, T, settle)[None])
     qpos, _ = cpu.rollout(scene.model, rp.case_model_fields(scene, scenario, cases), rp.initial_qpos(scene, scenario, cases), ctrl, nthread=1)
