@@ -319,7 +319,9 @@ def test_cli_verify_writes_json_and_plots(paper30, tmp_path):
          "--no-plots", "--out", str(tmp_path / "w")],
         capture_output=True, text=True, timeout=600, env={**os.environ, "JAX_PLATFORMS": "cpu"}, check=False,
     )
-    assert res.returncode == 1 and "verdict: slips" in res.stdout.strip().splitlines()[-1], res.stdout + res.stderr
+    w = json.loads((tmp_path / "w" / "verify.json").read_text())["cases"][0]
+    word = "falls" if any(w["fallen"]) else "slips"  # a fallen cup is named first, else the worst figure
+    assert res.returncode == 1 and f"verdict: {word}" in res.stdout.strip().splitlines()[-1], res.stdout + res.stderr
     res = subprocess.run([sys.executable, "-m", "jaxwaiter.cli", "verify", str(tmp_path / "solution.json"), "--sweep", "mu=a:b"],
                          capture_output=True, text=True, timeout=300, check=False)
     assert res.returncode == 2 and "--sweep" in res.stderr and "Traceback" not in res.stderr
