@@ -215,7 +215,7 @@ def test_show_prints_the_absolute_path_of_the_robot_file_it_loaded(tmp_path):
 def test_check_table_has_units_and_aligns_long_joint_names(tmp_path):
     from test_scenario import TWO_JOINT_TOML, TWO_JOINT_URDF
 
-    long1, long2 = "a_rather_long_shoulder_joint_name", "j2"
+    long1 = "a_rather_long_shoulder_joint_name"
     (tmp_path / "robots").mkdir()
     (tmp_path / "robots" / "arm.urdf").write_text(TWO_JOINT_URDF.format(name="arm").replace('"j1"', f'"{long1}"'))
     (tmp_path / "s.toml").write_text(TWO_JOINT_TOML)
@@ -294,9 +294,14 @@ def test_invalid_identification_csv_is_one_line_error_and_nothing_written(tmp_pa
 def test_a_low_map_count_limit_is_read_without_warning(tmp_path, capsys, recwarn):
     """The bounded program cache keeps the mappings under any limit, so a low limit is no
     reason for a warning with a source line or a note."""
-    from jaxwaiter.solver import solve as solve_mod
+    from jaxwaiter import _cache
 
-    (tmp_path / "max").write_text("70000\n")
-    assert solve_mod.check_map_count(str(tmp_path / "max")) == 70000
+    monkeypatch = pytest.MonkeyPatch()
+    monkeypatch.setenv("JAXWAITER_MAP_LIMIT", "70000")
+    try:
+        assert _cache.map_limit() == 70000
+        _cache.make_room()
+    finally:
+        monkeypatch.undo()
     assert capsys.readouterr().err == ""
     assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]

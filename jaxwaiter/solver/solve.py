@@ -42,17 +42,6 @@ from .status import Status, stopped_at_start
 
 _CACHE_SET = False
 
-def check_map_count(path: str = "/proc/sys/vm/max_map_count") -> int | None:
-    """Linux's per-process limit on memory mappings (None where it cannot be read). XLA's CPU
-    backend maps every compiled kernel separately (6,000 to 22,000 mappings per solver
-    program); ``jaxwaiter._cache`` keeps the compiled programs under this limit."""
-    try:
-        with open(path) as fh:
-            return int(fh.read().strip())
-    except (OSError, ValueError):
-        return None
-
-
 def enable_persistent_cache(path: str | None = None) -> str:
     """Point JAX's persistent compilation cache at ``path`` (default: $JAXWAITER_CACHE_DIR or
     ~/.cache/jaxwaiter/jax). Returns the directory."""
