@@ -304,9 +304,10 @@ def test_cli_sweep_writes_rows_table_summary_and_figure(tmp_path, friction_sweep
     out = tmp_path / "sw"
     cmd = [sys.executable, "-m", "jaxwaiter.cli", "sweep", "paper", "--N", str(N), "--mu0", "0.4,0.6", "--chunk-size", "2", "--out", str(out),
            "--contact-model", "paper"]  # the model of the in-process sweep it is compared with
-    res = subprocess.run(cmd, capture_output=True, text=True, timeout=1500, check=False)
+    env = dict(os.environ, JAXWAITER_PROGRESS="on")  # progress lines also into a pipe
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=1500, check=False, env=env)
     assert res.returncode == 0, res.stdout + res.stderr[-3000:]
-    assert "cases/s" in res.stderr  # the progress bar
+    assert "2/2 cases" in res.stdout and "cases/s" in res.stdout  # the progress counter
     rows = [json.loads(x) for x in (out / "rows.jsonl").read_text().splitlines()]
     assert [r["mu0"] for r in rows] == [0.4, 0.6]
     _, _, ref = friction_sweep  # the same cases solved in this process (mu0 0.4 and 0.6)
