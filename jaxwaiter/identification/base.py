@@ -5,16 +5,20 @@ Notation: P standard parameters, r base parameters, rows = S n of a stacked regr
 The stacked regressor W [S n, P] at random states is decomposed by QR with column pivoting,
 W E = Q R. Its numerical rank r is the number of |R_kk| above
 
-    tol = max(S n, P) * eps_float64 * |R_00|          (``rank_tolerance``)
+    tol = max(max(S n, P) * eps_float64, RANK_RTOL) * |R_00|          (``rank_tolerance``)
 
-(the usual LAPACK-style rank criterion; the gap is many orders of magnitude wide for the arms
-tested, printed by ``BaseParameters.gap``). The first r pivoted columns (``independent``) are
+The first term is the usual LAPACK-style round-off criterion; the second (1e-6) drops
+combinations whose torques are a millionth of the largest column's: no measurement resolves
+them. They arise from angles rounded in robot files (a URDF's rpy = 1.570796327 leaves two
+joint axes 2e-10 rad off perpendicular, and a link's inertia about its own axis then reaches
+the previous joint with that factor); kept, they are estimated as +-1e8 pairs that cancel.
+The gap between kept and dropped |R_kk| is printed by ``BaseParameters.gap``. The first r pivoted columns (``independent``) are
 kept; each remaining column is the combination W_dep = W_ind beta, beta = R_11^-1 R_12, so
 
     W p = W_b p_b,   W_b = W[:, independent],   p_b = K p,   K[:, independent] = I, K[:, dependent] = beta.
 
-Entries of beta below ``round_tol`` (relative to the largest) are set to zero; they are
-round-off of structural zeros.
+Entries of beta below ``round_tol`` (relative to the largest, default ``RANK_RTOL``) are set
+to zero; they are round-off of structural zeros (or of the rounded angles above).
 """
 
 from __future__ import annotations
@@ -66,9 +70,13 @@ class BaseParameters:
         return np.asarray(W)[..., list(self.independent)]
 
 
-def rank_tolerance(rows: int, cols: int, r00: float) -> float:
-    """The numerical rank tolerance max(rows, cols) * eps * |R_00| of a pivoted QR."""
-    return max(rows, cols) * np.finfo(float).eps * abs(r00)
+RANK_RTOL = 1e-6
+"""Smallest |R_kk| / |R_00| counted as an identifiable direction (see the module docstring)."""
+
+
+def rank_tolerance(rows: int, cols: int, r00: float, rtol: float = RANK_RTOL) -> float:
+    """The rank tolerance max(max(rows, cols) * eps, rtol) * |R_00| of a pivoted QR."""
+    return max(max(rows, cols) * np.finfo(float).eps, rtol) * abs(r00)
 
 
 def _combination_name(lead: str, terms: list[tuple[float, str]]) -> str:
@@ -81,7 +89,7 @@ def _combination_name(lead: str, terms: list[tuple[float, str]]) -> str:
     return out
 
 
-def base_from_regressor(W, names, round_tol: float = 1e-9) -> BaseParameters:
+def base_from_regressor(W, names, round_tol: float = 1e-6) -> BaseParameters:
     """Base parameters from a stacked regressor W [rows, P] (or [S, n, P]) and the P names."""
     W = np.asarray(W, float)
     W = W.reshape(-1, W.shape[-1])

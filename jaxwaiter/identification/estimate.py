@@ -65,6 +65,11 @@ class Identification:
     """[n] RMS torque residual of each joint with the final estimate (N m)."""
     information: np.ndarray = static_field(default=None, compare=False, hash=False)
     """[r, r] information matrix W_b^T Sigma^-1 W_b (the inverse covariance of ``values``)."""
+    root_information: np.ndarray = static_field(default=None, compare=False, hash=False)
+    """[r, r] upper-triangular R of the QR of the weighted regressor, R^T R = ``information``:
+    ||R (p_b - values)||^2 is how much the weighted squared residual grows at p_b."""
+    chi2_min: float = static_field(default=np.nan)
+    """Weighted squared residual at ``values``, sum over samples and joints of (res / sigma_j)^2."""
     cond: float = static_field(default=np.nan)
     """Condition number of the stacked base regressor of the data."""
     n_samples: int = static_field(default=0)
@@ -128,10 +133,13 @@ def identify(robot: Robot, base: BaseParameters, data: Derivatives) -> Identific
     Aw = (Wb * w[:, :, None]).reshape(-1, r)
     yw = (y * w).reshape(-1)
     x, *_ = np.linalg.lstsq(Aw, yw, rcond=None)
+    R = np.linalg.qr(Aw, mode="r")
     _, sv, vt = np.linalg.svd(Aw, full_matrices=False)
     cov = (vt.T / sv**2) @ vt
     std = np.sqrt(np.diag(cov))
-    rms = np.sqrt(np.mean((y - Wb @ x) ** 2, axis=0))
+    res = y - Wb @ x
+    rms = np.sqrt(np.mean(res**2, axis=0))
     return Identification(
-        base=base, values=x, std=std, sigma=sigma, residual_rms=rms, information=Aw.T @ Aw, cond=cond, n_samples=S
+        base=base, values=x, std=std, sigma=sigma, residual_rms=rms, information=Aw.T @ Aw, root_information=R,
+        chi2_min=float(np.sum((res * w) ** 2)), cond=cond, n_samples=S,
     )

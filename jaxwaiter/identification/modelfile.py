@@ -1,19 +1,37 @@
 """A model file of the identified robot that ``load_robot`` and a scenario's ``robot.file`` load.
 
 Only base parameters are identifiable; the solver needs a full, physically consistent robot.
-``consistent_parameters`` picks the consistent standard parameter vector p that the data make
-most likely, with a weak pull towards the nominal model for what the data do not determine:
+``consistent_parameters`` fits the consistent standard parameter vector p to the data:
 
-    minimise  1/2 (K p - p_b)^T F (K p - p_b) + prior/2 || (p - p_nom) / s ||^2
+    minimise  F(p) = || R (K p - p_b) ||^2
+                     + prior sum_links [ tr(J_nom^-1 J(p)) - log det(J_nom^-1 J(p)) - 4 ]
+                     + prior sum_{fv, fc, ia} [ f / s_f - log(f / s_f) - 1 ]
 
-with K the base map, p_b the estimate and F its information matrix (inverse covariance), s a
-per-parameter scale (|p_nom| or a floor per kind). Consistency holds by construction: each
-link's 4x4 pseudo-inertia J = [[tr(I_o)/2 1 - I_o, h], [h^T, m]] is written as L L^T with a
-log-Cholesky factor L (positive definite, i.e. m > 0 and the inertia about the COM meets the
-triangle inequalities strictly, what a body of positive density has and MuJoCo's compiler
-requires; Rucker and Wensing 2022), and fv, fc, ia are softplus of free numbers. The problem
-is then unconstrained; optax's L-BFGS solves it in one jit. chi2 = (K p - p_b)^T F (K p - p_b)
-measures what consistency costs in the data's own units (about r or less: within the noise).
+with K the base map, p_b the weighted least-squares estimate and R its root information
+(R^T R = W_b^T Sigma^-1 W_b, ``Identification.root_information``): the first term is exactly
+how much the weighted squared torque residual of all samples grows from the base estimate's
+(chi2 increase, dimensionless), so the fit is a fit to the data, not to poorly determined
+numbers. J(p) is a link's 4x4 pseudo-inertia [[Sigma_o, h], [h^T, m]] (Sigma_o = tr(I_o)/2 1 -
+I_o, the second moment of its mass about the link origin; linear in p); it is positive
+definite exactly for a body of positive density (m > 0, the inertia about the COM meets the
+triangle inequalities strictly, what MuJoCo's compiler requires; Wensing, Kim and Slotine
+2017). The second term is the LogDet (Bregman) divergence from the nominal link (Lee, Wensing
+and Park 2020): zero at the nominal, a barrier at every singular J, convex; the third the same
+for viscous and Coulomb friction and armature against their scales s_f (|nominal| or a
+fraction of tau_max), so they stay > 0. With ``prior`` = 1e-2 a 20 % change of every parameter
+costs ~1e-3 in chi2: the prior only settles what the data leave open, and keeps every link a
+body of positive volume when the data would flatten one.
+
+F is strictly convex on the open set of consistent p, so it has one minimum; Newton's method
+with a backtracking line search that stays inside the set (Cholesky of every J) reaches it,
+started from the nominal model, until the Newton decrement g^T H^-1 g / 2 (the decrease a
+further Newton step predicts, chi2 units) is below 1e-9 (``converged``).
+
+chi2 increase against its expected value: if the true arm is physical and the model
+structure right, the increase at the best consistent p is at most that of the true p, a
+chi-square variable with r degrees of freedom. ``chi2_limit`` is its 99.9 % quantile; above
+it, consistency costs more than noise explains (``reproduces_data`` False): the model file
+fits worse than the base estimate, and the report and the CLI say so.
 
 ``write_mjcf`` writes that robot as MJCF with full float64 precision: one body per link
 (pose, joint axis and anchor, range, damping, frictionloss, armature, actuatorfrcrange, the
@@ -27,13 +45,13 @@ reproduced; ``check_model_file`` measures this.
 from __future__ import annotations
 
 import datetime
-from functools import partial
 from typing import Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optax
+import scipy.linalg
+import scipy.stats
 
 from .._pytree import pytree_dataclass, replace, static_field
 from ..model.robot import HINGE, Robot
@@ -47,6 +65,23 @@ from .regressor import (
 
 _FLOORS = np.array([1e-2, 1e-3, 1e-3, 1e-3, 1e-4, 1e-4, 1e-4, 1e-4, 1e-4, 1e-4, 1e-2, 1e-2, 1e-4])
 """Scale floors per parameter kind (kg, kg m, kg m^2, N m s/rad, N m, kg m^2)."""
+
+_JOINT_FLOORS = np.array([0.05, 0.05, 0.01])
+"""Scale floors of fv, fc, ia per unit of the joint's tau_max (s/rad, 1, s^2/rad): a nominal
+model without friction must not pull the fit towards none."""
+
+
+def _scales(robot: Robot, p_nom) -> np.ndarray:
+    """Per-parameter scale s [P] of the prior: |p_nom| or the floor of its kind."""
+    n = robot.n_joints
+    floors = np.tile(_FLOORS, (n, 1))
+    tau_max = np.asarray(robot.tau_max, float)
+    fin = np.isfinite(tau_max)
+    floors[fin, 10:] = np.maximum(floors[fin, 10:], _JOINT_FLOORS[None, :] * tau_max[fin, None])
+    return np.maximum(np.abs(np.asarray(p_nom)), floors.reshape(-1))
+
+CHI2_QUANTILE = 0.999
+"""Quantile of chi-square(r) above which the consistent fit's chi2 increase is beyond noise."""
 
 
 def pseudo_inertia(p, n: int):
@@ -64,115 +99,184 @@ def pseudo_inertia(p, n: int):
 
 @pytree_dataclass
 class ConsistentParameters:
-    """A physically consistent standard parameter set that reproduces identified base parameters."""
+    """A physically consistent standard parameter set fitted to identified base parameters."""
 
     p: np.ndarray = static_field(default=None, compare=False, hash=False)
     """[P] standard parameters (``regressor`` ordering)."""
     consistent: bool = static_field(default=False)
     """True when every link's pseudo-inertia is positive definite and fv, fc, ia >= 0."""
     min_eig: np.ndarray = static_field(default=None, compare=False, hash=False)
-    """[n] smallest pseudo-inertia eigenvalue of each link (> 0: physical)."""
+    """[n] smallest pseudo-inertia eigenvalue of each link (> 0: physical) (kg m^2)."""
     base_error: float = static_field(default=np.nan)
-    """max |K p - p_b| (round-off: the constraint is kept exactly)."""
+    """max |K p - p_b| / std(p_b) (dimensionless: base-parameter error in standard deviations)."""
     distance: float = static_field(default=np.nan)
-    """|| (p - p_nom) / s || (dimensionless)."""
-    mode: str = static_field(default="most likely consistent")
+    """|| (p - p_nom) / s || (dimensionless; s: |p_nom| or a floor per kind)."""
+    mode: str = static_field(default="fitted to the data")
     """How p was chosen."""
     chi2: float = static_field(default=np.nan)
-    """(K p - p_b)^T information (K p - p_b): about r or less: within the data's noise."""
+    """||R (K p - p_b)||^2: growth of the weighted squared torque residual over the base estimate's."""
+    chi2_limit: float = static_field(default=np.nan)
+    """The ``CHI2_QUANTILE`` quantile of chi-square(r): the largest growth noise explains."""
+    converged: bool = static_field(default=False)
+    """True when the solver stopped on its convergence test (not on its iteration limit)."""
+    iterations: int = static_field(default=0)
+    """Newton steps taken."""
+    optimality: float = static_field(default=np.nan)
+    """Newton decrement at the solution: the decrease a further step predicts (chi2 units)."""
+
+    @property
+    def reproduces_data(self) -> bool:
+        """Consistent, converged, and its chi2 increase within what noise explains."""
+        return bool(self.consistent and self.converged and self.chi2 <= self.chi2_limit)
 
 
-def _tril_index():
-    return np.tril_indices(4)
+def _pseudo_inertia_basis() -> np.ndarray:
+    """[10, 4, 4] E_k with J = sum_k p_k E_k over a link's 10 inertial parameters."""
+    return np.stack([np.asarray(pseudo_inertia(np.eye(N_PER_JOINT)[k], 1))[0] for k in range(10)])
 
 
-def _params_from_cholesky(x, n: int):
-    """Standard parameters [P] from the unconstrained vector x [13 n]: per link a log-Cholesky
-    factor L of the pseudo-inertia (J = L L^T, 10 numbers, diagonal exp(.)) and the softplus of
-    fv, fc, ia; every x gives a physically consistent p."""
-    rows, cols = _tril_index()
-    xb = x.reshape(n, N_PER_JOINT)
-    diag = rows == cols
-
-    def one(v):
-        vals = jnp.where(jnp.asarray(diag), jnp.exp(v[:10]), v[:10])
-        L = jnp.zeros((4, 4)).at[rows, cols].set(vals)
-        J = L @ L.T
-        sig, h, m = J[:3, :3], J[:3, 3], J[3, 3]
-        i_o = jnp.trace(sig) * jnp.eye(3) - sig
-        six = jnp.stack([i_o[0, 0], i_o[0, 1], i_o[0, 2], i_o[1, 1], i_o[1, 2], i_o[2, 2]])
-        return jnp.concatenate([m[None], h, six, jax.nn.softplus(v[10:])])
-
-    return jax.vmap(one)(xb).reshape(-1)
-
-
-def _cholesky_from_params(p, n: int) -> np.ndarray:
-    """Inverse of ``_params_from_cholesky`` (pseudo-inertias lifted to positive definite)."""
-    rows, cols = _tril_index()
-    J = np.asarray(pseudo_inertia(p, n))
-    b = np.asarray(p).reshape(n, N_PER_JOINT)
-    out = np.zeros((n, N_PER_JOINT))
+def _lift(p_nom, n: int, rel_floor: float = 1e-4) -> np.ndarray:
+    """p_nom with every link made a body of positive volume (mass >= 1e-3 kg, eigenvalues of the
+    second moment about the COM per unit mass >= rel_floor of the largest or (1 cm)^2)."""
+    b = np.array(p_nom, float).reshape(n, N_PER_JOINT)
     for i in range(n):
-        Ji = 0.5 * (J[i] + J[i].T)
-        lam = np.linalg.eigvalsh(Ji)
-        floor = 1e-6 * max(np.trace(Ji), 1e-6)
-        if lam[0] < floor:
-            Ji = Ji + (floor - lam[0]) * np.eye(4)
-        L = np.linalg.cholesky(Ji)
-        v = L[rows, cols]
-        v[rows == cols] = np.log(v[rows == cols])
-        f = np.maximum(b[i, 10:], 1e-6)
-        out[i, :10], out[i, 10:] = v, f + np.log(-np.expm1(-f))  # softplus^-1
-    return out.reshape(-1)
+        m = max(b[i, 0], 1e-3)
+        c = b[i, 1:4] / b[i, 0] if b[i, 0] > 0 else np.zeros(3)
+        J = np.asarray(pseudo_inertia(b[i], 1))[0]
+        sig_c = J[:3, :3] / max(b[i, 0], 1e-300) - np.outer(c, c) if b[i, 0] > 0 else np.zeros((3, 3))
+        lam, V = np.linalg.eigh(0.5 * (sig_c + sig_c.T))
+        lam = np.maximum(lam, max(rel_floor * max(lam[-1], 0.0), 1e-4))
+        sig_o = m * (V @ np.diag(lam) @ V.T + np.outer(c, c))
+        i_o = np.trace(sig_o) * np.eye(3) - sig_o
+        b[i, 0], b[i, 1:4] = m, m * c
+        b[i, 4:10] = i_o[0, 0], i_o[0, 1], i_o[0, 2], i_o[1, 1], i_o[1, 2], i_o[2, 2]
+    return b.reshape(-1)
+
+
+@pytree_dataclass
+class NewtonResult:
+    """Result of ``_newton``."""
+
+    p: np.ndarray = static_field(default=None, compare=False, hash=False)
+    """[P] minimiser."""
+    converged: bool = static_field(default=False)
+    """True when the Newton decrement fell below the tolerance."""
+    iterations: int = static_field(default=0)
+    """Newton steps taken."""
+    decrement: float = static_field(default=np.nan)
+    """g^T H^-1 g / 2 at the returned p (chi2 units)."""
+
+
+def _newton(p0, n, H_data, g_data, prior, J_nom_inv, f_scale, *, tol=1e-9, max_iterations=200) -> NewtonResult:
+    """Minimise the module docstring's F(p) = p^T H_data p / 2 + g_data^T p + priors from p0
+    (consistent) by damped Newton steps that stay consistent."""
+    E = _pseudo_inertia_basis()  # [10, 4, 4]
+    P = n * N_PER_JOINT
+    lin = np.array([[i * N_PER_JOINT + k for k in range(10)] for i in range(n)])
+    fri = np.array([[i * N_PER_JOINT + k for k in range(10, 13)] for i in range(n)]).reshape(-1)
+    fs = np.asarray(f_scale, float)
+
+    def value(p):
+        J = np.einsum("nk,kab->nab", p[lin], E)
+        try:
+            ld = 2.0 * np.sum(np.log(np.diagonal(np.linalg.cholesky(J), axis1=1, axis2=2)))
+        except np.linalg.LinAlgError:
+            return np.inf
+        f = p[fri]
+        if np.any(f <= 0):
+            return np.inf
+        data = 0.5 * p @ H_data @ p + g_data @ p
+        pri = np.sum(np.einsum("nab,nba->n", J_nom_inv, J)) - ld + np.sum(f / fs - np.log(f / fs))
+        return data + prior * pri
+
+    def derivatives(p):
+        J = np.einsum("nk,kab->nab", p[lin], E)
+        Ji = np.linalg.inv(J)
+        g = H_data @ p + g_data
+        H = H_data.copy()
+        for i in range(n):
+            M = Ji[i] @ E  # [10, 4, 4] J^-1 E_k
+            g[lin[i]] += prior * np.einsum("kab,ba->k", E, J_nom_inv[i] - Ji[i])
+            H[np.ix_(lin[i], lin[i])] += prior * np.einsum("kab,lba->kl", M, M)
+        f = p[fri]
+        g[fri] += prior * (1.0 / fs - 1.0 / f)
+        H[fri, fri] += prior / f**2
+        return g, H
+
+    p = np.array(p0, float)
+    F = value(p)
+    dec = np.inf
+    for it in range(1, max_iterations + 1):
+        g, H = derivatives(p)
+        d = np.sqrt(np.maximum(np.diag(H), 1e-300))
+        Hs = H / d[:, None] / d[None, :]
+        step = -scipy.linalg.cho_solve(scipy.linalg.cho_factor(Hs + 1e-14 * np.eye(P)), g / d) / d
+        dec = float(-g @ step) / 2.0
+        if dec <= tol:
+            return NewtonResult(p=p, converged=True, iterations=it - 1, decrement=dec)
+        t = 1.0
+        while True:
+            F_new = value(p + t * step)
+            if F_new <= F + 0.25 * t * float(g @ step):
+                break
+            t *= 0.5
+            if t < 1e-20:
+                return NewtonResult(p=p, converged=False, iterations=it, decrement=dec)
+        p, F = p + t * step, F_new
+    return NewtonResult(p=p, converged=False, iterations=max_iterations, decrement=dec)
 
 
 def consistent_parameters(
-    robot: Robot, base: BaseParameters, values, information=None, prior: float = 1e-4, iterations: int = 2000
+    robot: Robot, base: BaseParameters, values, information=None, prior: float = 1e-2,
+    max_iterations: int = 200, root_information=None,
 ) -> ConsistentParameters:
-    """The physically consistent standard parameters that best explain the identified base
-    parameters ``values`` [r] (see the module docstring): minimise
-    1/2 (K p - values)^T information (K p - values) + prior/2 || (p - p_nom) / s ||^2 over
-    p = p(x) consistent by construction (``_params_from_cholesky``), by L-BFGS (optax, one jit).
-    ``information`` [r, r] is the estimate's inverse covariance (default: values known to
-    1e-6 relative). ``chi2`` reports the first term times 2: about r or less means the model
-    file is compatible with the data."""
+    """The physically consistent standard parameters that best fit the data behind the base
+    estimate ``values`` [r] (module docstring). ``root_information`` [r, r] (R, R^T R = the
+    information matrix; ``Identification.root_information``) or ``information`` [r, r] weights
+    the base parameters as the data determine them (default: values known to 1e-6 relative).
+    ``prior`` weighs the pull towards the nominal model (chi2 units)."""
     n = robot.n_joints
     values = np.asarray(values, float)
-    if information is None:
-        information = np.diag(1.0 / (1e-6 * np.maximum(np.abs(values), 1e-6)) ** 2)
+    r = values.size
+    if root_information is not None:
+        R = np.asarray(root_information, float)
+        info = R.T @ R
+    else:
+        if information is None:
+            information = np.diag(1.0 / (1e-6 * np.maximum(np.abs(values), 1e-6)) ** 2)
+        info = 0.5 * (np.asarray(information, float) + np.asarray(information, float).T)
+        lam, V = np.linalg.eigh(info)
+        R = np.sqrt(np.maximum(lam, 0.0))[:, None] * V.T
+    K = np.asarray(base.K)
     p_nom = np.asarray(standard_parameters(robot), float)
-    s = np.maximum(np.abs(p_nom), np.tile(_FLOORS, n))
-    info = np.asarray(information, float)
-    x0 = _cholesky_from_params(p_nom, n)
-    x = _minimise(jnp.asarray(x0), jnp.asarray(base.K), jnp.asarray(values), jnp.asarray(info), jnp.asarray(p_nom),
-                  jnp.asarray(s), float(prior), n, int(iterations))
-    p = np.asarray(_params_from_cholesky(jnp.asarray(x), n))
+    s = _scales(robot, p_nom)
+    p0 = _lift(p_nom, n)
+    b0 = p0.reshape(n, N_PER_JOINT)
+    b0[:, 10:] = s.reshape(n, N_PER_JOINT)[:, 10:]  # the friction prior's minimum
+    J_nom_inv = np.linalg.inv(np.asarray(pseudo_inertia(p0, n)))
+    KR = R @ K
+    H_data = 2.0 * KR.T @ KR
+    g_data = -2.0 * KR.T @ (R @ values)
+    sol = _newton(b0.reshape(-1), n, H_data, g_data, float(prior), J_nom_inv,
+                  s.reshape(n, N_PER_JOINT)[:, 10:].reshape(-1), max_iterations=int(max_iterations))
+    p = sol.p
     lam = np.linalg.eigvalsh(np.asarray(pseudo_inertia(p, n)))[:, 0]
-    e = base.K @ p - values
+    e = KR @ p - R @ values
+    std = _std_from_root(R)
     return ConsistentParameters(
-        p=p, consistent=_is_consistent(p, n), min_eig=lam, base_error=float(np.max(np.abs(e))),
-        distance=float(np.linalg.norm((p - p_nom) / s)), mode="most likely consistent", chi2=float(e @ info @ e),
+        p=p, consistent=_is_consistent(p, n), min_eig=lam,
+        base_error=float(np.max(np.abs(K @ p - values) / std)),
+        distance=float(np.linalg.norm((p - p_nom) / s)), mode="fitted to the data", chi2=float(e @ e),
+        chi2_limit=float(scipy.stats.chi2.ppf(CHI2_QUANTILE, r)), converged=sol.converged,
+        iterations=sol.iterations, optimality=sol.decrement,
     )
 
 
-@partial(jax.jit, static_argnums=(7, 8))
-def _minimise(x0, K, values, info, p_nom, s, prior, n, iterations):
-    def f(x):
-        p = _params_from_cholesky(x, n)
-        e = K @ p - values
-        return 0.5 * e @ info @ e / values.shape[0] + 0.5 * prior * jnp.sum(((p - p_nom) / s) ** 2) / values.shape[0]
-
-    opt = optax.lbfgs()
-    vg = optax.value_and_grad_from_state(f)
-
-    def step(carry, _):
-        x, state = carry
-        value, grad = vg(x, state=state)
-        upd, state = opt.update(grad, state, x, value=value, grad=grad, value_fn=f)
-        return (optax.apply_updates(x, upd), state), value
-
-    (x, _), _ = jax.lax.scan(step, (x0, opt.init(x0)), None, length=iterations)
-    return x
+def _std_from_root(R) -> np.ndarray:
+    """Standard deviations sqrt(diag((R^T R)^-1)) (inf where R is singular)."""
+    _, sv, vt = np.linalg.svd(R)
+    inv = 1.0 / np.maximum(sv, 1e-300) ** 2
+    return np.sqrt(np.einsum("ki,k,ki->i", vt, inv, vt))
 
 
 def _is_consistent(p, n) -> bool:
