@@ -274,7 +274,7 @@ def _cmd_identify(args) -> int:
     if not args.out:
         print("jaxwaiter: error: --out = None is invalid: the model file to write (e.g. identified.xml), or --simulate", file=sys.stderr)
         return 2
-    rep = identify_file(args.data, robot, args.out, cutoff_hz=args.cutoff)
+    rep = identify_file(args.data, robot, args.out, cutoff_hz=args.cutoff, validate=args.validate, folds=args.folds)
     ident = rep["identification"]
     print(f"data        {rep['data']}: {rep['n_samples']} samples, derivatives {rep['derivatives']}")
     print(f"base        {rep['base_rank']} base parameters of {13 * robot.n_joints} (rank tolerance {rep['rank_tolerance']:.2g}), "
@@ -282,23 +282,37 @@ def _cmd_identify(args) -> int:
     print(f"\n{'value':>13} {'std':>10} {'std %':>7}   base parameter")
     for nm, v, sd in zip(ident.base.names, ident.values, ident.std):
         print(f"{v:>13.6g} {sd:>10.2g} {100 * sd / max(abs(v), 1e-300):>7.2f}   {nm}")
-    print(f"\n{'joint':<22}{'sigma':>10}{'rms res':>10}")
-    for j, nm in enumerate(robot.joint_names):
-        print(f"{nm:<22}{ident.sigma[j]:>10.4g}{ident.residual_rms[j]:>10.4g}")
     if not rep["consistent"]:
         bad = {k: v for k, v in rep["pseudo_inertia_min_eig"].items() if v <= 0}
         print(f"jaxwaiter: error: identified base parameters = {len(ident.values)} values admit no physically consistent "
               f"model near the nominal one (links {sorted(bad)} non-positive pseudo-inertia): more or more exciting data; "
               f"report {rep['report_file']}", file=sys.stderr)
         return 1
-    rl = rep["reload"]
-    print(f"\nconsistent  physical standard parameters, base parameters {rep['consistent_mode']} "
-          f"(chi2 {rep['consistent_chi2']:.3g} for {rep['base_rank']} base parameters)")
-    print(f"wrote       {rep['model_file']}, {rep['report_file']}\n"
+    fit, rl = rep["fit"], rep["reload"]
+    print(f"\nconsistent  fitted to the data: chi2 increase over the base estimate {fit['chi2_increase']:.4g} "
+          f"(noise explains up to {fit['chi2_limit']:.4g}; expected <= {fit['chi2_increase_expected']}), "
+          f"{'converged' if fit['converged'] else 'NOT CONVERGED'} in {fit['newton_steps']} Newton steps")
+    print(f"\n{'joint':<22}{'sigma':>10}{'res base':>10}{'res model':>10}{'model/base':>11}")
+    for j, nm in enumerate(robot.joint_names):
+        print(f"{nm:<22}{ident.sigma[j]:>10.4g}{ident.residual_rms[j]:>10.4g}{fit['residual_rms_model'][nm]:>10.4g}"
+              f"{fit['residual_ratio'][nm]:>11.4f}")
+    val = rep.get("validation")
+    if val is not None:
+        print(f"\nvalidation  {val['source']} ({val['n_samples']} samples): torque prediction RMS (N m)")
+        print(f"{'joint':<22}{'identified':>11}{'nominal':>10}{'ratio':>8}")
+        for nm in robot.joint_names:
+            a, b = val["rms_identified"][nm], val["rms_nominal"][nm]
+            print(f"{nm:<22}{a:>11.4g}{b:>10.4g}{a / max(b, 1e-300):>8.3f}")
+    print(f"\nwrote       {rep['model_file']}, {rep['report_file']}\n"
           f"reload      standard parameters differ by {rl['max_abs']:.2g} at most; torques on the data by "
-          f"{rl['max_torque_difference']:.2g} N m from the identified base model; RMS torque residual of the file's model "
-          + ", ".join(f"{v:.3g}" for v in rl["rms_residual_model_file"].values()) + " N m")
-    return 0 if np.isfinite(rl["max_torque_difference"]) else 1
+          f"{rl['max_torque_difference']:.2g} N m from the identified base model; C MuJoCo's mj_inverse of the file by "
+          f"{rl['mujoco_max_torque_difference']:.2g} N m from the fit")
+    if rep["failures"]:
+        print("jaxwaiter: WARNING: the model file does NOT reproduce the data:\n" + "\n".join(f"  - {f}" for f in rep["failures"]),
+              file=sys.stderr)
+        return 1 if args.check else 0
+    print("check       the model file reproduces the data" + (" and predicts held-out torques better than the nominal model" if val else ""))
+    return 0
 
 
 def _add_identify_parser(sub) -> None:
@@ -309,6 +323,9 @@ def _add_identify_parser(sub) -> None:
     i.add_argument("--out", default=None, help="model file to write (MJCF); a JSON report goes next to it")
     i.add_argument("--cutoff", type=float, default=10.0, help="low-pass cutoff (Hz) when qd/qdd come from q")
     i.add_argument("--coulomb-eps", type=float, default=0.01, help="speed (rad/s) of the smooth Coulomb friction")
+    i.add_argument("--validate", default=None, help="second CSV (same layout) not fitted: torque prediction RMS of the model vs the nominal")
+    i.add_argument("--folds", type=int, default=5, help="cross-validation time blocks when there is no --validate file (0: none)")
+    i.add_argument("--check", action="store_true", help="exit 1 when the model file does not reproduce the data (see the report's failures)")
     i.add_argument("--simulate", action="store_true", help="write synthetic data to DATA instead of identifying")
     i.add_argument("--perturbation", type=float, default=0.1, help="--simulate: relative perturbation of the true model")
     i.add_argument("--noise", type=float, default=0.005, help="--simulate: torque noise std as a fraction of tau_max")

@@ -46,8 +46,14 @@ def true_arm(path, rng, rel=0.18, friction_scale=0.02, armature_scale=0.002):
         body = spec.body(base.body(b).name)
         body.mass = m2
         body.ipos = c2
-        body.iquat = [1.0, 0.0, 0.0, 0.0]
-        body.fullinertia = [i2[0, 0], i2[1, 1], i2[2, 2], i2[0, 1], i2[0, 2], i2[1, 2]]
+        lam, V = np.linalg.eigh(i2)
+        if np.linalg.det(V) < 0:
+            V[:, 0] = -V[:, 0]
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, V.reshape(-1))
+        body.iquat = quat
+        body.inertia = lam
+        body.fullinertia = [np.nan] * 6
         body.explicitinertial = True
     model = spec.compile()
     nv = model.nv

@@ -113,13 +113,14 @@ def filtered_derivatives(time, q, tau, cutoff_hz: float = 10.0, edge: int | None
     return Derivatives(time=t[sl], q=qf[sl], qd=qd[sl], qdd=qdd[sl], tau=tf[sl], filtered=True)
 
 
-def identify(robot: Robot, base: BaseParameters, data: Derivatives) -> Identification:
-    """Weighted least squares of the base parameters from ``data`` (see the module docstring)."""
+def identify(robot: Robot, base: BaseParameters, data: Derivatives, regressor=None) -> Identification:
+    """Weighted least squares of the base parameters from ``data`` (see the module docstring);
+    ``regressor`` [S, n, P]: the stacked regressor of ``data`` when already computed."""
     S, n = np.shape(data.q)
     r = base.n_base
     if S * n <= r:
         raise field_error("samples", S, f"more than {r // n + 1} samples: {r} base parameters need {r} equations at least")
-    W = np.asarray(stacked_regressor(robot, data.q, data.qd, data.qdd))  # [S, n, P]
+    W = np.asarray(stacked_regressor(robot, data.q, data.qd, data.qdd) if regressor is None else regressor)  # [S, n, P]
     Wb = base.base_regressor(W)  # [S, n, r]
     y = np.asarray(data.tau, float)
     A = Wb.reshape(-1, r)

@@ -391,3 +391,30 @@ def check_model_file(path: str, robot: Robot, p) -> dict[str, Any]:
         "names_match": list(loaded.joint_names) == list(robot.joint_names),
         "worst": parameter_names(robot)[int(np.argmax(d))],
     }
+
+
+def mujoco_torques(path: str, robot: Robot, q, qd, qdd) -> np.ndarray:
+    """Joint torques [S, n] of the model file ``path`` compiled by C MuJoCo: mj_inverse at
+    q, qd, qdd [S, n] of the chain joints of ``robot`` (frictionloss set to 0: MuJoCo treats it
+    as a constraint) plus frictionloss * tanh(qd / coulomb_eps), jaxwaiter's Coulomb term."""
+    import mujoco
+
+    from ..model.loader import compile_model
+
+    model = compile_model(path)[0]
+    jid = [model.joint(nm).id for nm in robot.joint_names]
+    qa, da = model.jnt_qposadr[jid], model.jnt_dofadr[jid]
+    coulomb = np.array(model.dof_frictionloss[da])
+    model.dof_frictionloss[:] = 0.0
+    d = mujoco.MjData(model)
+    q, qd, qdd = (np.asarray(x, float) for x in (q, qd, qdd))
+    out = np.zeros_like(q)
+    eps = float(robot.coulomb_eps)
+    for k in range(q.shape[0]):
+        d.qpos[:] = model.qpos0
+        d.qvel[:] = 0.0
+        d.qacc[:] = 0.0
+        d.qpos[qa], d.qvel[da], d.qacc[da] = q[k], qd[k], qdd[k]
+        mujoco.mj_inverse(model, d)
+        out[k] = d.qfrc_inverse[da] + coulomb * np.tanh(qd[k] / eps)
+    return out
