@@ -228,7 +228,8 @@ def _cmd_sweep(args) -> int:
     print(f"sweep {scen.name}: {n_cases} cases over {', '.join(axes)} (N = {scen.N}, {scen.contact_model} contact model, chunks of {args.chunk_size}); "
           f"rows -> {os.path.join(args.out, 'rows.jsonl')}", flush=True)
     res = sweep(scen, axes, product=not args.zip, out=args.out, chunk_size=args.chunk_size,
-                options=SolverOptions(method=args.method, max_outer=args.max_outer, ip_max_iterations=args.max_iterations), progress=not args.quiet)
+                options=SolverOptions(method=args.method, max_outer=args.max_outer, ip_max_iterations=args.max_iterations), progress=not args.quiet,
+                cluster=args.ray)
     table = res.table()
     print(table)
     with open(os.path.join(args.out, "table.txt"), "w") as fh:
@@ -504,6 +505,8 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--max-outer", type=int, default=40, help="augmented-Lagrangian outer iteration limit (--method al)")
     w.add_argument("--no-plots", dest="plots", action="store_false", help="skip the PNG figures")
     w.add_argument("--quiet", action="store_true", help="no progress bar")
+    w.add_argument("--ray", default=None, metavar="ADDRESS",
+                   help="solve the chunks on a Ray cluster (jaxwaiter[cluster]): local, auto, HOST:PORT or ray://HOST:PORT")
     w.set_defaults(func=_cmd_sweep)
     _add_identify_parser(sub)
     _add_slosh_parser(sub)

@@ -30,7 +30,6 @@ import dataclasses
 import hashlib
 import itertools
 import json
-import os
 import time
 from typing import Any, Mapping
 
@@ -49,6 +48,7 @@ from ..solver.reason import iteration_cap_reason
 from ..solver.solve import enable_persistent_cache
 from ..solver.status import Status
 from .params import check_names, parameter_shape, with_params
+from .rows import RowStore
 
 
 @dataclasses.dataclass(frozen=True)
@@ -220,6 +220,55 @@ def _fingerprint(scen: Scenario, cases: dict, opts: SolverOptions) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
+class ChunkSolver:
+    """The compiled programs of one sweep on this process's devices, turning a chunk of cases
+    into rows (the driver's loop and every cluster worker use it)."""
+
+    def __init__(self, scenario: Scenario, names: tuple, opts: SolverOptions, chunk: int, devices=None,
+                 batching: str | None = None):
+        devices = tuple(devices or jax.devices())
+        self.scenario, self.names, self.opts = scenario, tuple(names), opts
+        self.width = -(-int(chunk) // len(devices)) * len(devices)  # a multiple of the device count
+        self.fn, self.shard = batched_solver(scenario, opts, self.width, devices, batching)
+        self.make = batched_scenarios(scenario, self.names)
+        self.cnames = constraint_names(scenario)
+
+    def rows(self, lo: int, values: Mapping[str, Any]) -> list[dict]:
+        """The rows of cases lo, lo + 1, ...: ``values`` name -> [n, ...] their parameters (n <= width)."""
+        scenario, names, opts, cnames = self.scenario, self.names, self.opts, self.cnames
+        values = {n: np.asarray(values[n]) for n in names}
+        n = len(values[names[0]])
+        idx = np.minimum(np.arange(self.width), n - 1)  # pad with the last case
+        batch, valid = self.make(scenario, {k: jnp.asarray(v[idx]) for k, v in values.items()})
+        valid = np.asarray(valid)
+        if not valid.all():  # solve the base scenario in place of a case that fails the loader's checks
+            batch = jax.tree_util.tree_map(
+                lambda b, x: np.where(valid.reshape((-1,) + (1,) * (np.ndim(b) - 1)), b, np.broadcast_to(x, np.shape(b))),
+                batch, scenario,
+            )
+        res = jax.device_get(self.fn(jax.device_put(batch, self.shard)))
+        rows = []
+        for j in range(n):
+            st = int(res["status"][j]) if valid[j] else int(Status.INVALID)
+            te = float(res["t_e"][j])
+            good = valid[j] and np.isfinite(te) and st != int(Status.NAN)
+            rows.append({
+                "case": lo + j,
+                **{k: v[j].tolist() for k, v in values.items()},
+                "t_e": te if good else None,
+                "status": Status(st).name.lower(),
+                "status_code": st,
+                "max_violation": float(res["max_violation"][j]) if valid[j] else float("nan"),
+                "kkt": float(res["kkt"][j]) if valid[j] else float("nan"),
+                "iterations": int(res["iterations"][j]) if valid[j] else 0,
+                "active": _dominant_active(np.asarray(res["node_margins"][j]), np.asarray(res["jerk_margins"][j]), cnames) if good else "",
+                "reason": _case_reason(scenario, {k: v[j] for k, v in values.items()}) if not valid[j] else
+                (iteration_cap_reason({f: res[f][j] for f in _SUMMARY}, cnames, scenario.robot.joint_names, opts)
+                 if st == int(Status.MAX_ITERATIONS) else ""),
+            })
+        return rows
+
+
 def sweep(
     scenario: Scenario,
     params: Mapping[str, Any] | None = None,
@@ -232,6 +281,7 @@ def sweep(
     devices=None,
     batching: str | None = None,
     progress: bool = True,
+    cluster=None,
     **axes: Any,
 ) -> SweepResult:
     """Solve one optimal motion per case (module doc).
@@ -244,11 +294,19 @@ def sweep(
       out: directory for ``sweep.json`` and ``rows.jsonl`` (resumable); None keeps it in memory.
       chunk_size: cases per compiled batch (rounded up to a multiple of the device count).
       options: ``SolverOptions`` for every case.
-      devices: the devices to shard over (default: all local devices).
-      batching: 'vmap' or 'map' per device (default: ``default_batching``).
+      devices: the devices to shard over (default: all local devices; not with ``cluster``).
+      batching: 'vmap' or 'map' per device (default: ``default_batching``, on each worker).
       progress: progress lines (``jaxwaiter.progress``: on a terminal, or with
         JAXWAITER_PROGRESS=on) after every chunk.
+      cluster: None (this process) or a Ray cluster that solves the chunks (``studies.cluster``,
+        the ``jaxwaiter[cluster]`` extra): ``"local"``, ``"auto"``, ``"ray://HOST:PORT"``,
+        ``"HOST:PORT"`` or a ``ClusterOptions``. Rows still go to ``out`` from this process.
     """
+    if cluster is not None:
+        from .cluster import cluster_options, import_ray
+
+        cluster = cluster_options(cluster)
+        import_ray()
     enable_persistent_cache()
     opts = options or SolverOptions()
     axes = {**(params or {}), **axes}
@@ -256,89 +314,30 @@ def sweep(
     cases = make_cases(axes, product)
     names = tuple(cases)
     B = len(next(iter(cases.values())))
-    devices = tuple(devices or jax.devices())
-    n_dev = len(devices)
-    chunk = max(1, int(chunk_size))
-    chunk = min(chunk, B)
-    chunk = -(-chunk // n_dev) * n_dev
+    chunk = min(max(1, int(chunk_size)), B)
+    if cluster is None:
+        devices = tuple(devices or jax.devices())
+        chunk = -(-chunk // len(devices)) * len(devices)
+    elif devices is not None:
+        raise field_error("devices", devices, "None with cluster= (each worker uses its own devices)")
     n_chunks = -(-B // chunk)
-    cnames = constraint_names(scenario)
-
-    rows: dict[int, dict] = {}
-    rows_path = None
-    if out is not None:
-        os.makedirs(out, exist_ok=True)
-        meta = {"scenario": scenario.name, "source": scenario.source, "parameters": list(names), "n_cases": B,
-                "product": product, "chunk_size": chunk, "fingerprint": _fingerprint(scenario, cases, opts)}
-        meta_path = os.path.join(out, "sweep.json")
-        rows_path = os.path.join(out, "rows.jsonl")
-        if os.path.isfile(meta_path):
-            with open(meta_path) as fh:
-                old = json.load(fh)
-            if old.get("fingerprint") != meta["fingerprint"] or old.get("chunk_size") != chunk:
-                raise field_error("out", out, "an empty directory or one holding this same sweep (its sweep.json describes another one)")
-            if os.path.isfile(rows_path):
-                with open(rows_path) as fh:
-                    for line in fh:
-                        line = line.strip()
-                        if not line:
-                            continue
-                        try:
-                            r = json.loads(line)
-                        except json.JSONDecodeError:
-                            continue  # a row cut off by an interruption: solved again
-                        rows[int(r["case"])] = r
-        else:
-            with open(meta_path, "w") as fh:
-                json.dump(meta, fh, indent=1)
-
-    todo = [c for c in range(n_chunks) if not all(i in rows for i in range(c * chunk, min(B, (c + 1) * chunk)))]
-    bar = progress_lines.Counter("sweep", B, B - sum(min(B, (c + 1) * chunk) - c * chunk for c in todo), show=progress)
+    meta = {"scenario": scenario.name, "source": scenario.source, "parameters": list(names), "n_cases": B,
+            "product": product, "chunk_size": chunk, "fingerprint": _fingerprint(scenario, cases, opts)}
+    store = RowStore(out, meta)
+    todo = [(c * chunk, min(B, (c + 1) * chunk)) for c in range(n_chunks) if store.missing(c * chunk, min(B, (c + 1) * chunk))]
+    bar = progress_lines.Counter("sweep", B, B - sum(hi - lo for lo, hi in todo), show=progress)
     t_start = time.perf_counter()
-    if todo:
-        fn, shard = batched_solver(scenario, opts, chunk, devices, batching)
-        make = batched_scenarios(scenario, names)
-    for c in todo:
-        lo, hi = c * chunk, min(B, (c + 1) * chunk)
-        idx = np.minimum(np.arange(lo, lo + chunk), hi - 1)  # pad with the last case
-        batch, valid = make(scenario, {n: jnp.asarray(cases[n][idx]) for n in names})
-        valid = np.asarray(valid)
-        if not valid.all():  # solve the base scenario in place of a case that fails the loader's checks
-            batch = jax.tree_util.tree_map(
-                lambda b, x: np.where(valid.reshape((-1,) + (1,) * (np.ndim(b) - 1)), b, np.broadcast_to(x, np.shape(b))),
-                batch, scenario,
-            )
-        res = jax.device_get(fn(jax.device_put(batch, shard)))
-        new_rows = []
-        for j, i in enumerate(range(lo, hi)):
-            st = int(res["status"][j]) if valid[j] else int(Status.INVALID)
-            te = float(res["t_e"][j])
-            good = valid[j] and np.isfinite(te) and st != int(Status.NAN)
-            row = {
-                "case": i,
-                **{n: np.asarray(cases[n][i]).tolist() for n in names},
-                "t_e": te if good else None,
-                "status": Status(st).name.lower(),
-                "status_code": st,
-                "max_violation": float(res["max_violation"][j]) if valid[j] else float("nan"),
-                "kkt": float(res["kkt"][j]) if valid[j] else float("nan"),
-                "iterations": int(res["iterations"][j]) if valid[j] else 0,
-                "active": _dominant_active(np.asarray(res["node_margins"][j]), np.asarray(res["jerk_margins"][j]), cnames) if good else "",
-                "reason": _case_reason(scenario, {n: cases[n][i] for n in names}) if not valid[j] else
-                (iteration_cap_reason({f: res[f][j] for f in _SUMMARY}, cnames, scenario.robot.joint_names, opts)
-                 if st == int(Status.MAX_ITERATIONS) else ""),
-            }
-            rows[i] = row
-            new_rows.append(row)
-        if rows_path is not None:
-            with open(rows_path, "a") as fh:
-                for r in new_rows:
-                    fh.write(json.dumps(r) + "\n")
-                fh.flush()
-                os.fsync(fh.fileno())
-        bar.advance(hi - lo)
+    if todo and cluster is not None:
+        from .cluster import solve_on_cluster
+
+        solve_on_cluster(cluster, scenario, cases, opts, chunk, todo, store, bar, batching)
+    elif todo:
+        solver = ChunkSolver(scenario, names, opts, chunk, devices, batching)
+        for lo, hi in todo:
+            store.add(solver.rows(lo, {n: cases[n][lo:hi] for n in names}))
+            bar.advance(hi - lo)
     seconds = time.perf_counter() - t_start
-    ordered = [rows[i] for i in range(B)]
+    ordered = store.ordered(B)
     return SweepResult(
         params={n: np.asarray(cases[n]) for n in names},
         t_e=np.array([np.nan if r["t_e"] is None else r["t_e"] for r in ordered]),
