@@ -34,7 +34,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 def _commit() -> str:
     try:
-        return subprocess.run(["git", "-C", ROOT, "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip() or "unknown"
+        return subprocess.run(["git", "-C", ROOT, "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=False).stdout.strip() or "unknown"
     except OSError:
         return "unknown"
 
@@ -119,7 +119,7 @@ def main(argv=None) -> int:
     try:
         for w in workers:
             opts = ClusterOptions(address="auto", cpu_workers=w)
-            r = _timed_sweep(lambda out: sweep(scen, mu0=mus, chunk_size=args.chunk_size, out=out, progress=False, cluster=opts))
+            r = _timed_sweep(lambda out, opts=opts: sweep(scen, mu0=mus, chunk_size=args.chunk_size, out=out, progress=False, cluster=opts))
             dev = float(np.nanmax(np.abs(np.array(r["t_e"], dtype=float) - np.array(runs[0]["t_e"], dtype=float)) / np.array(runs[0]["t_e"], dtype=float)))
             runs.append(dict(engine="ray", workers=w, max_rel_dev_t_e=dev, **r))
             print(f"ray, {w} workers: {r['seconds']:.1f} s, {r['cases_per_s']:.3f} cases/s (steady {r['steady_cases_per_s'] or float('nan'):.3f}), "

@@ -7,7 +7,6 @@ the same arguments; bad addresses and a missing Ray give one-line errors.
 """
 
 import json
-import os
 import subprocess
 import sys
 import time
@@ -18,6 +17,7 @@ import ray
 
 import jaxwaiter as jw
 from jaxwaiter.errors import ClusterError, ScenarioError
+from jaxwaiter.studies import cluster
 from jaxwaiter.studies.cluster import ClusterOptions, cluster_options, import_ray
 from jaxwaiter.studies.rows import RowStore
 from jaxwaiter.studies.sweep import sweep
@@ -29,7 +29,6 @@ MUS = [0.3, 0.35, 0.4, -0.1, 0.45, 0.5, 0.55, 0.6]
 TWO = ClusterOptions(address="auto", cpu_workers=2)  # the process is connected: "auto" uses that connection
 
 SPINNER_TOML = """
-name = "spinner"
 [robot]
 file = "spinner.urdf"
 ee_link = "plate"
@@ -101,27 +100,25 @@ def _check_rows(rows, reference):
             assert got["t_e"] == pytest.approx(ref["t_e"], rel=1e-9)
 
 
-def test_cluster_sweep_rows_equal_the_single_process_sweep(scen, reference, gcs_address, tmp_path):
-    out = tmp_path / "sw"
-    res = sweep(scen, mu0=MUS, chunk_size=2, out=str(out), cluster=TWO, progress=False)
-    np.testing.assert_allclose(res.t_e, reference.t_e, rtol=1e-9)  # NaN where the case is invalid, in both
-    assert list(res.status) == list(reference.status)
-    _check_rows(_rows(out / "rows.jsonl"), reference)
-    # a rerun finds every row on disk and starts no worker
-    again = sweep(scen, mu0=MUS, chunk_size=2, out=str(out), cluster=TWO, progress=False)
-    np.testing.assert_array_equal(again.t_e, res.t_e)
-    assert len(_rows(out / "rows.jsonl")) == len(MUS)
-
-
-def test_a_worker_killed_on_its_chunk_loses_no_row(scen, reference, gcs_address, tmp_path, monkeypatch, capfd):
+def test_cluster_rows_equal_the_single_process_sweep_with_a_worker_killed_on_its_chunk(scen, reference, gcs_address, tmp_path,
+                                                                                     monkeypatch, capfd):
+    """Two workers; the first to receive a chunk exits on it (its process ends: Ray reports the
+    actor dead): the chunk is handed out again, and every case has one row, equal to the sweep in
+    this process. (The fault-free path is the rerun of the driver test below.)"""
     marker = tmp_path / "worker-exited"
     monkeypatch.setenv("JAXWAITER_CLUSTER_FAIL_ONCE", str(marker))
     out = tmp_path / "sw"
     res = sweep(scen, mu0=MUS, chunk_size=2, out=str(out), cluster=TWO, progress=False)
-    assert marker.exists()  # a worker claimed the marker and its process exited on its chunk
+    assert marker.exists()  # a worker claimed the marker and exited on its chunk
     assert "worker was lost" in capfd.readouterr().err
-    np.testing.assert_allclose(res.t_e, reference.t_e, rtol=1e-9)
+    np.testing.assert_allclose(res.t_e, reference.t_e, rtol=1e-9)  # NaN where the case is invalid, in both
+    assert list(res.status) == list(reference.status)
     _check_rows(_rows(out / "rows.jsonl"), reference)
+    # a rerun finds every row on disk and starts no worker
+    monkeypatch.setattr(cluster, "solve_on_cluster", lambda *a, **k: pytest.fail("a complete sweep was sent to the cluster"))
+    again = sweep(scen, mu0=MUS, chunk_size=2, out=str(out), cluster=TWO, progress=False)
+    np.testing.assert_array_equal(again.t_e, res.t_e)
+    assert len(_rows(out / "rows.jsonl")) == len(MUS)
 
 
 def _cli(spinner_file, out, address, mus="0.3,0.35,0.4,-0.1,0.45,0.5,0.55,0.6"):
@@ -142,7 +139,7 @@ def test_a_driver_killed_mid_sweep_is_resumed_by_a_rerun(spinner_file, reference
     _, err = proc.communicate()
     n_before = len([x for x in rows_path.read_text().splitlines() if x.strip()])
     assert 1 <= n_before < len(MUS), (n_before, err[-2000:])
-    res = subprocess.run(_cli(spinner_file, out, gcs_address), capture_output=True, text=True, timeout=600)
+    res = subprocess.run(_cli(spinner_file, out, gcs_address), capture_output=True, text=True, timeout=600, check=False)
     assert res.returncode == 1, res.stderr[-3000:]  # 1: one case (mu0 < 0) is not solved
     assert f"7/{len(MUS)} cases solved" in res.stdout
     _check_rows(_rows(rows_path), reference)
@@ -166,7 +163,7 @@ def test_bad_addresses_and_a_missing_ray_give_one_line_errors(spinner_file, tmp_
     # exit status 2 with one line naming it
     code = ("import sys, jaxwaiter; assert 'ray' not in sys.modules; from jaxwaiter.cli import main; "
             f"sys.exit(main(['sweep', {spinner_file!r}, '--mu0', '0.4', '--out', {str(tmp_path / 'b')!r}, '--ray', 'ray://127.0.0.1:1']))")
-    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=False)
     assert res.returncode == 2, res.stderr[-2000:]
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and "no Ray head answers at 127.0.0.1:1" in lines[0] and "ray start --head" in lines[0], res.stderr

@@ -87,7 +87,7 @@ def _host_port(address: str) -> tuple[str, int] | None:
     """(host, port) of a 'HOST:PORT' or 'ray://HOST:PORT' address; None for 'local' and 'auto'."""
     if address in ("local", "auto"):
         return None
-    rest = address[len("ray://"):] if address.startswith("ray://") else address
+    rest = address.removeprefix("ray://")
     host, sep, port = rest.rpartition(":")
     if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
         raise field_error("cluster", address, ADDRESS_FORMS, ClusterError)
@@ -172,8 +172,6 @@ def solve_on_cluster(cluster, scenario, cases: dict, solver_opts, chunk: int, to
     scen = jax.tree_util.tree_map(np.asarray, scenario)  # host numbers: a worker puts them on its devices
     fail_once = os.environ.get("JAXWAITER_CLUSTER_FAIL_ONCE") or None
     remote = ray.remote(SweepWorker)
-    n_gpu, n_cpu = _worker_counts(ray, opts, len(todo))
-    kinds = ["gpu"] * n_gpu + ["cpu"] * n_cpu
 
     def start(kind):
         env = {"JAX_PLATFORMS": "" if kind == "gpu" else "cpu"}
@@ -188,6 +186,11 @@ def solve_on_cluster(cluster, scenario, cases: dict, solver_opts, chunk: int, to
     start_failures = 0
     actors = []
     try:
+        n_gpu, n_cpu = _worker_counts(ray, opts, len(todo))
+        kinds = ["gpu"] * n_gpu + ["cpu"] * n_cpu
+        if not kinds:
+            raise field_error("cluster", opts, f"at least one worker; the cluster has {ray.cluster_resources()} (give gpu_workers or "
+                              "cpu_workers)", ClusterError)
         for kind in kinds:
             a, ref = start(kind)
             actors.append(a)

@@ -19,9 +19,14 @@ loader's checks (a footprint off the tray, overlapping cups, mu0 or a mass <= 0,
 message in ``reason``; a case stopped at the iteration cap says why in ``reason`` too.
 
 On disk (``out=DIR``): ``DIR/sweep.json`` (scenario, axes, options: what the sweep is) and
-``DIR/rows.jsonl`` (one JSON row per case, appended chunk by chunk and flushed). A rerun with
-the same arguments reads what is there and solves only the missing chunks, so an interrupted
-sweep loses at most the chunk in flight; a rerun with other arguments is refused.
+``DIR/rows.jsonl`` (one JSON row per case, appended chunk by chunk and flushed; ``studies.rows``).
+A rerun with the same arguments reads what is there and solves only the chunks with missing
+cases, so an interrupted sweep loses at most the chunks in flight; a rerun with other arguments
+is refused.
+
+On a cluster (``cluster="local" | "auto" | "ray://HOST:PORT"``, ``studies.cluster``): Ray
+workers solve the chunks, each with the compiled programs of ``ChunkSolver`` on its own
+devices, and this process writes their rows as above.
 """
 
 from __future__ import annotations
@@ -373,4 +378,4 @@ def parse_range(text: str, field: str) -> np.ndarray:
         raise field_error(field, text, "START:STOP:COUNT (e.g. 0.2:1.0:32) or comma-separated numbers") from None
 
 
-__all__ = ["SweepResult", "batched_solver", "make_cases", "parse_range", "sweep"]
+__all__ = ["ChunkSolver", "SweepResult", "batched_solver", "make_cases", "parse_range", "sweep"]
