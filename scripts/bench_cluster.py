@@ -3,6 +3,7 @@ the same sweep in one process.
 
     python scripts/bench_cluster.py                       # paper scenario, N = 30, 24 cases, chunks of 2
     python scripts/bench_cluster.py --N 150 --cases 64 --workers 1,2,4
+    python scripts/bench_cluster.py --scenario spinner --cases 64 --chunk-size 4   # the tests' one-joint arm, N = 16
 
 The process first runs the sweep by itself (``cluster=None``; this also fills the persistent
 compilation cache, so the workers load the solver instead of compiling it), then starts one
@@ -83,7 +84,8 @@ def _timed_sweep(run) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--N", type=int, default=30)
+    ap.add_argument("--scenario", default="paper", help="built-in name, scenario TOML file, or 'spinner' (the one-joint arm of tests/test_cluster.py)")
+    ap.add_argument("--N", type=int, default=None, help="number of intervals (default: 30 for built-in scenarios, else the file's)")
     ap.add_argument("--cases", type=int, default=24, help="mu0 values spread over [0.3, 1.0]")
     ap.add_argument("--chunk-size", type=int, default=2)
     ap.add_argument("--workers", default="1,2", help="worker counts of the Ray runs")
@@ -95,16 +97,30 @@ def main(argv=None) -> int:
 
     import jaxwaiter as jw
     from jaxwaiter.studies.cluster import ClusterOptions
+    from jaxwaiter.scenario.scenario import BUILTIN_SCENARIOS
     from jaxwaiter.studies.sweep import sweep
 
     workers = [int(w) for w in args.workers.split(",")]
-    scen = jw.load_scenario("paper").replace(N=args.N)
+    if args.scenario == "spinner":  # the cheap one-joint arm of the tests, written to a scratch folder
+        sys.path.insert(0, os.path.join(ROOT, "tests"))
+        from test_cluster import SPINNER_TOML, SPINNER_URDF
+
+        d = tempfile.mkdtemp(prefix="bench-cluster-spinner-")
+        with open(os.path.join(d, "spinner.urdf"), "w") as fh:
+            fh.write(SPINNER_URDF)
+        with open(os.path.join(d, "spinner.toml"), "w") as fh:
+            fh.write(SPINNER_TOML)
+        args.scenario = os.path.join(d, "spinner.toml")
+    scen = jw.load_scenario(args.scenario)
+    if args.N is not None or args.scenario in BUILTIN_SCENARIOS:
+        scen = scen.replace(N=args.N or 30)
+    name = os.path.splitext(os.path.basename(args.scenario))[0]
     mus = np.linspace(0.3, 1.0, args.cases)
     date = datetime.date.today().isoformat()
     commit = _commit()
     info = dict(date=date, commit=commit, cpu=_cpu(), jax=jax.__version__, ray=ray.__version__, python=sys.version.split()[0],
-                scenario="paper", N=args.N, cases=args.cases, chunk_size=args.chunk_size)
-    print(f"{info['cpu']}; jax {jax.__version__}, ray {ray.__version__}; paper N = {args.N}, {args.cases} cases, chunks of {args.chunk_size}",
+                scenario=name, N=scen.N, cases=args.cases, chunk_size=args.chunk_size)
+    print(f"{info['cpu']}; jax {jax.__version__}, ray {ray.__version__}; {name} N = {scen.N}, {args.cases} cases, chunks of {args.chunk_size}",
           flush=True)
 
     runs = []
