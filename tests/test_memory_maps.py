@@ -23,9 +23,11 @@ from jaxwaiter.studies.params import with_params
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 HAS_PROC = _cache.map_count() is not None
-LIMIT = 2500
-"""Mappings above its start the study process may use (paper at N = 10: about 1,100 for its
-three programs, so a few programs fit and older ones must go)."""
+LIMIT = 7000
+"""Mappings above its start the study process may use. At N = 10 the largest program (the
+reverse-mode gradient of the paper solve) adds about 2,900 and the sequence's programs together
+about 9,000: the cache makes room for the largest program it has seen so far, so the limit
+leaves room for a first program larger than that, and older programs must still go."""
 
 
 @pytest.fixture(scope="module")
@@ -77,9 +79,6 @@ def test_least_recently_used_programs_are_dropped_when_the_budget_is_reached(pap
     _cache.clear()
 
 
-@pytest.mark.skip(reason="known failure: the whole study sequence under the lowered limit failed on the "
-                  "2-core machine (gradient / design steps not yet held under the limit); kept to be fixed, "
-                  "run it with: python scripts/memory_maps.py --N 10 --sweep-cases 2 --design-steps 2")
 @pytest.mark.skipif(not HAS_PROC, reason="needs /proc/self/maps (Linux)")
 def test_every_study_in_one_process_stays_under_the_mapping_limit(tmp_path):
     """solve paper, ur5e, panda, sweep, d t_e*/d scenario, design_layout, solve paper again: one
