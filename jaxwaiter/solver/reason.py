@@ -44,4 +44,31 @@ def iteration_cap_reason(post: dict, constraint_names, joint_names, opts: Solver
     )
 
 
-__all__ = ["iteration_cap_reason", "largest_constraint"]
+def infeasible_start_reason(which: str, max_constraint: float, margin: float) -> str:
+    """The reason of an INFEASIBLE stop before the first iteration: the default initial guess
+    found no slow motion that meets the constraints; ``which``: the name of its largest
+    normalised constraint, ``max_constraint``: its value, ``margin``: ``opts.init_margin``."""
+    return (
+        f"no slow rest-to-rest motion meets the constraints: the largest normalised constraint ({which}) "
+        f"stays at {float(max_constraint):+.3g} > -{margin} even at t_e = 200 s; "
+        f"a cup that slips or tips at rest, or a torque limit below the static load, does this"
+    )
+
+
+def final_status(status: int, post: dict, constraint_names, joint_names, opts: SolverOptions, reason: str = "") -> tuple[int, str]:
+    """(status, reason) a solve reports from its loop's ``status`` and the post-processed last
+    iterate ``post`` (as ``iteration_cap_reason``): a CONVERGED flag with the violation above
+    ``tol_feas`` becomes MAX_ITERATIONS (never success with a constraint violated), and every
+    stop at the cap says why, after ``reason`` (what was said before, e.g. of the start)."""
+    from .status import Status
+
+    status = int(status)
+    if status == int(Status.CONVERGED) and float(post["max_violation"]) > opts.tol_feas:
+        status, reason = int(Status.MAX_ITERATIONS), "converged flag overridden: violation above tol_feas"
+    if status == int(Status.MAX_ITERATIONS):
+        detail = iteration_cap_reason(post, constraint_names, joint_names, opts)
+        reason = f"{reason}; {detail}" if reason else detail
+    return status, reason
+
+
+__all__ = ["final_status", "infeasible_start_reason", "iteration_cap_reason", "largest_constraint"]

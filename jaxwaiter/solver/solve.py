@@ -35,7 +35,7 @@ from .al import Constraints, SolverState, violation, zero_multipliers
 from . import driver
 from .init import initial_guess, rollout
 from .options import SolverOptions
-from .reason import iteration_cap_reason
+from .reason import final_status, infeasible_start_reason
 from .solution import Solution
 from .programs import compiled
 from .status import Status, stopped_at_start
@@ -79,11 +79,7 @@ def _default_start(scen: Scenario, opts: SolverOptions):
     if not feasible:
         row = int(guess.worst_row)
         which = constraint_names(scen)[row] if row >= 0 else "jerk"
-        reason = (
-            f"no slow rest-to-rest motion meets the constraints: the largest normalised constraint ({which}) "
-            f"stays at {float(guess.max_constraint):+.3g} > -{opts.init_margin} even at t_e = 200 s; "
-            f"a cup that slips or tips at rest, or a torque limit below the static load, does this"
-        )
+        reason = infeasible_start_reason(which, float(guess.max_constraint), opts.init_margin)
     return guess.s, guess.v, lam0, jnp.asarray(opts.rho_init), feasible, reason, ct
 
 
@@ -248,13 +244,8 @@ def solve(scenario_or_problem: Any, *, options: SolverOptions | None = None, ini
     exe, ct = _compiled("post", postprocess, (opts.fine_factor,), scen, st, show=opts.verbose >= 1)
     compile_time += ct
     post = exe(scen, st)
-    status = int(st.status)
-    # never report success with violated constraints
-    if status == int(Status.CONVERGED) and float(post["max_violation"]) > opts.tol_feas:
-        status, reason = int(Status.MAX_ITERATIONS), "converged flag overridden: violation above tol_feas"
-    if status == int(Status.MAX_ITERATIONS):  # every stop at the cap says why
-        detail = iteration_cap_reason(post, constraint_names(scen), scen.robot.joint_names, opts)
-        reason = f"{reason}; {detail}" if reason else detail
+    # never report success with violated constraints; every stop at the cap says why
+    status, reason = final_status(int(st.status), post, constraint_names(scen), scen.robot.joint_names, opts, reason)
     if warm_fallback:
         note = "the warm start is not strictly feasible here (not even slowed down): solved from the default initial guess"
         reason = f"{reason}; {note}" if reason else note

@@ -10,7 +10,9 @@ devices); a chunk is one compiled call that splits its batch over all local devi
 (``jax.shard_map`` on a one-axis mesh), and each device solves its block with
 ``jax.vmap(solve_jax)`` (GPUs) or ``jax.lax.map`` (several CPU devices), so the same code runs
 on one GPU, several GPUs or JAX's multi-host runtime. On a single CPU device the chunk's cases
-go one by one through the compiled ``jaxwaiter.solve`` ('loop', see ``default_batching``). The last chunk is padded with copies of its
+go one by one through the compiled ``jaxwaiter.solve`` ('loop', see ``default_batching``);
+``batching='pool'`` keeps ``chunk_size`` lanes busy over the queue of cases instead
+(``studies.pool``: a lane takes the next case as soon as its own stops). The last chunk is padded with copies of its
 last case, so every chunk reuses one compiled program. A case that fails (infeasible, NaN)
 carries its status in its row and does not spoil the rest of its batch: the solver keeps the
 last finite iterate per case and vmap keeps cases apart. A case whose numbers fail the scenario
@@ -135,6 +137,10 @@ def _dominant_active(margins: np.ndarray, jerk: np.ndarray, names: list[str], to
     return best if frac[best] > 0 else ""
 
 
+BATCHINGS = ("vmap", "map", "loop", "pool")
+"""How a sweep batches its cases (``default_batching``; 'pool': ``studies.pool``)."""
+
+
 def default_batching(devices=None) -> str:
     """'vmap' on accelerators (one wide batch per step); on CPUs 'loop' for one device (the
     cases one after another through the compiled ``jaxwaiter.solve``: XLA:CPU gains nothing
@@ -245,11 +251,16 @@ def sweep(
       chunk_size: cases per compiled batch (rounded up to a multiple of the device count).
       options: ``SolverOptions`` for every case.
       devices: the devices to shard over (default: all local devices).
-      batching: 'vmap' or 'map' per device (default: ``default_batching``).
+      batching: 'vmap', 'map' or 'loop' per device (default: ``default_batching``), or 'pool':
+        ``chunk_size`` lanes on the first device over the queue of cases, a lane taking
+        the next case as soon as its own stops (``studies.pool``; rows in the order the
+        cases stop).
       progress: progress lines (``jaxwaiter.progress``: on a terminal, or with
         JAXWAITER_PROGRESS=on) after every chunk.
     """
     enable_persistent_cache()
+    if batching not in (None, *BATCHINGS):
+        raise field_error("batching", batching, " or ".join(repr(b) for b in BATCHINGS))
     opts = options or SolverOptions()
     axes = {**(params or {}), **axes}
     check_names(scenario, axes)
@@ -295,6 +306,18 @@ def sweep(
     todo = [c for c in range(n_chunks) if not all(i in rows for i in range(c * chunk, min(B, (c + 1) * chunk)))]
     bar = progress_lines.Counter("sweep", B, B - sum(min(B, (c + 1) * chunk) - c * chunk for c in todo), show=progress)
     t_start = time.perf_counter()
+    if todo and batching == "pool":  # continuous batching: chunk-size lanes over the queue of missing cases
+        from .pool import CasePool
+
+        pool = CasePool(scenario, cases, opts, lanes=chunk, device=devices[0])
+        for h in pool.run([i for i in range(B) if i not in rows]):
+            new_rows = [_row(scenario, cases, names, cnames, opts, int(i), h.summary, j, bool(h.valid[j]), h.reasons[j])
+                        for j, i in enumerate(h.cases)]
+            for r in new_rows:
+                rows[r["case"]] = r
+            _append_rows(rows_path, new_rows)
+            bar.advance(len(new_rows))
+        todo = []
     if todo:
         fn, shard = batched_solver(scenario, opts, chunk, devices, batching)
         make = batched_scenarios(scenario, names)
@@ -309,33 +332,10 @@ def sweep(
                 batch, scenario,
             )
         res = jax.device_get(fn(jax.device_put(batch, shard)))
-        new_rows = []
-        for j, i in enumerate(range(lo, hi)):
-            st = int(res["status"][j]) if valid[j] else int(Status.INVALID)
-            te = float(res["t_e"][j])
-            good = valid[j] and np.isfinite(te) and st != int(Status.NAN)
-            row = {
-                "case": i,
-                **{n: np.asarray(cases[n][i]).tolist() for n in names},
-                "t_e": te if good else None,
-                "status": Status(st).name.lower(),
-                "status_code": st,
-                "max_violation": float(res["max_violation"][j]) if valid[j] else float("nan"),
-                "kkt": float(res["kkt"][j]) if valid[j] else float("nan"),
-                "iterations": int(res["iterations"][j]) if valid[j] else 0,
-                "active": _dominant_active(np.asarray(res["node_margins"][j]), np.asarray(res["jerk_margins"][j]), cnames) if good else "",
-                "reason": _case_reason(scenario, {n: cases[n][i] for n in names}) if not valid[j] else
-                (iteration_cap_reason({f: res[f][j] for f in _SUMMARY}, cnames, scenario.robot.joint_names, opts)
-                 if st == int(Status.MAX_ITERATIONS) else ""),
-            }
-            rows[i] = row
-            new_rows.append(row)
-        if rows_path is not None:
-            with open(rows_path, "a") as fh:
-                for r in new_rows:
-                    fh.write(json.dumps(r) + "\n")
-                fh.flush()
-                os.fsync(fh.fileno())
+        new_rows = [_row(scenario, cases, names, cnames, opts, i, res, j, bool(valid[j])) for j, i in enumerate(range(lo, hi))]
+        for r in new_rows:
+            rows[r["case"]] = r
+        _append_rows(rows_path, new_rows)
         bar.advance(hi - lo)
     seconds = time.perf_counter() - t_start
     ordered = [rows[i] for i in range(B)]
@@ -350,6 +350,44 @@ def sweep(
         rows=ordered,
         seconds=seconds,
     )
+
+
+def _row(scenario: Scenario, cases: dict, names: tuple, cnames: list, opts: SolverOptions, i: int, res: dict | None, j: int,
+         valid: bool, reason: str | None = None) -> dict:
+    """Row of case ``i`` from entry ``j`` of the summaries ``res`` (None or ignored where the
+    case is not ``valid``); ``reason``: the solver's reason where known, else the iteration
+    cap's reason for a MAX_ITERATIONS stop."""
+    st = int(res["status"][j]) if valid else int(Status.INVALID)
+    te = float(res["t_e"][j]) if valid else float("nan")
+    good = valid and np.isfinite(te) and st != int(Status.NAN)
+    if not valid:
+        reason = _case_reason(scenario, {n: cases[n][i] for n in names})
+    elif reason is None:
+        reason = (iteration_cap_reason({f: res[f][j] for f in _SUMMARY}, cnames, scenario.robot.joint_names, opts)
+                  if st == int(Status.MAX_ITERATIONS) else "")
+    return {
+        "case": i,
+        **{n: np.asarray(cases[n][i]).tolist() for n in names},
+        "t_e": te if good else None,
+        "status": Status(st).name.lower(),
+        "status_code": st,
+        "max_violation": float(res["max_violation"][j]) if valid else float("nan"),
+        "kkt": float(res["kkt"][j]) if valid else float("nan"),
+        "iterations": int(res["iterations"][j]) if valid else 0,
+        "active": _dominant_active(np.asarray(res["node_margins"][j]), np.asarray(res["jerk_margins"][j]), cnames) if good else "",
+        "reason": reason,
+    }
+
+
+def _append_rows(rows_path: str | None, new_rows: list) -> None:
+    """Append rows to rows.jsonl (if any) and flush them to disk."""
+    if rows_path is None:
+        return
+    with open(rows_path, "a") as fh:
+        for r in new_rows:
+            fh.write(json.dumps(r) + "\n")
+        fh.flush()
+        os.fsync(fh.fileno())
 
 
 def _case_reason(scenario: Scenario, params: dict) -> str:
