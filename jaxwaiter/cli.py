@@ -227,7 +227,7 @@ def _cmd_sweep(args) -> int:
         n_cases = n_cases * len(v) if not args.zip else len(v)
     print(f"sweep {scen.name}: {n_cases} cases over {', '.join(axes)} (N = {scen.N}, {scen.contact_model} contact model, chunks of {args.chunk_size}); "
           f"rows -> {os.path.join(args.out, 'rows.jsonl')}", flush=True)
-    res = sweep(scen, axes, product=not args.zip, out=args.out, chunk_size=args.chunk_size,
+    res = sweep(scen, axes, product=not args.zip, out=args.out, chunk_size=args.chunk_size, batching=args.batching,
                 options=SolverOptions(method=args.method, max_outer=args.max_outer, ip_max_iterations=args.max_iterations), progress=not args.quiet)
     table = res.table()
     print(table)
@@ -498,7 +498,10 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--N", type=int, default=None, help="override the number of intervals")
     w.add_argument("--contact-model", choices=("coupled", "paper"), default=None,
                    help="override [ocp] contact_model: coupled (default) or paper")
-    w.add_argument("--chunk-size", type=int, default=64, help="cases per compiled batch (written to disk after each)")
+    w.add_argument("--chunk-size", type=int, default=64, help="cases per compiled batch (written to disk after each); lanes with --batching pool")
+    w.add_argument("--batching", choices=("vmap", "map", "loop", "pool"), default=None,
+                   help="how cases are batched (default: vmap on accelerators, loop on one CPU); pool: --chunk-size lanes, "
+                        "each taking the next case as soon as its own stops")
     w.add_argument("--method", choices=("ip", "al"), default="ip", help="interior point (default) or augmented Lagrangian")
     w.add_argument("--max-iterations", type=int, default=200, help="interior-point iteration limit")
     w.add_argument("--max-outer", type=int, default=40, help="augmented-Lagrangian outer iteration limit (--method al)")
