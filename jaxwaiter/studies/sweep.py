@@ -10,7 +10,9 @@ devices); a chunk is one compiled call that splits its batch over all local devi
 (``jax.shard_map`` on a one-axis mesh), and each device solves its block with
 ``jax.vmap(solve_jax)`` (GPUs) or ``jax.lax.map`` (several CPU devices), so the same code runs
 on one GPU, several GPUs or JAX's multi-host runtime. On a single CPU device the chunk's cases
-go one by one through the compiled ``jaxwaiter.solve`` ('loop', see ``default_batching``). The last chunk is padded with copies of its
+go one by one through the compiled ``jaxwaiter.solve`` ('loop', see ``default_batching``);
+``batching='pool'`` keeps ``chunk_size`` lanes busy over the queue of cases instead
+(``studies.pool``: a lane takes the next case as soon as its own stops). The last chunk is padded with copies of its
 last case, so every chunk reuses one compiled program. A case that fails (infeasible, NaN)
 carries its status in its row and does not spoil the rest of its batch: the solver keeps the
 last finite iterate per case and vmap keeps cases apart. A case whose numbers fail the scenario
@@ -36,7 +38,8 @@ import hashlib
 import itertools
 import json
 import time
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -138,6 +141,10 @@ def _dominant_active(margins: np.ndarray, jerk: np.ndarray, names: list[str], to
     frac["jerk"] = float(np.mean(np.any(jerk > -tol, axis=1)))
     best = max(frac, key=frac.get)
     return best if frac[best] > 0 else ""
+
+
+BATCHINGS = ("vmap", "map", "loop", "pool")
+"""How a sweep batches its cases (``default_batching``; 'pool': ``studies.pool``)."""
 
 
 def default_batching(devices=None) -> str:
@@ -252,26 +259,7 @@ class ChunkSolver:
                 batch, scenario,
             )
         res = jax.device_get(self.fn(jax.device_put(batch, self.shard)))
-        rows = []
-        for j in range(n):
-            st = int(res["status"][j]) if valid[j] else int(Status.INVALID)
-            te = float(res["t_e"][j])
-            good = valid[j] and np.isfinite(te) and st != int(Status.NAN)
-            rows.append({
-                "case": lo + j,
-                **{k: v[j].tolist() for k, v in values.items()},
-                "t_e": te if good else None,
-                "status": Status(st).name.lower(),
-                "status_code": st,
-                "max_violation": float(res["max_violation"][j]) if valid[j] else float("nan"),
-                "kkt": float(res["kkt"][j]) if valid[j] else float("nan"),
-                "iterations": int(res["iterations"][j]) if valid[j] else 0,
-                "active": _dominant_active(np.asarray(res["node_margins"][j]), np.asarray(res["jerk_margins"][j]), cnames) if good else "",
-                "reason": _case_reason(scenario, {k: v[j] for k, v in values.items()}) if not valid[j] else
-                (iteration_cap_reason({f: res[f][j] for f in _SUMMARY}, cnames, scenario.robot.joint_names, opts)
-                 if st == int(Status.MAX_ITERATIONS) else ""),
-            })
-        return rows
+        return [_row(scenario, values, names, cnames, opts, j, res, j, bool(valid[j]), case=lo + j) for j in range(n)]
 
 
 def sweep(
@@ -300,7 +288,10 @@ def sweep(
       chunk_size: cases per compiled batch (rounded up to a multiple of the device count).
       options: ``SolverOptions`` for every case.
       devices: the devices to shard over (default: all local devices; not with ``cluster``).
-      batching: 'vmap' or 'map' per device (default: ``default_batching``, on each worker).
+      batching: 'vmap', 'map' or 'loop' per device (default: ``default_batching``, on each
+        worker), or 'pool': ``chunk_size`` lanes on the first device over the queue of cases,
+        a lane taking the next case as soon as its own stops (``studies.pool``; not with
+        ``cluster``).
       progress: progress lines (``jaxwaiter.progress``: on a terminal, or with
         JAXWAITER_PROGRESS=on) after every chunk.
       cluster: None (this process) or a Ray cluster that solves the chunks (``studies.cluster``,
@@ -313,6 +304,8 @@ def sweep(
         cluster = cluster_options(cluster)
         import_ray()
     enable_persistent_cache()
+    if batching not in (None, *BATCHINGS):
+        raise field_error("batching", batching, " or ".join(repr(b) for b in BATCHINGS))
     opts = options or SolverOptions()
     axes = {**(params or {}), **axes}
     check_names(scenario, axes)
@@ -325,6 +318,8 @@ def sweep(
         chunk = -(-chunk // len(devices)) * len(devices)
     elif devices is not None:
         raise field_error("devices", devices, "None with cluster= (each worker uses its own devices)")
+    elif batching == "pool":
+        raise field_error("batching", batching, "'vmap', 'map' or 'loop' with cluster= (the pool runs in one process)")
     n_chunks = -(-B // chunk)
     meta = {"scenario": scenario.name, "source": scenario.source, "parameters": list(names), "n_cases": B,
             "product": product, "chunk_size": chunk, "fingerprint": _fingerprint(scenario, cases, opts)}
@@ -336,6 +331,15 @@ def sweep(
         from .cluster import solve_on_cluster
 
         solve_on_cluster(cluster, scenario, cases, opts, chunk, todo, store, bar, batching)
+    elif todo and batching == "pool":  # continuous batching: chunk-size lanes over the queue of missing cases
+        from .pool import CasePool
+
+        cnames = constraint_names(scenario)
+        pool = CasePool(scenario, cases, opts, lanes=chunk, device=devices[0])
+        for h in pool.run([i for i in range(B) if store.missing(i, i + 1)]):
+            store.add([_row(scenario, cases, names, cnames, opts, int(i), h.summary, j, bool(h.valid[j]), h.reasons[j])
+                       for j, i in enumerate(h.cases)])
+            bar.advance(len(h.cases))
     elif todo:
         solver = ChunkSolver(scenario, names, opts, chunk, devices, batching)
         for lo, hi in todo:
@@ -354,6 +358,33 @@ def sweep(
         rows=ordered,
         seconds=seconds,
     )
+
+
+def _row(scenario: Scenario, cases: dict, names: tuple, cnames: list, opts: SolverOptions, i: int, res: dict | None, j: int,
+         valid: bool, reason: str | None = None, case: int | None = None) -> dict:
+    """Row of case ``i`` from entry ``j`` of the summaries ``res`` (None or ignored where the
+    case is not ``valid``); ``reason``: the solver's reason where known, else the iteration
+    cap's reason for a MAX_ITERATIONS stop."""
+    st = int(res["status"][j]) if valid else int(Status.INVALID)
+    te = float(res["t_e"][j]) if valid else float("nan")
+    good = valid and np.isfinite(te) and st != int(Status.NAN)
+    if not valid:
+        reason = _case_reason(scenario, {n: cases[n][i] for n in names})
+    elif reason is None:
+        reason = (iteration_cap_reason({f: res[f][j] for f in _SUMMARY}, cnames, scenario.robot.joint_names, opts)
+                  if st == int(Status.MAX_ITERATIONS) else "")
+    return {
+        "case": i if case is None else case,
+        **{n: np.asarray(cases[n][i]).tolist() for n in names},
+        "t_e": te if good else None,
+        "status": Status(st).name.lower(),
+        "status_code": st,
+        "max_violation": float(res["max_violation"][j]) if valid else float("nan"),
+        "kkt": float(res["kkt"][j]) if valid else float("nan"),
+        "iterations": int(res["iterations"][j]) if valid else 0,
+        "active": _dominant_active(np.asarray(res["node_margins"][j]), np.asarray(res["jerk_margins"][j]), cnames) if good else "",
+        "reason": reason,
+    }
 
 
 def _case_reason(scenario: Scenario, params: dict) -> str:
