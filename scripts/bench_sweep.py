@@ -1,7 +1,7 @@
 """Benchmark: solves per second of jaxwaiter's batched sweeps ('vmap' and 'pool' batching)
 against a CasADi + Ipopt process pool (one Ipopt per CPU core) on the same machine, in one run.
 
-    python scripts/bench_sweep.py                                   # paper scenario, N = 150, batches 64,1024,4096
+    python scripts/bench_sweep.py --methods vmap,pool,ipopt         # paper scenario, N = 150, batches 64,1024,4096
     python scripts/bench_sweep.py --N 30 --batches 8,16 --queue 2 --ipopt-cases 4   # a small CPU run
 
 Cases: the paper scenario with mu0 over [0.3, 1.0] crossed with ``--positions`` positions of
@@ -164,7 +164,7 @@ def main(argv=None) -> int:
     ap.add_argument("--batches", default="64,1024,4096", help="batch sizes (vmap chunk = pool lanes)")
     ap.add_argument("--queue", type=int, default=4, help="cases per batch size = this x the batch")
     ap.add_argument("--positions", type=int, default=8, help="cup1 x positions crossed with the mu0 values")
-    ap.add_argument("--methods", default="vmap,pool,ipopt", help="which of vmap, pool, loop (single solves one after another), ipopt to run")
+    ap.add_argument("--methods", default="vmap,pool", help="which of vmap, pool, loop (single solves one after another), ipopt to run")
     ap.add_argument("--ipopt-cases", type=int, default=None, help="cases for the Ipopt pool (default: 2 per core)")
     ap.add_argument("--processes", type=int, default=None, help="Ipopt worker processes (default: all cores)")
     ap.add_argument("--max-iterations", type=int, default=200, help="interior-point iteration cap of every case")
