@@ -14,6 +14,8 @@ import time
 import numpy as np
 import pytest
 import ray
+from test_cli import SPINNER_TOML
+from test_studies import SPINNER_URDF
 
 import jaxwaiter as jw
 from jaxwaiter.errors import ClusterError, ScenarioError
@@ -21,35 +23,12 @@ from jaxwaiter.studies import cluster
 from jaxwaiter.studies.cluster import ClusterOptions, cluster_options, import_ray
 from jaxwaiter.studies.rows import RowStore
 from jaxwaiter.studies.sweep import sweep
-from test_studies import SPINNER_URDF
 
 OK = (int(jw.Status.CONVERGED), int(jw.Status.ACCEPTABLE))
 # one case of the sweep is invalid (mu0 < 0): its row says so, the sweep goes on
 MUS = [0.3, 0.35, 0.4, -0.1, 0.45, 0.5, 0.55, 0.6]
 TWO = ClusterOptions(address="auto", cpu_workers=2)  # the process is connected: "auto" uses that connection
 
-SPINNER_TOML = """
-[robot]
-file = "spinner.urdf"
-ee_link = "plate"
-[robot.limits]
-qddd_max = [5000.0]
-[tray]
-extent = [-0.3, 0.3, -0.3, 0.3]
-[[cups]]
-position = [0.0, 0.0]
-mass = 0.2
-footprint_radius = 0.03
-mu0 = 0.4
-height = 0.05
-[start]
-q = [0.0]
-[goal]
-q = [1.5]
-[ocp]
-N = 16
-k = 0.0
-"""
 
 
 @pytest.fixture(scope="module")
