@@ -45,10 +45,15 @@ def main(argv=None) -> int:
     dev = jax.devices()[0]
     result = {"device": str(getattr(dev, "device_kind", dev.platform)), "platform": dev.platform, "cases": cases}
     for name, c in cases.items():
+        if not c["sound"]:
+            # a run that missed neighbours or overflowed its lists gives no result
+            c["h_crit_bracket"] = None
+            print(f"\n{name}: NOT SOUND (skin_ok {c['skin_ok']}, list overflow in some filling): no h_crit reported")
+            continue
         lo, hi = h_crit(c)
         c["h_crit_bracket"] = [lo, hi]
         print(f"\n{name}: t_e {c['t_e']:.3f} s, dx {c['dx'] * 1e3:.1f} mm, {c['steps']} steps, "
-              f"{c['wall_s_incl_compile']:.1f} s, h_crit in ({lo}, {hi}]")
+              f"{c['n_rebuilds']} list builds, {c['wall_s_incl_compile']:.1f} s, h_crit in ({lo}, {hi}]")
         print(f"  {'fill mm':>8} {'spilled':>8} {'t_spill s':>10} {'z_wall max mm':>14}")
         for f in c["fills"]:
             ts = f"{f['first_spill_time']:.3f}" if f["first_spill_time"] is not None else "-"

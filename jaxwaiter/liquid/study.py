@@ -41,13 +41,13 @@ def run_case(motion_file, fills, dx, vibration, t_after, dtype_name="float32"):
     dtype = jnp.float32 if dtype_name == "float32" else jnp.float64
     stacked, counts = validation.stack_fillings(cup, fills, dx, par, dtype=dtype)
     t_end = t_e + t_after
-    rebuild = 10
-    nb = int(np.ceil(t_end / float(par.dt) / rebuild))
-    # the stacked fillings run as one batch (sph.simulate decides the adaptive list rebuilds for
-    # the batch; under jax.vmap that decision would become a select and rebuild every step)
-    f = jax.jit(sph.simulate, static_argnums=(3, 4))
+    every = 10
+    nb = int(np.ceil(t_end / float(par.dt) / every))
+    # the stacked fillings run as one batch; the neighbour lists are rebuilt whenever a particle
+    # has moved half the skin (sph.simulate's adaptive rebuild), so no neighbour is ever missed
+    f = jax.jit(sph.simulate, static_argnums=(3, 4, 5))
     t0 = time.perf_counter()
-    res = jax.block_until_ready(f(par, stacked, mo, nb, rebuild))
+    res = jax.block_until_ready(f(par, stacked, mo, nb, every, None))
     wall = time.perf_counter() - t0
     land = np.asarray(jax.vmap(sph.landing_points)(res.state))
     out = []
@@ -63,7 +63,7 @@ def run_case(motion_file, fills, dx, vibration, t_after, dtype_name="float32"):
             "z_wall_max": float(np.max(np.asarray(res.records.z_wall[i]))),
             "overflow": bool(np.any(np.asarray(res.records.overflow[i]))),
         })
-    steps = nb * rebuild
+    steps = nb * every
     n_part = int(stacked.x0.shape[0] * stacked.x0.shape[1])
     return {"motion": os.path.basename(motion_file), "t_e": t_e, "t_end": t_end, "dx": dx, "dt": float(res.dt[0]),
                 "steps": steps, "particles_total": n_part, "wall_s_incl_compile": wall,
