@@ -200,6 +200,7 @@ def main(argv=None) -> int:
                     help="analytic motion names and/or .npz cup-frame motions, comma separated")
     ap.add_argument("--t-end", type=float, default=1.2, help="duration of the analytic motions (s)")
     ap.add_argument("--out", default=None, help="JSON file")
+    ap.add_argument("--series", default=None, help="also write the SPH wall-height series to this .npz")
     args = ap.parse_args(argv)
 
     import jax
@@ -227,7 +228,7 @@ def main(argv=None) -> int:
     print(f"device: {dev}; dx = {args.dx} m; fills {fills}; motions {list(motions)}", flush=True)
 
     rows, per_fill = [], {h: [] for h in fills}
-    runs = []
+    runs, series = [], {}
     for name, mo in motions.items():
         r = run_sph(mo, fills, args.dx)
         dt_m = float(mo["t"][1] - mo["t"][0])
@@ -248,6 +249,20 @@ def main(argv=None) -> int:
                              "sph_spills": bool(r["n_spilled"][i] > 0), "model_spills": bool(hm[sel].max() >= h_cup)})
             if sound:
                 per_fill[h].append((s, dt_m, r["t"], zw))
+        series[name] = {"t": r["t"], "z_wall": r["z_wall"], "skin_ok": r["skin_ok"], "overflow": r["overflow"]}
+
+    # the model runs and the fit are sequential little programs: on the host CPU
+    cpu = jax.devices("cpu")[0]
+    if args.series:
+        np.savez(args.series, fills=np.asarray(fills), **{f"{k}__{f}": v[f] for k, v in series.items() for f in v})
+    with jax.default_device(cpu):
+        return _fit_and_report(args, fills, motions, rows, per_fill, runs, dev, h_cup)
+
+
+def _fit_and_report(args, fills, motions, rows, per_fill, runs, dev, h_cup) -> int:
+    import jax
+
+    from jaxwaiter.liquid import geometry, slosh_model
 
     fitted = {}
     for h in fills:
