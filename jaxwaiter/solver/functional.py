@@ -10,8 +10,9 @@ Compile it with ``jaxwaiter.jit`` (``jax.jit`` plus ``jaxwaiter.compiler_options
 plain ``jax.jit``: on the CPU the default XLA fusion emitters make the Hessian program of the
 component-form Newton-Euler some 1000 times slower (``jaxwaiter/_xla.py``).
 
-Statuses are decided inside the function: INFEASIBLE where the default initial guess finds
-no slow motion that meets the constraints (a cup that slips at rest, say), NAN where the
+Statuses are decided inside the function: INFEASIBLE where a constraint is violated at the
+start or goal, held at rest (a cup that slips at rest, say: ``feasibility.py``), MAX_ITERATIONS
+where no start was found otherwise, NAN where the
 iterate stopped being finite (the last finite iterate is kept), and CONVERGED is downgraded to
 MAX_ITERATIONS whenever the violation at the nodes exceeds ``tol_feas``. ``Solution.reason``
 is empty here (it is a static string); ``solve`` fills it in.
@@ -46,10 +47,11 @@ class WarmStart(NamedTuple):
 
 def default_start(scen: Scenario, opts: SolverOptions) -> tuple[WarmStart, Any]:
     """The quintic initial guess (``init.initial_guess``) with zero multipliers; also returns
-    ``feasible`` [] bool (False: no slow motion meets the constraints)."""
-    g = initial_guess(scen, margin=opts.init_margin)
+    ``feasible`` [] bool (False: no slow motion meets the constraints) and ``certified`` [] bool
+    (the problem is infeasible: a row > 0 at the start or goal, ``feasibility.py``)."""
+    g = initial_guess(scen, margin=opts.init_margin, margin_fraction=opts.init_margin_fraction)
     lam = zero_multipliers(scen, g.s, g.v)
-    return WarmStart(g.s, g.v, lam, jnp.asarray(opts.rho_init, g.s.dtype)), g.feasible
+    return WarmStart(g.s, g.v, lam, jnp.asarray(opts.rho_init, g.s.dtype)), g.feasible, g.rest.certificate > 0.0
 
 
 def warm_start_usable(scen: Scenario, warm: WarmStart, opts: SolverOptions):
@@ -90,23 +92,25 @@ def solve_jax(scen: Scenario, options: SolverOptions | None = None, init: Soluti
 
     opts = options or SolverOptions()
     if init is None:
-        warm, feasible = default_start(scen, opts)
+        warm, feasible, certified = default_start(scen, opts)
     else:
-        feasible = jnp.asarray(True)
+        feasible, certified = jnp.asarray(True), jnp.asarray(False)
         if isinstance(init, Solution):
             # an unusable previous solution (``warm_start_usable``) falls back to the default guess
             warm = warm_start_from(scen, init)
-            cold, cold_feasible = default_start(scen, opts)
+            cold, cold_feasible, cold_certified = default_start(scen, opts)
             usable = warm_start_usable(scen, warm, opts)
             warm = jax.tree_util.tree_map(lambda w, c: jnp.where(usable, w, c), warm, cold)
             feasible = usable | cold_feasible
+            certified = ~usable & cold_certified
         else:
             warm = init  # a WarmStart is used as given (check it with ``warm_start_usable``)
     warm = jax.lax.stop_gradient(warm)  # the optimum does not depend on where the search began
     st: SolverState = optimum(scen, warm.s, warm.v, warm.lam, warm.rho, opts)
     post = postprocess(scen, st, opts.fine_factor)
     status = st.status
-    status = jnp.where(feasible, status, int(Status.INFEASIBLE))
+    # no start: INFEASIBLE only with the certificate, else not converged
+    status = jnp.where(feasible, status, jnp.where(certified, int(Status.INFEASIBLE), int(Status.MAX_ITERATIONS)))
     status = jnp.where((status == int(Status.CONVERGED)) & (post["max_violation"] > opts.tol_feas), int(Status.MAX_ITERATIONS), status)
     return Solution(
         status=status.astype(jnp.int32),

@@ -1,6 +1,8 @@
 """Default initial guess: a rest-to-rest quintic profile, projected onto the exact terminal
 conditions of the discrete integrator, then slowed down until every constraint holds with a
-margin (start from a feasible slow motion and let the solver shorten it)."""
+margin (start from a feasible slow motion and let the solver shorten it). The margin of each
+row is capped by a fraction of its slack at rest (``feasibility.py``), so that tight friction
+or a torque limit just above the static load still leaves a strictly interior start."""
 
 from __future__ import annotations
 
@@ -14,6 +16,7 @@ from ..problem import (
     time_scaling,
 )
 from ..scenario.scenario import Scenario
+from .feasibility import RestFeasibility, rest_feasibility
 
 
 class InitialGuess(NamedTuple):
@@ -26,6 +29,8 @@ class InitialGuess(NamedTuple):
     max_constraint: Any
     worst_row: Any
     """Index of the node-constraint row that is largest at the returned guess (-1: a jerk row)."""
+    rest: RestFeasibility
+    """The path's constraints at rest: the start margins and the certificate of infeasibility."""
 
 
 def rollout(y0, t_e, v, N: int):
@@ -70,21 +75,25 @@ def max_constraint(scenario: Scenario, s, v, margin=0.0):
     return _worst(scenario, cn, s, v, margin)
 
 
-def _worst(scenario: Scenario, cn, s, v, margin):
-    """``max_constraint`` from the node constraints ``cn`` [N+1, m] of (s, v)."""
+def _worst(scenario: Scenario, cn, s, v, margin, node_margin=None):
+    """``max_constraint`` from the node constraints ``cn`` [N+1, m] of (s, v); ``node_margin``
+    [N+1, m]: the margin of every node row instead of ``margin`` (the jerk rows keep ``margin``)."""
     n = scenario.robot.n_joints
     ci = jax.vmap(lambda x, u: interval_constraints(scenario, x, u))(s[:-1], v)
-    shift = jnp.where(jnp.arange(cn.shape[1]) < 2 * n, 0.0, margin)
-    rows = jnp.max(cn + shift[None, :], axis=0)
+    if node_margin is None:
+        node_margin = jnp.where(jnp.arange(cn.shape[1]) < 2 * n, 0.0, margin)[None, :]
+    rows = jnp.max(cn + node_margin, axis=0)
     worst_node, worst_int = jnp.max(rows), jnp.max(ci) + margin
     return jnp.maximum(worst_node, worst_int), jnp.where(worst_node >= worst_int, jnp.argmax(rows), -1)
 
 
-def initial_guess(scenario: Scenario, margin: float = 0.1, n_grid: int = 48) -> InitialGuess:
-    """The quintic motion at the shortest final time (on a geometric grid from 0.05 s to 200 s,
-    refined by bisection) at which every constraint is <= -margin. The Newton-Euler terms of the
-    path are evaluated once (``problem.time_scaling``): every trial final time costs only the
-    constraint rows."""
+def initial_guess(scenario: Scenario, margin: float = 0.1, n_grid: int = 48, margin_fraction: float = 0.5,
+                  t_max: float = 200.0) -> InitialGuess:
+    """The quintic motion at the shortest final time (on a geometric grid from 0.05 s to
+    ``t_max``, refined by bisection) at which every constraint is <= -margin, the margin of a
+    node row capped at ``margin_fraction`` times its slack at rest (``feasibility.py``; 1 =
+    no cap: the fixed margin). The Newton-Euler terms of the path are evaluated once
+    (``problem.time_scaling``): every trial final time costs only the constraint rows."""
     v1 = quintic_controls(scenario)
     y0 = start_state(scenario)
     # the roll-out's normalised states do not depend on t_e (its own, constant, column)
@@ -92,13 +101,20 @@ def initial_guess(scenario: Scenario, margin: float = 0.1, n_grid: int = 48) -> 
     ts = time_scaling(scenario, s1)
     col = 3 * n_dof(scenario)
 
-    def worst_at(t_e, margin_):
-        return _worst(scenario, time_scaled_node_constraints(scenario, ts, t_e), s1.at[:, col].set(t_e), v1, margin_)
+    rest = rest_feasibility(scenario, ts, margin, margin_fraction)
+    n = scenario.robot.n_joints
+    if margin_fraction >= 1.0:  # the fixed margin
+        node_margin = jnp.where(jnp.arange(rest.rest.shape[1]) < 2 * n, 0.0, margin)[None, :]
+    else:
+        node_margin = rest.margin
+
+    def worst_at(t_e, margin_, node_margin_):
+        return _worst(scenario, time_scaled_node_constraints(scenario, ts, t_e), s1.at[:, col].set(t_e), v1, margin_, node_margin_)
 
     def worst(t_e):
-        return worst_at(t_e, margin)[0]
+        return worst_at(t_e, margin, node_margin)[0]
 
-    grid = jnp.geomspace(0.05, 200.0, n_grid)
+    grid = jnp.geomspace(0.05, t_max, n_grid)
     vals = jax.vmap(worst)(grid)
     ok = vals <= 0.0
     # first index from which all later are feasible
@@ -116,5 +132,5 @@ def initial_guess(scenario: Scenario, margin: float = 0.1, n_grid: int = 48) -> 
 
     lo, hi = jax.lax.fori_loop(0, 12, bisect, (lo, hi))
     t_e = jnp.where(feasible, hi, grid[-1])
-    worst_value, row = worst_at(t_e, 0.0)
-    return InitialGuess(s1.at[:, col].set(t_e), v1, feasible, worst_value, row)
+    worst_value, row = worst_at(t_e, 0.0, None)
+    return InitialGuess(s1.at[:, col].set(t_e), v1, feasible, worst_value, row, rest)

@@ -46,7 +46,14 @@ class SolverOptions:
     t_min: float = 1e-3
     """Smallest admissible final time (s)."""
     init_margin: float = 0.1
-    """The default initial guess is the quintic profile slowed until every constraint <= -init_margin."""
+    """The default initial guess is the quintic profile slowed until every constraint <= -init_margin
+    (capped per row by ``init_margin_fraction``)."""
+    init_margin_fraction: float = 0.5
+    """The start margin of a node row is at most this fraction of the row's slack on the default
+    path held at rest (``feasibility.py``): low friction (slip and twist rows at rest near -mu0)
+    or a torque limit just above the static load leave a slack below ``init_margin``, and a
+    fixed margin would find no start although the problem is feasible; in (0, 1], 1 = the
+    fixed margin."""
     fine_factor: int = 10
     """Constraints are also checked on a grid this many times finer than the nodes."""
     polish_steps: int = 10
@@ -125,6 +132,11 @@ class SolverOptions:
     program is never stored in the persistent compilation cache)."""
 
     def __post_init__(self):
+        if not 0.0 < self.init_margin_fraction <= 1.0:
+            raise ValueError(
+                f"SolverOptions.init_margin_fraction = {self.init_margin_fraction!r} is invalid: the largest fraction of a "
+                f"row's slack at rest that its start margin may take, in (0, 1] (1 = the fixed init_margin)"
+            )
         if not 0.0 < self.ip_hessian_nodes <= 1.0:
             raise ValueError(
                 f"SolverOptions.ip_hessian_nodes = {self.ip_hessian_nodes!r} is invalid: the fraction of the nodes whose "

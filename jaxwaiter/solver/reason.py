@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..problem import constraint_names
 from .options import SolverOptions
+from .status import Status
 
 
 def largest_constraint(node_margins, jerk_margins, terminal_residual, constraint_names, joint_names) -> tuple[float, str]:
@@ -44,4 +46,37 @@ def iteration_cap_reason(post: dict, constraint_names, joint_names, opts: Solver
     )
 
 
-__all__ = ["iteration_cap_reason", "largest_constraint"]
+def start_failure(scen, guess, opts: SolverOptions) -> tuple[int, str]:
+    """(status, reason) where the default initial guess found no start (``guess``: the host copy
+    of ``init.InitialGuess``): INFEASIBLE only with the certificate of ``feasibility.py`` (a row
+    > 0 at the start or goal, which are fixed at rest), naming that row; otherwise
+    MAX_ITERATIONS (no interior start along the default path, not a proof of infeasibility),
+    naming the blocking row."""
+    names = constraint_names(scen)
+    rest = guess.rest
+
+    def row_name(r) -> str:
+        r = int(r)
+        return names[r] if 0 <= r < len(names) else "jerk"
+
+    if float(rest.certificate) > 0.0:
+        where = "start" if int(rest.certificate_node) == 0 else "goal"
+        return int(Status.INFEASIBLE), (
+            f"infeasible (certified): at the {where}, held at rest by the problem, {row_name(rest.certificate_row)} = "
+            f"{float(rest.certificate):+.3g} > 0; no motion changes it, so every trajectory violates a constraint by at "
+            f"least {float(rest.certificate):.3g} (a cup that slips or tips at rest, or a torque limit below the static load)"
+        )
+    if float(rest.worst_rest) >= 0.0:
+        return int(Status.MAX_ITERATIONS), (
+            f"no strictly feasible start: the default path q0 -> qe held at rest violates {row_name(rest.worst_rest_row)} "
+            f"at node {int(rest.worst_rest_node)} ({float(rest.worst_rest):+.3g}); start and goal meet every constraint, "
+            f"so another path may be feasible (not a certificate of infeasibility)"
+        )
+    return int(Status.MAX_ITERATIONS), (
+        f"no strictly feasible start: the default path meets every constraint at rest, but run in up to 200 s its largest "
+        f"constraint ({row_name(guess.worst_row)}) stays at {float(guess.max_constraint):+.3g} above its start margin "
+        f"(init_margin {opts.init_margin:g}, init_margin_fraction {opts.init_margin_fraction:g}); not a certificate of infeasibility"
+    )
+
+
+__all__ = ["iteration_cap_reason", "largest_constraint", "start_failure"]

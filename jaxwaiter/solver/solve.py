@@ -35,7 +35,7 @@ from .al import Constraints, SolverState, violation, zero_multipliers
 from . import driver
 from .init import initial_guess, rollout
 from .options import SolverOptions
-from .reason import iteration_cap_reason
+from .reason import iteration_cap_reason, start_failure
 from .solution import Solution
 from .programs import compiled
 from .status import Status, stopped_at_start
@@ -57,8 +57,8 @@ def enable_persistent_cache(path: str | None = None) -> str:
     return path
 
 
-def _initial(scen: Scenario, margin):
-    g = initial_guess(scen, margin=margin)
+def _initial(scen: Scenario, margin, fraction):
+    g = initial_guess(scen, margin=margin, margin_fraction=fraction)
     return g, zero_multipliers(scen, g.s, g.v)
 
 
@@ -72,19 +72,17 @@ def _program_options(opts: SolverOptions) -> SolverOptions:
 
 
 def _default_start(scen: Scenario, opts: SolverOptions):
-    """(s0, v0, lam0, rho0, feasible, reason, compile seconds) of the default initial guess."""
-    exe, ct = _compiled("init", _initial, (opts.init_margin,), scen, show=opts.verbose >= 1)
+    """(s0, v0, lam0, rho0, feasible, status, reason, compile seconds) of the default initial guess;
+    ``status``: where no start was found, INFEASIBLE with a certificate (a row violated at the
+    start or goal, fixed at rest), else MAX_ITERATIONS (no start along the default path: not a
+    proof that none exists)."""
+    exe, ct = _compiled("init", _initial, (opts.init_margin, opts.init_margin_fraction), scen, show=opts.verbose >= 1)
     guess, lam0 = exe(scen)
     feasible, reason = bool(guess.feasible), ""
+    status = int(Status.MAX_ITERATIONS)
     if not feasible:
-        row = int(guess.worst_row)
-        which = constraint_names(scen)[row] if row >= 0 else "jerk"
-        reason = (
-            f"no slow rest-to-rest motion meets the constraints: the largest normalised constraint ({which}) "
-            f"stays at {float(guess.max_constraint):+.3g} > -{opts.init_margin} even at t_e = 200 s; "
-            f"a cup that slips or tips at rest, or a torque limit below the static load, does this"
-        )
-    return guess.s, guess.v, lam0, jnp.asarray(opts.rho_init), feasible, reason, ct
+        status, reason = start_failure(scen, guess, opts)
+    return guess.s, guess.v, lam0, jnp.asarray(opts.rho_init), feasible, status, reason, ct
 
 
 def postprocess(scen: Scenario, st: SolverState, fine_factor: int) -> dict:
@@ -221,14 +219,14 @@ def solve(scenario_or_problem: Any, *, options: SolverOptions | None = None, ini
         y0 = start_state(scen)
         s0 = rollout(y0, init.s[0, 3 * n], init.v, scen.N)
         v0, lam0, rho0 = init.v, init.multipliers, jnp.asarray(init.rho)
-        feasible = True
+        feasible, start_status = True, int(Status.INFEASIBLE)
     else:
-        s0, v0, lam0, rho0, feasible, reason, ct = _default_start(scen, opts)
+        s0, v0, lam0, rho0, feasible, start_status, reason, ct = _default_start(scen, opts)
         compile_time += ct
 
     st, solve_time = SolverState(
         s=s0, v=v0, lam=lam0, rho=rho0, reg=jnp.asarray(0.0), outer=jnp.asarray(0), inner_total=jnp.asarray(0),
-        violation=jnp.asarray(np.inf), kkt=jnp.asarray(np.inf), status=jnp.asarray(int(Status.INFEASIBLE)),
+        violation=jnp.asarray(np.inf), kkt=jnp.asarray(np.inf), status=jnp.asarray(start_status),
         done=jnp.asarray(True), stall=jnp.asarray(0), still=jnp.asarray(0),
     ), 0.0
     if feasible:
@@ -238,8 +236,9 @@ def solve(scenario_or_problem: Any, *, options: SolverOptions | None = None, ini
             # the interior point found no strictly feasible start near the warm start (not even
             # slowed down: tighter friction, say): solve from the default guess instead
             warm_fallback = True
-            s0, v0, lam0, rho0, feasible, reason, ct = _default_start(scen, opts)
+            s0, v0, lam0, rho0, feasible, start_status, reason, ct = _default_start(scen, opts)
             compile_time += ct
+            st = st._replace(status=jnp.asarray(start_status))
             if feasible:
                 st, ct, more = _iterate(scen, s0, v0, lam0, rho0, opts)
                 compile_time += ct
@@ -252,7 +251,7 @@ def solve(scenario_or_problem: Any, *, options: SolverOptions | None = None, ini
     # never report success with violated constraints
     if status == int(Status.CONVERGED) and float(post["max_violation"]) > opts.tol_feas:
         status, reason = int(Status.MAX_ITERATIONS), "converged flag overridden: violation above tol_feas"
-    if status == int(Status.MAX_ITERATIONS):  # every stop at the cap says why
+    if status == int(Status.MAX_ITERATIONS) and feasible:  # every stop at the cap says why
         detail = iteration_cap_reason(post, constraint_names(scen), scen.robot.joint_names, opts)
         reason = f"{reason}; {detail}" if reason else detail
     if warm_fallback:

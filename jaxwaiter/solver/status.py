@@ -13,8 +13,9 @@ class Status(enum.IntEnum):
     MAX_ITERATIONS = 1
     """Iteration limit reached before convergence; the best iterate is returned."""
     INFEASIBLE = 2
-    """The constraints cannot be met (penalty at its cap with the violation stalled, or no
-    feasible initial motion exists, e.g. a cup that slips at rest)."""
+    """The constraints cannot be met: a constraint is violated at the start or goal, which are
+    fixed at rest (a certificate: e.g. a cup that slips at rest there; the reason names the row),
+    or, for the augmented Lagrangian, the penalty is at its cap with the violation stalled."""
     NAN = 3
     """A NaN or inf appeared; the last finite iterate is returned."""
     ACCEPTABLE = 4
