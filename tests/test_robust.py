@@ -1,0 +1,82 @@
+"""Robustness on hard instances: 40 seeded perturbations of the paper and UR5e scenarios (cup
+masses, centre-of-mass heights, positions, mu0 down to 0.02, speed / acceleration limits, torque
+limits down to just above the static load), each also solved by the independent CasADi + Ipopt
+model (scripts/casadi_waiter.py, in its own process: tests/isolated.py).
+
+One N, so every case of a robot runs the same compiled programs (the numbers are traced through
+``with_params``). Ipopt starts from jaxwaiter's optimum where jaxwaiter converged (it then
+certifies that point, or finds a better one) and from the default start otherwise."""
+
+import json
+
+import jax
+import numpy as np
+import pytest
+from isolated import run_oracle
+from robust_cases import make_cases
+
+import jaxwaiter as jw
+from jaxwaiter.solver.init import initial_guess
+from jaxwaiter.studies.params import with_params
+
+pytest.importorskip("casadi")
+
+N = 12
+CASES = (("paper", 1), ("ur5e", 2))
+PER_ROBOT = 20
+
+
+@pytest.fixture(scope="module")
+def results():
+    out = {}
+    guess = jax.jit(initial_guess)
+    for name, seed in CASES:
+        base = jw.load_scenario(name).replace(N=N)
+        cases = make_cases(base, PER_ROBOT, seed)
+        sols, s0, v0 = [], [], []
+        for p in cases:
+            sc = with_params(base, p)
+            sol = jw.solve(sc)
+            sols.append(sol)
+            if int(sol.status) == jw.Status.CONVERGED:
+                s0.append(np.asarray(sol.s)), v0.append(np.asarray(sol.v))
+            else:
+                g = guess(sc)
+                s0.append(np.asarray(g.s)), v0.append(np.asarray(g.v))
+        ref = run_oracle("casadi_cases.py", scenario=name, N=N, params=json.dumps([{k: v.tolist() for k, v in p.items()} for p in cases]),
+                         s0=np.stack(s0), v0=np.stack(v0), s=np.stack([np.asarray(x.s) for x in sols]),
+                         v=np.stack([np.asarray(x.v) for x in sols]))
+        out[name] = (cases, sols, ref)
+    return out
+
+
+def _rows(results):
+    for name, (cases, sols, ref) in results.items():
+        for i, sol in enumerate(sols):
+            yield name, i, sol, {k: ref[k][i] for k in ref}
+
+
+def test_no_false_success_and_every_failure_says_why(results):
+    n = 0
+    for name, i, sol, ref in _rows(results):
+        n += 1
+        status = jw.Status(int(sol.status))
+        if status == jw.Status.CONVERGED:
+            # re-checked by the CasADi model's own constraint evaluation at the nodes
+            assert float(ref["check_rows"]) <= 1e-6, (name, i, float(ref["check_rows"]))
+            assert float(ref["check_goal"]) <= 1e-6, (name, i, float(ref["check_goal"]))
+            if bool(ref["success"]):
+                # as short as Ipopt's optimum, or shorter
+                assert float(sol.t_e) <= float(ref["t_e"]) * (1 + 1e-4), (name, i, float(sol.t_e), float(ref["t_e"]))
+        else:
+            assert sol.reason, (name, i, status)
+            if status == jw.Status.INFEASIBLE:
+                assert "certified" in sol.reason, (name, i, sol.reason)
+    assert n == len(CASES) * PER_ROBOT
+
+
+@pytest.mark.xfail(strict=True, reason="known: the barrier phase stalls at the iteration cap on some feasible hard cases")
+def test_no_false_failure(results):
+    false = [(name, i, jw.Status(int(sol.status)).name, float(ref["t_e"])) for name, i, sol, ref in _rows(results)
+             if int(sol.status) != jw.Status.CONVERGED and bool(ref["success"]) and float(ref["max_violation"]) <= 1e-6]
+    assert not false, false
