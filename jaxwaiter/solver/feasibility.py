@@ -23,6 +23,7 @@ import jax.numpy as jnp
 
 from ..problem import time_scaled_node_constraints, TimeScaling
 from ..scenario.scenario import Scenario
+from .status import Status
 
 REST_TIME = 1e6
 """Final time (s) at which the path counts as held at rest (speeds ~1e-6 of their t_e = 1 values)."""
@@ -51,6 +52,34 @@ class RestFeasibility(NamedTuple):
     """[] int: its row."""
 
 
+class StartCheck(NamedTuple):
+    """Whether the default initial guess found a start, and why not (scalars, ``start_failure``)."""
+
+    feasible: Any
+    """[] bool: a final time was found at which every constraint holds with its start margin."""
+    max_constraint: Any
+    """[] the guess's largest normalised constraint."""
+    worst_row: Any
+    """[] int: its node-constraint row (-1: a jerk row)."""
+    certificate: Any
+    """[] ``RestFeasibility.certificate`` (> 0: the problem is infeasible)."""
+    certificate_node: Any
+    """[] int: ``RestFeasibility.certificate_node``."""
+    certificate_row: Any
+    """[] int: ``RestFeasibility.certificate_row``."""
+    worst_rest: Any
+    """[] ``RestFeasibility.worst_rest``."""
+    worst_rest_node: Any
+    """[] int: ``RestFeasibility.worst_rest_node``."""
+    worst_rest_row: Any
+    """[] int: ``RestFeasibility.worst_rest_row``."""
+
+    def no_start_status(self):
+        """[] int32: the status of a solve without a start: INFEASIBLE with the certificate,
+        else MAX_ITERATIONS (no start along the default path is no proof of infeasibility)."""
+        return jnp.where(self.certificate > 0.0, int(Status.INFEASIBLE), int(Status.MAX_ITERATIONS)).astype(jnp.int32)
+
+
 def rest_feasibility(scenario: Scenario, ts: TimeScaling, margin, fraction) -> RestFeasibility:
     """``RestFeasibility`` of the path of ``ts`` with the start margin ``margin`` and the fraction
     ``fraction`` of the slack at rest that a margin may take (module doc)."""
@@ -77,4 +106,4 @@ def rest_feasibility(scenario: Scenario, ts: TimeScaling, margin, fraction) -> R
     )
 
 
-__all__ = ["REST_TIME", "RestFeasibility", "rest_feasibility"]
+__all__ = ["REST_TIME", "RestFeasibility", "StartCheck", "rest_feasibility"]

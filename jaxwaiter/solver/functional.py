@@ -45,13 +45,14 @@ class WarmStart(NamedTuple):
     rho: Any
 
 
-def default_start(scen: Scenario, opts: SolverOptions) -> tuple[WarmStart, Any]:
+def default_start(scen: Scenario, opts: SolverOptions) -> tuple[WarmStart, Any, Any]:
     """The quintic initial guess (``init.initial_guess``) with zero multipliers; also returns
-    ``feasible`` [] bool (False: no slow motion meets the constraints) and ``certified`` [] bool
-    (the problem is infeasible: a row > 0 at the start or goal, ``feasibility.py``)."""
+    ``feasible`` [] bool (False: no slow motion meets the constraints) and the status [] int32
+    of a solve without a start (INFEASIBLE only with the certificate of ``feasibility.py``, a
+    row > 0 at the start or goal; else MAX_ITERATIONS)."""
     g = initial_guess(scen, margin=opts.init_margin, margin_fraction=opts.init_margin_fraction)
     lam = zero_multipliers(scen, g.s, g.v)
-    return WarmStart(g.s, g.v, lam, jnp.asarray(opts.rho_init, g.s.dtype)), g.feasible, g.rest.certificate > 0.0
+    return WarmStart(g.s, g.v, lam, jnp.asarray(opts.rho_init, g.s.dtype)), g.feasible, g.check.no_start_status()
 
 
 def warm_start_usable(scen: Scenario, warm: WarmStart, opts: SolverOptions):
@@ -92,17 +93,16 @@ def solve_jax(scen: Scenario, options: SolverOptions | None = None, init: Soluti
 
     opts = options or SolverOptions()
     if init is None:
-        warm, feasible, certified = default_start(scen, opts)
+        warm, feasible, no_start = default_start(scen, opts)
     else:
-        feasible, certified = jnp.asarray(True), jnp.asarray(False)
+        feasible, no_start = jnp.asarray(True), jnp.asarray(int(Status.MAX_ITERATIONS))
         if isinstance(init, Solution):
             # an unusable previous solution (``warm_start_usable``) falls back to the default guess
             warm = warm_start_from(scen, init)
-            cold, cold_feasible, cold_certified = default_start(scen, opts)
+            cold, cold_feasible, no_start = default_start(scen, opts)
             usable = warm_start_usable(scen, warm, opts)
             warm = jax.tree_util.tree_map(lambda w, c: jnp.where(usable, w, c), warm, cold)
             feasible = usable | cold_feasible
-            certified = ~usable & cold_certified
         else:
             warm = init  # a WarmStart is used as given (check it with ``warm_start_usable``)
     warm = jax.lax.stop_gradient(warm)  # the optimum does not depend on where the search began
@@ -110,7 +110,7 @@ def solve_jax(scen: Scenario, options: SolverOptions | None = None, init: Soluti
     post = postprocess(scen, st, opts.fine_factor)
     status = st.status
     # no start: INFEASIBLE only with the certificate, else not converged
-    status = jnp.where(feasible, status, jnp.where(certified, int(Status.INFEASIBLE), int(Status.MAX_ITERATIONS)))
+    status = jnp.where(feasible, status, no_start)
     status = jnp.where((status == int(Status.CONVERGED)) & (post["max_violation"] > opts.tol_feas), int(Status.MAX_ITERATIONS), status)
     return Solution(
         status=status.astype(jnp.int32),

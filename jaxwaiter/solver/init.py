@@ -16,7 +16,7 @@ from ..problem import (
     time_scaling,
 )
 from ..scenario.scenario import Scenario
-from .feasibility import RestFeasibility, rest_feasibility
+from .feasibility import RestFeasibility, StartCheck, rest_feasibility
 
 
 class InitialGuess(NamedTuple):
@@ -31,6 +31,13 @@ class InitialGuess(NamedTuple):
     """Index of the node-constraint row that is largest at the returned guess (-1: a jerk row)."""
     rest: RestFeasibility
     """The path's constraints at rest: the start margins and the certificate of infeasibility."""
+
+    @property
+    def check(self) -> StartCheck:
+        """Whether a start was found, and why not (``feasibility.StartCheck``)."""
+        r = self.rest
+        return StartCheck(self.feasible, self.max_constraint, self.worst_row, r.certificate, r.certificate_node,
+                          r.certificate_row, r.worst_rest, r.worst_rest_node, r.worst_rest_row)
 
 
 def rollout(y0, t_e, v, N: int):

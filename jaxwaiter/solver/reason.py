@@ -1,11 +1,11 @@
-"""Why a solve stopped at its iteration cap: the last iterate's violation, KKT residual and the
-constraint with the largest normalised value."""
+"""Why a solve stopped: at its iteration cap (the last iterate's violation, KKT residual and the
+constraint with the largest normalised value), or before its first iteration, without a start
+(the certificate of infeasibility, or the row that blocks the default start)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..problem import constraint_names
 from .options import SolverOptions
 from .status import Status
 
@@ -46,37 +46,51 @@ def iteration_cap_reason(post: dict, constraint_names, joint_names, opts: Solver
     )
 
 
-def start_failure(scen, guess, opts: SolverOptions) -> tuple[int, str]:
-    """(status, reason) where the default initial guess found no start (``guess``: the host copy
-    of ``init.InitialGuess``): INFEASIBLE only with the certificate of ``feasibility.py`` (a row
-    > 0 at the start or goal, which are fixed at rest), naming that row; otherwise
+def start_failure(constraint_names, check, opts: SolverOptions) -> tuple[int, str]:
+    """(status, reason) where the default initial guess found no start (``check``: the host copy
+    of ``feasibility.StartCheck``): INFEASIBLE only with the certificate of ``feasibility.py``
+    (a row > 0 at the start or goal, which are fixed at rest), naming that row; otherwise
     MAX_ITERATIONS (no interior start along the default path, not a proof of infeasibility),
     naming the blocking row."""
-    names = constraint_names(scen)
-    rest = guess.rest
 
     def row_name(r) -> str:
         r = int(r)
-        return names[r] if 0 <= r < len(names) else "jerk"
+        return constraint_names[r] if 0 <= r < len(constraint_names) else "jerk"
 
-    if float(rest.certificate) > 0.0:
-        where = "start" if int(rest.certificate_node) == 0 else "goal"
+    if float(check.certificate) > 0.0:
+        where = "start" if int(check.certificate_node) == 0 else "goal"
         return int(Status.INFEASIBLE), (
-            f"infeasible (certified): at the {where}, held at rest by the problem, {row_name(rest.certificate_row)} = "
-            f"{float(rest.certificate):+.3g} > 0; no motion changes it, so every trajectory violates a constraint by at "
-            f"least {float(rest.certificate):.3g} (a cup that slips or tips at rest, or a torque limit below the static load)"
+            f"infeasible (certified): at the {where}, held at rest by the problem, {row_name(check.certificate_row)} = "
+            f"{float(check.certificate):+.3g} > 0; no motion changes it, so every trajectory violates a constraint by at "
+            f"least {float(check.certificate):.3g} (a cup that slips or tips at rest, or a torque limit below the static load)"
         )
-    if float(rest.worst_rest) >= 0.0:
+    if float(check.worst_rest) >= 0.0:
         return int(Status.MAX_ITERATIONS), (
-            f"no strictly feasible start: the default path q0 -> qe held at rest violates {row_name(rest.worst_rest_row)} "
-            f"at node {int(rest.worst_rest_node)} ({float(rest.worst_rest):+.3g}); start and goal meet every constraint, "
+            f"no strictly feasible start: the default path q0 -> qe held at rest violates {row_name(check.worst_rest_row)} "
+            f"at node {int(check.worst_rest_node)} ({float(check.worst_rest):+.3g}); start and goal meet every constraint, "
             f"so another path may be feasible (not a certificate of infeasibility)"
         )
     return int(Status.MAX_ITERATIONS), (
         f"no strictly feasible start: the default path meets every constraint at rest, but run in up to 200 s its largest "
-        f"constraint ({row_name(guess.worst_row)}) stays at {float(guess.max_constraint):+.3g} above its start margin "
+        f"constraint ({row_name(check.worst_row)}) stays at {float(check.max_constraint):+.3g} above its start margin "
         f"(init_margin {opts.init_margin:g}, init_margin_fraction {opts.init_margin_fraction:g}); not a certificate of infeasibility"
     )
 
 
-__all__ = ["iteration_cap_reason", "largest_constraint", "start_failure"]
+def final_status(status: int, post: dict, constraint_names, joint_names, opts: SolverOptions, reason: str = "",
+                 started: bool = True) -> tuple[int, str]:
+    """(status, reason) a solve reports from its loop's ``status`` and the post-processed last
+    iterate ``post`` (as ``iteration_cap_reason``): a CONVERGED flag with the violation above
+    ``tol_feas`` becomes MAX_ITERATIONS (never success with a constraint violated), and every
+    stop at the cap says why, after ``reason`` (what was said before, e.g. of the start);
+    ``started`` False: no start was found (``start_failure`` gave ``status`` and ``reason``)."""
+    status = int(status)
+    if status == int(Status.CONVERGED) and float(post["max_violation"]) > opts.tol_feas:
+        status, reason = int(Status.MAX_ITERATIONS), "converged flag overridden: violation above tol_feas"
+    if status == int(Status.MAX_ITERATIONS) and started:
+        detail = iteration_cap_reason(post, constraint_names, joint_names, opts)
+        reason = f"{reason}; {detail}" if reason else detail
+    return status, reason
+
+
+__all__ = ["final_status", "iteration_cap_reason", "largest_constraint", "start_failure"]

@@ -35,7 +35,7 @@ from .al import Constraints, SolverState, violation, zero_multipliers
 from . import driver
 from .init import initial_guess, rollout
 from .options import SolverOptions
-from .reason import iteration_cap_reason, start_failure
+from .reason import final_status, start_failure
 from .solution import Solution
 from .programs import compiled
 from .status import Status, stopped_at_start
@@ -81,7 +81,7 @@ def _default_start(scen: Scenario, opts: SolverOptions):
     feasible, reason = bool(guess.feasible), ""
     status = int(Status.MAX_ITERATIONS)
     if not feasible:
-        status, reason = start_failure(scen, guess, opts)
+        status, reason = start_failure(constraint_names(scen), guess.check, opts)
     return guess.s, guess.v, lam0, jnp.asarray(opts.rho_init), feasible, status, reason, ct
 
 
@@ -247,13 +247,9 @@ def solve(scenario_or_problem: Any, *, options: SolverOptions | None = None, ini
     exe, ct = _compiled("post", postprocess, (opts.fine_factor,), scen, st, show=opts.verbose >= 1)
     compile_time += ct
     post = exe(scen, st)
-    status = int(st.status)
-    # never report success with violated constraints
-    if status == int(Status.CONVERGED) and float(post["max_violation"]) > opts.tol_feas:
-        status, reason = int(Status.MAX_ITERATIONS), "converged flag overridden: violation above tol_feas"
-    if status == int(Status.MAX_ITERATIONS) and feasible:  # every stop at the cap says why
-        detail = iteration_cap_reason(post, constraint_names(scen), scen.robot.joint_names, opts)
-        reason = f"{reason}; {detail}" if reason else detail
+    # never report success with violated constraints; every stop at the cap says why
+    status, reason = final_status(int(st.status), post, constraint_names(scen), scen.robot.joint_names, opts, reason,
+                                  started=feasible)
     if warm_fallback:
         note = "the warm start is not strictly feasible here (not even slowed down): solved from the default initial guess"
         reason = f"{reason}; {note}" if reason else note

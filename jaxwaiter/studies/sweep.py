@@ -10,7 +10,9 @@ devices); a chunk is one compiled call that splits its batch over all local devi
 (``jax.shard_map`` on a one-axis mesh), and each device solves its block with
 ``jax.vmap(solve_jax)`` (GPUs) or ``jax.lax.map`` (several CPU devices), so the same code runs
 on one GPU, several GPUs or JAX's multi-host runtime. On a single CPU device the chunk's cases
-go one by one through the compiled ``jaxwaiter.solve`` ('loop', see ``default_batching``). The last chunk is padded with copies of its
+go one by one through the compiled ``jaxwaiter.solve`` ('loop', see ``default_batching``);
+``batching='pool'`` keeps ``chunk_size`` lanes busy over the queue of cases instead
+(``studies.pool``: a lane takes the next case as soon as its own stops). The last chunk is padded with copies of its
 last case, so every chunk reuses one compiled program. A case that fails (infeasible, NaN)
 carries its status in its row and does not spoil the rest of its batch: the solver keeps the
 last finite iterate per case and vmap keeps cases apart. A case whose numbers fail the scenario
@@ -19,9 +21,14 @@ loader's checks (a footprint off the tray, overlapping cups, mu0 or a mass <= 0,
 message in ``reason``; a case stopped at the iteration cap says why in ``reason`` too.
 
 On disk (``out=DIR``): ``DIR/sweep.json`` (scenario, axes, options: what the sweep is) and
-``DIR/rows.jsonl`` (one JSON row per case, appended chunk by chunk and flushed). A rerun with
-the same arguments reads what is there and solves only the missing chunks, so an interrupted
-sweep loses at most the chunk in flight; a rerun with other arguments is refused.
+``DIR/rows.jsonl`` (one JSON row per case, appended chunk by chunk and flushed; ``studies.rows``).
+A rerun with the same arguments reads what is there and solves only the chunks with missing
+cases, so an interrupted sweep loses at most the chunks in flight; a rerun with other arguments
+is refused.
+
+On a cluster (``cluster="local" | "auto" | "ray://HOST:PORT"``, ``studies.cluster``): Ray
+workers solve the chunks, each with the compiled programs of ``ChunkSolver`` on its own
+devices, and this process writes their rows as above.
 """
 
 from __future__ import annotations
@@ -30,9 +37,9 @@ import dataclasses
 import hashlib
 import itertools
 import json
-import os
 import time
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -49,6 +56,7 @@ from ..solver.reason import iteration_cap_reason
 from ..solver.solve import enable_persistent_cache
 from ..solver.status import Status
 from .params import check_names, parameter_shape, with_params
+from .rows import RowStore
 
 
 @dataclasses.dataclass(frozen=True)
@@ -133,6 +141,10 @@ def _dominant_active(margins: np.ndarray, jerk: np.ndarray, names: list[str], to
     frac["jerk"] = float(np.mean(np.any(jerk > -tol, axis=1)))
     best = max(frac, key=frac.get)
     return best if frac[best] > 0 else ""
+
+
+BATCHINGS = ("vmap", "map", "loop", "pool")
+"""How a sweep batches its cases (``default_batching``; 'pool': ``studies.pool``)."""
 
 
 def default_batching(devices=None) -> str:
@@ -220,6 +232,36 @@ def _fingerprint(scen: Scenario, cases: dict, opts: SolverOptions) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
+class ChunkSolver:
+    """The compiled programs of one sweep on this process's devices, turning a chunk of cases
+    into rows (the driver's loop and every cluster worker use it)."""
+
+    def __init__(self, scenario: Scenario, names: tuple, opts: SolverOptions, chunk: int, devices=None,
+                 batching: str | None = None):
+        devices = tuple(devices or jax.devices())
+        self.scenario, self.names, self.opts = scenario, tuple(names), opts
+        self.width = -(-int(chunk) // len(devices)) * len(devices)  # a multiple of the device count
+        self.fn, self.shard = batched_solver(scenario, opts, self.width, devices, batching)
+        self.make = batched_scenarios(scenario, self.names)
+        self.cnames = constraint_names(scenario)
+
+    def rows(self, lo: int, values: Mapping[str, Any]) -> list[dict]:
+        """The rows of cases lo, lo + 1, ...: ``values`` name -> [n, ...] their parameters (n <= width)."""
+        scenario, names, opts, cnames = self.scenario, self.names, self.opts, self.cnames
+        values = {n: np.asarray(values[n]) for n in names}
+        n = len(values[names[0]])
+        idx = np.minimum(np.arange(self.width), n - 1)  # pad with the last case
+        batch, valid = self.make(scenario, {k: jnp.asarray(v[idx]) for k, v in values.items()})
+        valid = np.asarray(valid)
+        if not valid.all():  # solve the base scenario in place of a case that fails the loader's checks
+            batch = jax.tree_util.tree_map(
+                lambda b, x: np.where(valid.reshape((-1,) + (1,) * (np.ndim(b) - 1)), b, np.broadcast_to(x, np.shape(b))),
+                batch, scenario,
+            )
+        res = jax.device_get(self.fn(jax.device_put(batch, self.shard)))
+        return [_row(scenario, values, names, cnames, opts, j, res, j, bool(valid[j]), case=lo + j) for j in range(n)]
+
+
 def sweep(
     scenario: Scenario,
     params: Mapping[str, Any] | None = None,
@@ -232,6 +274,7 @@ def sweep(
     devices=None,
     batching: str | None = None,
     progress: bool = True,
+    cluster=None,
     **axes: Any,
 ) -> SweepResult:
     """Solve one optimal motion per case (module doc).
@@ -244,101 +287,66 @@ def sweep(
       out: directory for ``sweep.json`` and ``rows.jsonl`` (resumable); None keeps it in memory.
       chunk_size: cases per compiled batch (rounded up to a multiple of the device count).
       options: ``SolverOptions`` for every case.
-      devices: the devices to shard over (default: all local devices).
-      batching: 'vmap' or 'map' per device (default: ``default_batching``).
+      devices: the devices to shard over (default: all local devices; not with ``cluster``).
+      batching: 'vmap', 'map' or 'loop' per device (default: ``default_batching``, on each
+        worker), or 'pool': ``chunk_size`` lanes on the first device over the queue of cases,
+        a lane taking the next case as soon as its own stops (``studies.pool``; not with
+        ``cluster``).
       progress: progress lines (``jaxwaiter.progress``: on a terminal, or with
         JAXWAITER_PROGRESS=on) after every chunk.
+      cluster: None (this process) or a Ray cluster that solves the chunks (``studies.cluster``,
+        the ``jaxwaiter[cluster]`` extra): ``"local"``, ``"auto"``, ``"ray://HOST:PORT"``,
+        ``"HOST:PORT"`` or a ``ClusterOptions``. Rows still go to ``out`` from this process.
     """
+    if cluster is not None:
+        from .cluster import cluster_options, import_ray
+
+        cluster = cluster_options(cluster)
+        import_ray()
     enable_persistent_cache()
+    if batching not in (None, *BATCHINGS):
+        raise field_error("batching", batching, " or ".join(repr(b) for b in BATCHINGS))
     opts = options or SolverOptions()
     axes = {**(params or {}), **axes}
     check_names(scenario, axes)
     cases = make_cases(axes, product)
     names = tuple(cases)
     B = len(next(iter(cases.values())))
-    devices = tuple(devices or jax.devices())
-    n_dev = len(devices)
-    chunk = max(1, int(chunk_size))
-    chunk = min(chunk, B)
-    chunk = -(-chunk // n_dev) * n_dev
+    chunk = min(max(1, int(chunk_size)), B)
+    if cluster is None:
+        devices = tuple(devices or jax.devices())
+        chunk = -(-chunk // len(devices)) * len(devices)
+    elif devices is not None:
+        raise field_error("devices", devices, "None with cluster= (each worker uses its own devices)")
+    elif batching == "pool":
+        raise field_error("batching", batching, "'vmap', 'map' or 'loop' with cluster= (the pool runs in one process)")
     n_chunks = -(-B // chunk)
-    cnames = constraint_names(scenario)
-
-    rows: dict[int, dict] = {}
-    rows_path = None
-    if out is not None:
-        os.makedirs(out, exist_ok=True)
-        meta = {"scenario": scenario.name, "source": scenario.source, "parameters": list(names), "n_cases": B,
-                "product": product, "chunk_size": chunk, "fingerprint": _fingerprint(scenario, cases, opts)}
-        meta_path = os.path.join(out, "sweep.json")
-        rows_path = os.path.join(out, "rows.jsonl")
-        if os.path.isfile(meta_path):
-            with open(meta_path) as fh:
-                old = json.load(fh)
-            if old.get("fingerprint") != meta["fingerprint"] or old.get("chunk_size") != chunk:
-                raise field_error("out", out, "an empty directory or one holding this same sweep (its sweep.json describes another one)")
-            if os.path.isfile(rows_path):
-                with open(rows_path) as fh:
-                    for line in fh:
-                        line = line.strip()
-                        if not line:
-                            continue
-                        try:
-                            r = json.loads(line)
-                        except json.JSONDecodeError:
-                            continue  # a row cut off by an interruption: solved again
-                        rows[int(r["case"])] = r
-        else:
-            with open(meta_path, "w") as fh:
-                json.dump(meta, fh, indent=1)
-
-    todo = [c for c in range(n_chunks) if not all(i in rows for i in range(c * chunk, min(B, (c + 1) * chunk)))]
-    bar = progress_lines.Counter("sweep", B, B - sum(min(B, (c + 1) * chunk) - c * chunk for c in todo), show=progress)
+    meta = {"scenario": scenario.name, "source": scenario.source, "parameters": list(names), "n_cases": B,
+            "product": product, "chunk_size": chunk, "fingerprint": _fingerprint(scenario, cases, opts)}
+    store = RowStore(out, meta)
+    todo = [(c * chunk, min(B, (c + 1) * chunk)) for c in range(n_chunks) if store.missing(c * chunk, min(B, (c + 1) * chunk))]
+    bar = progress_lines.Counter("sweep", B, B - sum(hi - lo for lo, hi in todo), show=progress)
     t_start = time.perf_counter()
-    if todo:
-        fn, shard = batched_solver(scenario, opts, chunk, devices, batching)
-        make = batched_scenarios(scenario, names)
-    for c in todo:
-        lo, hi = c * chunk, min(B, (c + 1) * chunk)
-        idx = np.minimum(np.arange(lo, lo + chunk), hi - 1)  # pad with the last case
-        batch, valid = make(scenario, {n: jnp.asarray(cases[n][idx]) for n in names})
-        valid = np.asarray(valid)
-        if not valid.all():  # solve the base scenario in place of a case that fails the loader's checks
-            batch = jax.tree_util.tree_map(
-                lambda b, x: np.where(valid.reshape((-1,) + (1,) * (np.ndim(b) - 1)), b, np.broadcast_to(x, np.shape(b))),
-                batch, scenario,
-            )
-        res = jax.device_get(fn(jax.device_put(batch, shard)))
-        new_rows = []
-        for j, i in enumerate(range(lo, hi)):
-            st = int(res["status"][j]) if valid[j] else int(Status.INVALID)
-            te = float(res["t_e"][j])
-            good = valid[j] and np.isfinite(te) and st != int(Status.NAN)
-            row = {
-                "case": i,
-                **{n: np.asarray(cases[n][i]).tolist() for n in names},
-                "t_e": te if good else None,
-                "status": Status(st).name.lower(),
-                "status_code": st,
-                "max_violation": float(res["max_violation"][j]) if valid[j] else float("nan"),
-                "kkt": float(res["kkt"][j]) if valid[j] else float("nan"),
-                "iterations": int(res["iterations"][j]) if valid[j] else 0,
-                "active": _dominant_active(np.asarray(res["node_margins"][j]), np.asarray(res["jerk_margins"][j]), cnames) if good else "",
-                "reason": _case_reason(scenario, {n: cases[n][i] for n in names}) if not valid[j] else
-                (iteration_cap_reason({f: res[f][j] for f in _SUMMARY}, cnames, scenario.robot.joint_names, opts)
-                 if st == int(Status.MAX_ITERATIONS) else ""),
-            }
-            rows[i] = row
-            new_rows.append(row)
-        if rows_path is not None:
-            with open(rows_path, "a") as fh:
-                for r in new_rows:
-                    fh.write(json.dumps(r) + "\n")
-                fh.flush()
-                os.fsync(fh.fileno())
-        bar.advance(hi - lo)
+    if todo and cluster is not None:
+        from .cluster import solve_on_cluster
+
+        solve_on_cluster(cluster, scenario, cases, opts, chunk, todo, store, bar, batching)
+    elif todo and batching == "pool":  # continuous batching: chunk-size lanes over the queue of missing cases
+        from .pool import CasePool
+
+        cnames = constraint_names(scenario)
+        pool = CasePool(scenario, cases, opts, lanes=chunk, device=devices[0])
+        for h in pool.run([i for i in range(B) if store.missing(i, i + 1)]):
+            store.add([_row(scenario, cases, names, cnames, opts, int(i), h.summary, j, bool(h.valid[j]), h.reasons[j])
+                       for j, i in enumerate(h.cases)])
+            bar.advance(len(h.cases))
+    elif todo:
+        solver = ChunkSolver(scenario, names, opts, chunk, devices, batching)
+        for lo, hi in todo:
+            store.add(solver.rows(lo, {n: cases[n][lo:hi] for n in names}))
+            bar.advance(hi - lo)
     seconds = time.perf_counter() - t_start
-    ordered = [rows[i] for i in range(B)]
+    ordered = store.ordered(B)
     return SweepResult(
         params={n: np.asarray(cases[n]) for n in names},
         t_e=np.array([np.nan if r["t_e"] is None else r["t_e"] for r in ordered]),
@@ -350,6 +358,33 @@ def sweep(
         rows=ordered,
         seconds=seconds,
     )
+
+
+def _row(scenario: Scenario, cases: dict, names: tuple, cnames: list, opts: SolverOptions, i: int, res: dict | None, j: int,
+         valid: bool, reason: str | None = None, case: int | None = None) -> dict:
+    """Row of case ``i`` from entry ``j`` of the summaries ``res`` (None or ignored where the
+    case is not ``valid``); ``reason``: the solver's reason where known, else the iteration
+    cap's reason for a MAX_ITERATIONS stop."""
+    st = int(res["status"][j]) if valid else int(Status.INVALID)
+    te = float(res["t_e"][j]) if valid else float("nan")
+    good = valid and np.isfinite(te) and st != int(Status.NAN)
+    if not valid:
+        reason = _case_reason(scenario, {n: cases[n][i] for n in names})
+    elif reason is None:
+        reason = (iteration_cap_reason({f: res[f][j] for f in _SUMMARY}, cnames, scenario.robot.joint_names, opts)
+                  if st == int(Status.MAX_ITERATIONS) else "")
+    return {
+        "case": i if case is None else case,
+        **{n: np.asarray(cases[n][i]).tolist() for n in names},
+        "t_e": te if good else None,
+        "status": Status(st).name.lower(),
+        "status_code": st,
+        "max_violation": float(res["max_violation"][j]) if valid else float("nan"),
+        "kkt": float(res["kkt"][j]) if valid else float("nan"),
+        "iterations": int(res["iterations"][j]) if valid else 0,
+        "active": _dominant_active(np.asarray(res["node_margins"][j]), np.asarray(res["jerk_margins"][j]), cnames) if good else "",
+        "reason": reason,
+    }
 
 
 def _case_reason(scenario: Scenario, params: dict) -> str:
@@ -374,4 +409,4 @@ def parse_range(text: str, field: str) -> np.ndarray:
         raise field_error(field, text, "START:STOP:COUNT (e.g. 0.2:1.0:32) or comma-separated numbers") from None
 
 
-__all__ = ["SweepResult", "batched_solver", "make_cases", "parse_range", "sweep"]
+__all__ = ["ChunkSolver", "SweepResult", "batched_solver", "make_cases", "parse_range", "sweep"]
