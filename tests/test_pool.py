@@ -17,8 +17,9 @@ from jaxwaiter.studies.pool import CasePool
 from jaxwaiter.studies.sweep import sweep
 from test_studies import SPINNER_URDF
 
-# queue order: two solvable, infeasible (the cup twists at rest), invalid, two solvable
-MU0 = np.array([0.3, 0.45, 0.001, -1.0, 0.6, 0.8])
+# queue order: two solvable, infeasible (the cup slips at the start, held at rest: a certificate), invalid,
+# two solvable
+MU0 = np.array([0.3, 0.45, 1e-8, -1.0, 0.6, 0.8])
 LANES = 2
 
 
@@ -71,7 +72,8 @@ def test_pool_rows_equal_single_solves(pooled, capped):
     # the queue's cases ended in every way: converged, infeasible, at the cap, invalid
     assert {"converged", "infeasible", "max_iterations"} <= seen, seen
     infeasible = [r for r in res.rows if r["status"] == "infeasible"]
-    assert len(infeasible) == 1 and infeasible[0]["mu0"] == 0.001 and "twist" in infeasible[0]["reason"]
+    assert len(infeasible) == 1 and infeasible[0]["mu0"] == 1e-8 and infeasible[0]["iterations"] == 0
+    assert "certified" in infeasible[0]["reason"] and "slip:cup1" in infeasible[0]["reason"]
     cap_rows = [r for r in res.rows if r["status"] == "max_iterations"]
     assert cap_rows and all(r["iterations"] == opts.ip_max_iterations for r in cap_rows)
     assert all(r["reason"].startswith(f"limit {opts.ip_max_iterations} interior-point iterations") for r in cap_rows)

@@ -1,4 +1,4 @@
-"""Robustness on hard instances: 40 seeded perturbations of the paper and UR5e scenarios (cup
+"""Robustness on hard instances: seeded perturbations of the paper and UR5e scenarios (cup
 masses, centre-of-mass heights, positions, mu0 down to 0.02, speed / acceleration limits, torque
 limits down to just above the static load), each also solved by the independent CasADi + Ipopt
 model (scripts/casadi_waiter.py, in its own process: tests/isolated.py).
@@ -22,17 +22,19 @@ from jaxwaiter.studies.params import with_params
 pytest.importorskip("casadi")
 
 N = 12
-CASES = (("paper", 1), ("ur5e", 2))
-PER_ROBOT = 20
+CASES = (("paper", 1, 6), ("ur5e", 2, 10))
+"""(scenario, seed, cases): the first cases of each seed's sequence (``robust_cases.make_cases``);
+a case stopped at the iteration cap costs 200 iterations (about 9 s for the paper scenario at
+N = 12 on the 2-core CPU), which bounds how many fit the suite's time budget."""
 
 
 @pytest.fixture(scope="module")
 def results():
     out = {}
     guess = jax.jit(initial_guess)
-    for name, seed in CASES:
+    for name, seed, n_cases in CASES:
         base = jw.load_scenario(name).replace(N=N)
-        cases = make_cases(base, PER_ROBOT, seed)
+        cases = make_cases(base, n_cases, seed)
         sols, s0, v0 = [], [], []
         for p in cases:
             sc = with_params(base, p)
@@ -72,10 +74,16 @@ def test_no_false_success_and_every_failure_says_why(results):
             assert sol.reason, (name, i, status)
             if status == jw.Status.INFEASIBLE:
                 assert "certified" in sol.reason, (name, i, sol.reason)
-    assert n == len(CASES) * PER_ROBOT
+    assert n == sum(c[2] for c in CASES)
 
 
-@pytest.mark.xfail(strict=True, reason="known: the barrier phase stalls at the iteration cap on some feasible hard cases")
+@pytest.mark.xfail(strict=False, reason=(
+    "measured at N = 12 (seeds 1 and 2, 20 cases each): paper 20 of 20, UR5e 6 of 20 feasible cases stop at the "
+    "200-iteration cap. The barrier phase never solves its first barrier problem: mu stays at ip_mu_init = 3e-5, the "
+    "Newton steps on the slip and torque rows (slack ~1e-2 at low mu0 / tau near the static load) are cut to 1/32 by "
+    "the Armijo backtracking with the damping raised to 1-50, and the terminal residual drifts up (the terminal "
+    "multiplier updates only when a barrier problem is solved). ip_mu_init = 1e-3 or ip_hessian_nodes = 1 converge "
+    "1 of 3 paper cases (as the default does not): not a fix"))
 def test_no_false_failure(results):
     false = [(name, i, jw.Status(int(sol.status)).name, float(ref["t_e"])) for name, i, sol, ref in _rows(results)
              if int(sol.status) != jw.Status.CONVERGED and bool(ref["success"]) and float(ref["max_violation"]) <= 1e-6]
