@@ -10,8 +10,9 @@ Compile it with ``jaxwaiter.jit`` (``jax.jit`` plus ``jaxwaiter.compiler_options
 plain ``jax.jit``: on the CPU the default XLA fusion emitters make the Hessian program of the
 component-form Newton-Euler some 1000 times slower (``jaxwaiter/_xla.py``).
 
-Statuses are decided inside the function: INFEASIBLE where the default initial guess finds
-no slow motion that meets the constraints (a cup that slips at rest, say), NAN where the
+Statuses are decided inside the function: INFEASIBLE where a constraint is violated at the
+start or goal, held at rest (a cup that slips at rest, say: ``feasibility.py``), MAX_ITERATIONS
+where no start was found otherwise, NAN where the
 iterate stopped being finite (the last finite iterate is kept), and CONVERGED is downgraded to
 MAX_ITERATIONS whenever the violation at the nodes exceeds ``tol_feas``. ``Solution.reason``
 is empty here (it is a static string); ``solve`` fills it in.
@@ -44,12 +45,14 @@ class WarmStart(NamedTuple):
     rho: Any
 
 
-def default_start(scen: Scenario, opts: SolverOptions) -> tuple[WarmStart, Any]:
+def default_start(scen: Scenario, opts: SolverOptions) -> tuple[WarmStart, Any, Any]:
     """The quintic initial guess (``init.initial_guess``) with zero multipliers; also returns
-    ``feasible`` [] bool (False: no slow motion meets the constraints)."""
-    g = initial_guess(scen, margin=opts.init_margin)
+    ``feasible`` [] bool (False: no slow motion meets the constraints) and the status [] int32
+    of a solve without a start (INFEASIBLE only with the certificate of ``feasibility.py``, a
+    row > 0 at the start or goal; else MAX_ITERATIONS)."""
+    g = initial_guess(scen, margin=opts.init_margin, margin_fraction=opts.init_margin_fraction)
     lam = zero_multipliers(scen, g.s, g.v)
-    return WarmStart(g.s, g.v, lam, jnp.asarray(opts.rho_init, g.s.dtype)), g.feasible
+    return WarmStart(g.s, g.v, lam, jnp.asarray(opts.rho_init, g.s.dtype)), g.feasible, g.check.no_start_status()
 
 
 def warm_start_usable(scen: Scenario, warm: WarmStart, opts: SolverOptions):
@@ -90,13 +93,13 @@ def solve_jax(scen: Scenario, options: SolverOptions | None = None, init: Soluti
 
     opts = options or SolverOptions()
     if init is None:
-        warm, feasible = default_start(scen, opts)
+        warm, feasible, no_start = default_start(scen, opts)
     else:
-        feasible = jnp.asarray(True)
+        feasible, no_start = jnp.asarray(True), jnp.asarray(int(Status.MAX_ITERATIONS))
         if isinstance(init, Solution):
             # an unusable previous solution (``warm_start_usable``) falls back to the default guess
             warm = warm_start_from(scen, init)
-            cold, cold_feasible = default_start(scen, opts)
+            cold, cold_feasible, no_start = default_start(scen, opts)
             usable = warm_start_usable(scen, warm, opts)
             warm = jax.tree_util.tree_map(lambda w, c: jnp.where(usable, w, c), warm, cold)
             feasible = usable | cold_feasible
@@ -106,7 +109,8 @@ def solve_jax(scen: Scenario, options: SolverOptions | None = None, init: Soluti
     st: SolverState = optimum(scen, warm.s, warm.v, warm.lam, warm.rho, opts)
     post = postprocess(scen, st, opts.fine_factor)
     status = st.status
-    status = jnp.where(feasible, status, int(Status.INFEASIBLE))
+    # no start: INFEASIBLE only with the certificate, else not converged
+    status = jnp.where(feasible, status, no_start)
     status = jnp.where((status == int(Status.CONVERGED)) & (post["max_violation"] > opts.tol_feas), int(Status.MAX_ITERATIONS), status)
     return Solution(
         status=status.astype(jnp.int32),

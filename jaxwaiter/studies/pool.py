@@ -10,8 +10,8 @@ once per problem structure, lane count and options (``solver.programs``: in memo
 and in JAX's persistent cache):
 
 - ``start``: scenarios [L] -> lane states [L] (the default initial guess and the loop's start;
-  a case whose guess meets no constraint with margin is stopped INFEASIBLE at once, as
-  ``jaxwaiter.solve`` does);
+  a case without a start is stopped at once, as ``jaxwaiter.solve`` does: INFEASIBLE with the
+  certificate of ``solver.feasibility``, else MAX_ITERATIONS);
 - ``iterations``: lane states [L], k -> lane states [L] after up to k more iterations each
   (lanes that stopped stay as they are);
 - ``refill``: lane states [L], fresh states [L], source [L], mask [L] -> the lanes where
@@ -41,8 +41,7 @@ from ..solver import driver
 from ..solver.al import SolverState, zero_multipliers
 from ..solver.init import initial_guess
 from ..solver.options import SolverOptions
-from ..solver.reason import final_status, infeasible_start_reason
-from ..solver.status import Status
+from ..solver.reason import final_status, start_failure
 
 SUMMARY = ("t_e", "status", "max_violation", "kkt", "stationarity", "complementarity", "node_margins", "jerk_margins",
            "terminal_residual", "iterations")
@@ -56,10 +55,8 @@ class Lanes(NamedTuple):
     """The lanes' scenarios."""
     carry: Any
     """The solver loop's state of each lane (``driver.start``)."""
-    worst_row: Any
-    """[L] int: the initial guess's largest node-constraint row (-1: a jerk row)."""
-    max_constraint: Any
-    """[L] the initial guess's largest normalised constraint (above -init_margin: infeasible)."""
+    check: Any
+    """[L] whether the initial guess found a start, and why not (``solver.feasibility.StartCheck``)."""
 
 
 class Harvest(NamedTuple):
@@ -104,9 +101,9 @@ def _with_state(carry, st: SolverState, opts: SolverOptions):
 
 def _start_one(scen: Scenario, opts: SolverOptions):
     """One lane's start: the default initial guess and the loop state before the first
-    iteration; where the guess is infeasible, the guess itself, stopped INFEASIBLE after no
-    iteration (the state ``jaxwaiter.solve`` post-processes then)."""
-    g = initial_guess(scen, margin=opts.init_margin)
+    iteration; where it found no start, the guess itself, stopped after no iteration with the
+    status of ``StartCheck.no_start_status`` (the state ``jaxwaiter.solve`` post-processes then)."""
+    g = initial_guess(scen, margin=opts.init_margin, margin_fraction=opts.init_margin_fraction)
     lam0 = zero_multipliers(scen, g.s, g.v)
     rho0 = jnp.asarray(opts.rho_init, g.s.dtype)
     carry = driver.start(scen, g.s, g.v, lam0, rho0, opts)
@@ -115,16 +112,16 @@ def _start_one(scen: Scenario, opts: SolverOptions):
         s=g.s, v=g.v, lam=lam0, rho=jnp.asarray(opts.rho_init, st.rho.dtype), reg=jnp.zeros_like(st.reg),
         outer=jnp.zeros_like(st.outer), inner_total=jnp.zeros_like(st.inner_total),
         violation=jnp.full_like(st.violation, jnp.inf), kkt=jnp.full_like(st.kkt, jnp.inf),
-        status=jnp.full_like(st.status, int(Status.INFEASIBLE)), done=jnp.ones_like(st.done),
+        status=g.check.no_start_status().astype(st.status.dtype), done=jnp.ones_like(st.done),
         stall=jnp.zeros_like(st.stall), still=jnp.zeros_like(st.still),
     )
     picked = jax.tree_util.tree_map(lambda a, b: jnp.where(g.feasible, a, b), st, raw)
-    return _with_state(carry, picked, opts), g.worst_row, g.max_constraint
+    return _with_state(carry, picked, opts), g.check
 
 
 def _start(scen_b, opts: SolverOptions) -> Lanes:
-    carry, worst, mc = jax.vmap(lambda sc: _start_one(sc, opts))(scen_b)
-    return Lanes(scen_b, carry, worst, mc)
+    carry, check = jax.vmap(lambda sc: _start_one(sc, opts))(scen_b)
+    return Lanes(scen_b, carry, check)
 
 
 def _iterations(lanes: Lanes, k, opts: SolverOptions) -> Lanes:
@@ -155,7 +152,7 @@ def _harvest(lanes: Lanes, idx, opts: SolverOptions) -> dict:
         return out
 
     out = jax.vmap(one)(sub.scen, sub.carry)
-    out.update(worst_row=sub.worst_row, max_constraint=sub.max_constraint)
+    out.update(check=sub.check)
     return out
 
 
@@ -227,13 +224,12 @@ class CasePool:
         reasons = []
         for j in range(len(cases)):
             reason = ""
-            if int(summary["status"][j]) == int(Status.INFEASIBLE) and int(summary["iterations"][j]) == 0:
-                row = int(out["worst_row"][j])
-                reason = infeasible_start_reason(self._cnames[row] if row >= 0 else "jerk", float(out["max_constraint"][j]),
-                                                 self.opts.init_margin)
+            started = bool(out["check"].feasible[j])
+            if not started:
+                _, reason = start_failure(self._cnames, jax.tree_util.tree_map(lambda a: a[j], out["check"]), self.opts)
             post = {f: summary[f][j] for f in SUMMARY}
             status, reason = final_status(int(summary["status"][j]), post, self._cnames, self.scenario.robot.joint_names,
-                                          self.opts, reason)
+                                          self.opts, reason, started=started)
             summary["status"][j] = status
             reasons.append(reason)
         return Harvest(np.asarray(cases), summary, np.ones(len(cases), bool), reasons)

@@ -53,22 +53,22 @@ def _functions(scen: Scenario, opts: SolverOptions):
 def optimal_time_gradient(scen: Scenario, options: SolverOptions | None = None, init: Solution | None = None):
     """(solution, d t_e*/d scenario) of one scenario; ``init`` warm-starts from a solution of the
     same structure (the default guess where the interior point cannot start from it). The gradient is meaningful where the solution's status is converged or
-    acceptable (check ``solution.status``); where the default start is infeasible the status
-    says so."""
-    from ..solver.status import Status, stopped_at_start
+    acceptable (check ``solution.status``); where no default start was found the status
+    says so (INFEASIBLE only with a certificate, ``solver.feasibility``)."""
+    from ..solver.status import stopped_at_start
     import jax.numpy as jnp
 
     enable_persistent_cache()
     opts = options or SolverOptions()
     start, warm_from, vg = _functions(scen, opts)
-    warm, feasible = (warm_from(scen, init), True) if init is not None else start(scen)
+    warm, feasible, no_start = (warm_from(scen, init), True, None) if init is not None else start(scen)
     (_, sol), grad = vg(scen, warm)
     if init is not None and stopped_at_start(sol.status, sol.outer_iterations):
         # the interior point found no strictly feasible start near the warm start: the default guess
-        warm, feasible = start(scen)
+        warm, feasible, no_start = start(scen)
         (_, sol), grad = vg(scen, warm)
-    if not bool(feasible):
-        sol = type(sol)(**{**sol.__dict__, "status": jnp.asarray(int(Status.INFEASIBLE))})
+    if not bool(feasible):  # INFEASIBLE only with a certificate (``solver.feasibility``)
+        sol = type(sol)(**{**sol.__dict__, "status": jnp.asarray(no_start)})
     return sol, grad
 
 
