@@ -31,7 +31,8 @@ from ..problem import (
 from ..scenario.scenario import Scenario
 from .init import rollout
 from .options import SolverOptions
-from .riccati import QuadraticModel, solve_step
+from .riccati import QuadraticModel
+from .riccati_parallel import riccati_functions
 from .status import Status
 
 
@@ -229,6 +230,7 @@ def _inner(scen: Scenario, s, v, lam, rho, reg, tol, opts: SolverOptions):
     a, b = integrator_matrices(n, scen.N, dtype=s.dtype)
     alphas = 0.5 ** jnp.arange(opts.n_alpha, dtype=s.dtype)
     y0 = start_state(scen)
+    solve_step = riccati_functions(opts.riccati).solve_step
     def total_merit(s_, v_):
         val = merit(scen, s_, v_, lam, rho)
         bad = jnp.min(s_[:, 3 * n]) < opts.t_min

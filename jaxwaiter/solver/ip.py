@@ -56,7 +56,8 @@ from ..scenario.scenario import Scenario
 from .al import Constraints, Multipliers, SolverState, constraints, defects, scaled_stationarity, violation
 from .init import rollout
 from .options import SolverOptions
-from .riccati import QuadraticModel, back_substitute, factorize
+from .riccati import QuadraticModel
+from .riccati_parallel import riccati_functions
 from .status import Status
 
 FRACTION_TO_BOUNDARY = 0.99
@@ -401,6 +402,8 @@ def ip_iterations(scen: Scenario, carry: IPCarry, stop_at, opts: SolverOptions) 
     a, b = integrator_matrices(n, scen.N, dtype=dtype)
     y0 = start_state(scen)
     exact = opts.hessian != "gauss_newton"
+    ric = riccati_functions(opts.riccati)
+    factorize, back_substitute = ric.factorize, ric.back_substitute
     rho_t = jnp.asarray(opts.ip_rho_terminal, dtype)
     mu_min = jnp.asarray(opts.ip_mu_min, dtype)
 

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 
+RICCATI = ("sequential", "parallel")
+
 
 @dataclasses.dataclass(frozen=True)
 class SolverOptions:
@@ -117,6 +119,11 @@ class SolverOptions:
     helped all built-in scenarios (docs/benchmarks.md)."""
     ip_reg_tries: int = 8
     """Damping increases (x10) tried within one interior-point iteration before it gives up."""
+    riccati: str = "sequential"
+    """Linear algebra of every Newton step: 'sequential' (the backward Riccati sweep and the
+    roll-out as scans over the N stages, ``riccati.py``) or 'parallel' (the same step by
+    associative scans, O(log N) sequential depth for O(N ns^3) work, ``riccati_parallel.py``:
+    for GPUs, where a scan of N small steps is latency-bound; slower on a CPU)."""
     verbose: int = 0
     """Progress of ``solve``: 0 none; 1 the compile phases and one line per iteration (t_e,
     violation, KKT), printed by the host between calls of the compiled iterations (shown where
@@ -125,6 +132,11 @@ class SolverOptions:
     program is never stored in the persistent compilation cache)."""
 
     def __post_init__(self):
+        if self.riccati not in RICCATI:
+            raise ValueError(
+                f"SolverOptions.riccati = {self.riccati!r} is invalid: one of {RICCATI} (the sequential Riccati "
+                f"sweep, or the same step by parallel associative scans)"
+            )
         if not 0.0 < self.ip_hessian_nodes <= 1.0:
             raise ValueError(
                 f"SolverOptions.ip_hessian_nodes = {self.ip_hessian_nodes!r} is invalid: the fraction of the nodes whose "
