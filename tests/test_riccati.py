@@ -1,5 +1,6 @@
 """The Riccati recursion against the dense KKT system of the same equality-constrained QP, and
-a second back-substitution (the interior point's corrector) against a fresh solve."""
+a second back-substitution (the interior point's corrector) against a fresh solve; with
+constant and with per-stage dynamics matrices, and a free set of initial components."""
 
 import jax.numpy as jnp
 import numpy as np
@@ -25,8 +26,13 @@ def _problem(seed):
     return model, a, b, defects, ds0_fixed, reg_v, reg_free
 
 
-def _dense(model, a, b, defects, ds0_fixed, reg_v, reg_free):
-    """Stationary point of the damped QP from one dense KKT solve (numpy)."""
+def _dense(model, a, b, defects, ds0_fixed, reg_v, reg_free, free=None):
+    """Stationary point of the damped QP from one dense KKT solve (numpy); ``a``, ``b`` constant
+    or per stage, ``free``: the free initial components (None: those from N_FIXED on)."""
+    free = np.arange(N_FIXED, NS) if free is None else np.asarray(free)
+    fixed = np.setdiff1d(np.arange(NS), free)
+    a_k = lambda k: np.asarray(a if a.ndim == 2 else a[k])  # noqa: E731
+    b_k = lambda k: np.asarray(b if b.ndim == 2 else b[k])  # noqa: E731
     nx = (N + 1) * NS + N * NV
     hess, grad = np.zeros((nx, nx)), np.zeros(nx)
     s_idx = lambda k: slice(k * NS, (k + 1) * NS)  # noqa: E731
@@ -39,17 +45,17 @@ def _dense(model, a, b, defects, ds0_fixed, reg_v, reg_free):
         hess[v_idx(k), s_idx(k)] += np.asarray(model.h_sv[k]).T
         hess[v_idx(k), v_idx(k)] += np.asarray(model.h_vv[k]) + np.diag(np.asarray(reg_v))
         grad[v_idx(k)] += np.asarray(model.g_v[k])
-    hess[N_FIXED:NS, N_FIXED:NS] += np.diag(np.asarray(reg_free))
+    hess[np.ix_(free, free)] += np.diag(np.asarray(reg_free))
     rows, rhs = [], []
     for k in range(N):  # ds_{k+1} - A ds_k - B dv_k = d_k
         e = np.zeros((NS, nx))
         e[:, s_idx(k + 1)] = np.eye(NS)
-        e[:, s_idx(k)] = -np.asarray(a)
-        e[:, v_idx(k)] = -np.asarray(b)
+        e[:, s_idx(k)] = -a_k(k)
+        e[:, v_idx(k)] = -b_k(k)
         rows.append(e)
         rhs.append(np.asarray(defects[k]))
-    e = np.zeros((N_FIXED, nx))
-    e[:, :N_FIXED] = np.eye(N_FIXED)
+    e = np.zeros((fixed.size, nx))
+    e[np.arange(fixed.size), fixed] = 1.0
     rows.append(e)
     rhs.append(np.asarray(ds0_fixed))
     eq, beq = np.concatenate(rows), np.concatenate(rhs)
@@ -74,5 +80,29 @@ def test_back_substitution_with_a_new_gradient_reuses_the_factorization():
     g_s, g_v = jnp.asarray(rng.normal(size=model.g_s.shape)), jnp.asarray(rng.normal(size=model.g_v.shape))
     step = back_substitute(fac, g_s, g_v, a, b, defects, ds0_fixed, N_FIXED)
     ds, dv = _dense(model._replace(g_s=g_s, g_v=g_v), a, b, defects, ds0_fixed, reg_v, reg_free)
+    np.testing.assert_allclose(step.ds, ds, rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(step.dv, dv, rtol=1e-10, atol=1e-10)
+
+
+def test_per_stage_dynamics_and_a_free_set_equal_the_dense_kkt_solution():
+    """A nonlinear step linearised per interval (A_k, B_k) and an initial state whose free
+    component sits between fixed ones (t_e before extra states): both Riccati paths against the
+    dense solve; a stage index or a fixed/free mix-up shows up."""
+    model, _, _, defects, _, reg_v, _ = _problem(3)
+    rng = np.random.default_rng(4)
+    a = jnp.asarray(np.eye(NS)[None] + 0.3 * rng.normal(size=(N, NS, NS)))
+    b = jnp.asarray(rng.normal(size=(N, NS, NV)))
+    free = (1,)
+    ds0_fixed = jnp.asarray(rng.normal(size=NS - 1))
+    reg_free = jnp.asarray([0.4])
+    step = solve_step(model, a, b, defects, ds0_fixed, N_FIXED, reg_v, reg_free, free_index=free)
+    ds, dv = _dense(model, a, b, defects, ds0_fixed, reg_v, reg_free, free)
+    np.testing.assert_allclose(step.ds, ds, rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(step.dv, dv, rtol=1e-10, atol=1e-10)
+    # the default free set (from N_FIXED on) with per-stage matrices, and a second back-substitution
+    fac = factorize(model, a, b, N_FIXED, reg_v, reg_free)
+    g_s, g_v = jnp.asarray(rng.normal(size=model.g_s.shape)), jnp.asarray(rng.normal(size=model.g_v.shape))
+    step = back_substitute(fac, g_s, g_v, a, b, defects, ds0_fixed[:N_FIXED], N_FIXED)
+    ds, dv = _dense(model._replace(g_s=g_s, g_v=g_v), a, b, defects, ds0_fixed[:N_FIXED], reg_v, reg_free)
     np.testing.assert_allclose(step.ds, ds, rtol=1e-10, atol=1e-10)
     np.testing.assert_allclose(step.dv, dv, rtol=1e-10, atol=1e-10)
