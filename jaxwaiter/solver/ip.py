@@ -2,8 +2,10 @@
 
 The default initial guess is strictly feasible (every constraint <= -init_margin), and the
 shooting dynamics are linear (normalised time), so the method keeps every iterate strictly
-inside the inequalities and on the dynamics: a feasible primal-dual barrier method. Per
-iteration:
+inside the inequalities and on the dynamics: a feasible primal-dual barrier method. General
+differentiable stage dynamics (``dynamics.Nonlinear``, with extra states) are linearised per
+interval and rolled out through in the line search, so the iterates stay on them too
+(``ip_iterations``). Per iteration:
 
 1. per node and interval, by autodiff: constraint values c, Jacobians J and (``hessian =
    'exact'``) the Hessian of z^T c, the duals' weighted curvature;
@@ -53,6 +55,7 @@ from ..problem import (
     torques_and_wrenches,
 )
 from ..scenario.scenario import Scenario
+from . import dynamics as stage_dynamics
 from .al import Constraints, Multipliers, SolverState, constraints, defects, scaled_stationarity, violation
 from .init import rollout
 from .options import SolverOptions
@@ -168,13 +171,19 @@ def node_derivatives_batch(scen: Scenario, s, z, hessian_nodes: float = 1.0):
     return c, j, 0.5 * (h + jnp.swapaxes(h, 1, 2))
 
 
-def _derivatives(scen: Scenario, s, v, z_node, z_int, exact: bool, hessian_nodes: float = 1.0) -> _Derivs:
+def _derivatives(scen: Scenario, s, v, z_node, z_int, exact: bool, hessian_nodes: float = 1.0, dyn=None) -> _Derivs:
     n = n_dof(scen)
-    ns = 3 * n + 1
+    ns = s.shape[1]  # 3n + 1, and the extra states of a ``dynamics.Nonlinear``
+    m_extra = _n_extra_node_rows(dyn, s)
+    if m_extra:
+        z_node, z_extra = z_node[:, :-m_extra], z_node[:, -m_extra:]
     if exact and not scen.path_following and scen.robot.n_joints > 1:
         c_n, j_n, h_n = node_derivatives_batch(scen, s, z_node, hessian_nodes)
     else:
         c_n, j_n, h_n = jax.vmap(lambda x, z: _value_jac_whess(lambda y: node_constraints(scen, y), x, z, exact))(s, z_node)
+    if m_extra:
+        c_e, j_e, h_e = jax.vmap(lambda x, z: _value_jac_whess(lambda y: dyn.node_rows(y, dyn.params), x, z, exact))(s, z_extra)
+        c_n, j_n, h_n = jnp.concatenate([c_n, c_e], axis=1), jnp.concatenate([j_n, j_e], axis=1), h_n + h_e
 
     # the jerk rows and the smoothing term of an interval depend on (t_e, v) only: differentiate
     # in those n + 1 variables and scatter into [ns + n] (a quarter of the tangents)
@@ -205,17 +214,38 @@ def _derivatives(scen: Scenario, s, v, z_node, z_int, exact: bool, hessian_nodes
     return _Derivs(c_n, j_n, h_n, c_i, j_i, h_i, g_i)
 
 
-def _model(scen: Scenario, s, d: _Derivs, z_node, z_int, lam_t, rho_t, mu) -> QuadraticModel:
+def _n_extra_node_rows(dyn, s) -> int:
+    """Number of node rows of the extra states of ``dyn`` (0 for the problem's own dynamics)."""
+    return jax.eval_shape(lambda: stage_dynamics.extra_node_rows(dyn, s)).shape[1]
+
+
+def stage_constraints(scen: Scenario, s, v, dyn=None) -> Constraints:
+    """All constraint values of the iterate: the problem's (``al.constraints``), with the node
+    rows and terminal conditions of the extra states of ``dyn`` appended."""
+    c = constraints(scen, s, v)
+    if stage_dynamics.is_linear(dyn):
+        return c
+    return Constraints(jnp.concatenate([c.node, stage_dynamics.extra_node_rows(dyn, s)], axis=1), c.interval,
+                       jnp.concatenate([c.terminal, stage_dynamics.extra_terminal_rows(dyn, s[-1])]))
+
+
+def stage_terminal(scen: Scenario, s_n, dyn=None):
+    """The terminal residual, with the extra states' terminal conditions of ``dyn`` appended."""
+    r = terminal_residual(scen, s_n)
+    return r if stage_dynamics.is_linear(dyn) else jnp.concatenate([r, stage_dynamics.extra_terminal_rows(dyn, s_n)])
+
+
+def _model(scen: Scenario, s, d: _Derivs, z_node, z_int, lam_t, rho_t, mu, dyn=None) -> QuadraticModel:
     """Quadratic model of the barrier merit (primal-dual Hessian, barrier gradient)."""
     n = n_dof(scen)
-    ns = 3 * n + 1
+    ns = s.shape[1]
     w_n, w_i = -d.c_node, -d.c_int
     sig_n, sig_i = z_node / w_n, z_int / w_i
     h_n = d.h_node + jnp.einsum("kmi,km,kmj->kij", d.j_node, sig_n, d.j_node)
     h_i = d.h_int + jnp.einsum("kmi,km,kmj->kij", d.j_int, sig_i, d.j_int)
     g_s, g_v = _pull_back(d, mu / w_n, mu / w_i)
-    rt = terminal_residual(scen, s[-1])
-    jt = jax.jacfwd(lambda y: terminal_residual(scen, y))(s[-1])
+    rt = stage_terminal(scen, s[-1], dyn)
+    jt = jax.jacfwd(lambda y: stage_terminal(scen, y, dyn))(s[-1])
     h_t, g_t = rho_t * jt.T @ jt, jt.T @ (lam_t + rho_t * rt)
     h_ss = h_n.at[:-1].add(h_i[:, :ns, :ns]).at[-1].add(h_t)
     g_s = g_s.at[:-1].add(d.g_obj_int[:, :ns]).at[-1].add(g_t)
@@ -223,10 +253,11 @@ def _model(scen: Scenario, s, d: _Derivs, z_node, z_int, lam_t, rho_t, mu) -> Qu
     return QuadraticModel(h_ss, h_i[:, :ns, ns:], h_i[:, ns:, ns:], g_s, g_v + d.g_obj_int[:, ns:])
 
 
-def barrier_merit(scen: Scenario, s, v, lam_t, rho_t, mu, w_ref_node=None, w_ref_int=None):
+def barrier_merit(scen: Scenario, s, v, lam_t, rho_t, mu, w_ref_node=None, w_ref_int=None, dyn=None):
     """J - mu sum log(-c) + lam_T^T r + rho_T/2 |r|^2; inf outside the interior, or where a slack
-    fell below 1 - FRACTION_TO_BOUNDARY of its reference value. Returns (merit, constraints)."""
-    c = constraints(scen, s, v)
+    fell below 1 - FRACTION_TO_BOUNDARY of its reference value (``dyn``: the extra states'
+    rows, ``stage_constraints``). Returns (merit, constraints)."""
+    c = stage_constraints(scen, s, v, dyn)
     return _merit_of(scen, s, v, c, lam_t, rho_t, mu, w_ref_node, w_ref_int), c
 
 
@@ -342,6 +373,26 @@ def stationarity(scen: Scenario, s, d: _Derivs, z_node, z_int, lam_terminal):
     return scaled_stationarity(scen, g_v, p0[3 * n], s[0, 3 * n])
 
 
+def stage_costates(scen: Scenario, s, d: _Derivs, z_node, z_int, lam_terminal, a_k, b_k, dyn):
+    """``stationarity`` for per-stage dynamics matrices a_k [N, ns, ns], b_k [N, ns, nv] (a
+    linearised ``dynamics.Nonlinear`` step), and the costates: (stationarity, lambda [N, ns]),
+    lambda_{k+1} = grad_{s_{k+1}} L + A_{k+1}^T lambda_{k+2} (lambda_N = grad_{s_N} L), the
+    multipliers of the dynamics s_{k+1} = f(s_k, v_k) that weigh its curvature."""
+    n = n_dof(scen)
+    ns = s.shape[1]
+    g_s, g_v = _pull_back(d, z_node, z_int)
+    g_v = g_v + d.g_obj_int[:, ns:]
+    jt = jax.jacfwd(lambda y: stage_terminal(scen, y, dyn))(s[-1])
+    g_s = g_s.at[:-1].add(d.g_obj_int[:, :ns]).at[-1].add(jt.T @ lam_terminal).at[0, 3 * n].add(1.0)
+
+    def back(p_next, xs):
+        gs_k, gv_k, a, b = xs
+        return gs_k + a.T @ p_next, (gv_k + b.T @ p_next, p_next)
+
+    p0, (g_v, lam_next) = jax.lax.scan(back, g_s[-1], (g_s[:-1], g_v, a_k, b_k), reverse=True)
+    return scaled_stationarity(scen, g_v, p0[3 * n], s[0, 3 * n]), lam_next
+
+
 class IPCarry(NamedTuple):
     """The interior-point loop state: the iterate ``st``, the barrier parameter ``mu`` and the
     best feasible evaluated iterate ``best`` (lowest KKT residual)."""
@@ -351,18 +402,22 @@ class IPCarry(NamedTuple):
     best: SolverState
 
 
-def interior_point(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOptions, c0: Constraints | None = None) -> SolverState:
+def interior_point(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOptions, c0: Constraints | None = None,
+                   dyn=None) -> SolverState:
     """The interior-point loop from the strictly feasible iterate (s0, v0); ``lam0`` are
     starting duals (raised to mu / w where smaller) and ``rho0`` is ignored (rho_T is
     ``opts.ip_rho_terminal``); ``c0``: the constraints at (s0, v0) where already known
-    (``interior_start_constraints``). One program: ``ip_start``, ``ip_iterations`` up to the
-    iteration cap, ``ip_result``; a host loop may run ``ip_iterations`` in chunks instead (the
-    same iterates)."""
-    carry = ip_start(scen, s0, v0, lam0, rho0, opts, c0)
-    return ip_result(ip_iterations(scen, carry, opts.ip_max_iterations, opts))
+    (``interior_start_constraints``); ``dyn``: the stage dynamics (``dynamics.Linear``, the
+    default, or ``dynamics.Nonlinear``: then s0 [N+1, ns] holds its extra states, consistent
+    with f, and the multipliers its rows, ``stage_constraints``). One program: ``ip_start``,
+    ``ip_iterations`` up to the iteration cap, ``ip_result``; a host loop may run
+    ``ip_iterations`` in chunks instead (the same iterates)."""
+    carry = ip_start(scen, s0, v0, lam0, rho0, opts, c0, dyn)
+    return ip_result(ip_iterations(scen, carry, opts.ip_max_iterations, opts, dyn))
 
 
-def ip_start(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOptions, c0: Constraints | None = None) -> IPCarry:
+def ip_start(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOptions, c0: Constraints | None = None,
+             dyn=None) -> IPCarry:
     """The loop state before the first interior-point iteration (arguments of ``interior_point``)."""
     dtype = s0.dtype
     rho_t = jnp.asarray(opts.ip_rho_terminal, dtype)
@@ -370,7 +425,7 @@ def ip_start(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOption
     warm = jnp.any(lam0.node > 0.0) | jnp.any(lam0.interval > 0.0)
     mu0 = jnp.where(warm, opts.ip_mu_warm, opts.ip_mu_init).astype(dtype)
 
-    c0 = constraints(scen, s0, v0) if c0 is None else c0
+    c0 = stage_constraints(scen, s0, v0, dyn) if c0 is None else c0
     w0n, w0i = jnp.maximum(-c0.node, 1e-12), jnp.maximum(-c0.interval, 1e-12)
     # duals: mu0 / w (on the central path) where none are given; a warm start keeps its own
     # (clipped to the band the dual update keeps them in): at a previous optimum the active
@@ -392,14 +447,37 @@ def ip_start(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOption
     return IPCarry(st0, mu0, st0)
 
 
-def ip_iterations(scen: Scenario, carry: IPCarry, stop_at, opts: SolverOptions) -> IPCarry:
+def ip_iterations(scen: Scenario, carry: IPCarry, stop_at, opts: SolverOptions, dyn=None) -> IPCarry:
     """Interior-point iterations from ``carry`` until the state is done, ``opts.ip_max_iterations``
     iterations are reached, or the iteration count reaches ``stop_at`` ([] int, traced: one
-    compiled program serves every chunk length)."""
+    compiled program serves every chunk length). ``dyn``: the stage dynamics (``interior_point``).
+
+    With ``dynamics.Nonlinear`` each iteration linearises f per interval (A_k, B_k), takes the
+    costates from the adjoint sweep of the stationarity test, adds their curvature
+    sum_k lambda_{k+1}^T d2f to the interval Hessians (``hessian = 'exact'``; Gauss-Newton
+    drops it), and the line search's trial points are roll-outs of the trial controls and final
+    time through f: the iterates stay on the dynamics (defects at round-off, which the
+    feasibility test includes), and the merit needs no defect term."""
     n = n_dof(scen)
     dtype = carry.st.s.dtype
+    linear = stage_dynamics.is_linear(dyn)
     a, b = integrator_matrices(n, scen.N, dtype=dtype)
     y0 = start_state(scen)
+    x0_extra = stage_dynamics.start_extra(dyn, dtype)
+    n_extra = x0_extra.shape[0]
+    free_index = (3 * n,) if n_extra else None  # the extra states start fixed, after t_e
+
+    def start_of(te_new):
+        """The fixed start with final time te_new (a ``Nonlinear`` roll-out's first state)."""
+        return jnp.concatenate([y0, jnp.reshape(te_new, (1,)), x0_extra])
+
+    def trial(s, v, ds, dv, al):
+        """The iterate at step length al: on the linearisation for the linear dynamics (exact),
+        through f for ``Nonlinear``."""
+        if linear:
+            return s + al * ds, v + al * dv
+        v_new = v + al * dv
+        return stage_dynamics.rollout(dyn, start_of(s[0, 3 * n] + al * ds[0, 3 * n]), v_new), v_new
     exact = opts.hessian != "gauss_newton"
     rho_t = jnp.asarray(opts.ip_rho_terminal, dtype)
     mu_min = jnp.asarray(opts.ip_mu_min, dtype)
@@ -408,18 +486,27 @@ def ip_iterations(scen: Scenario, carry: IPCarry, stop_at, opts: SolverOptions) 
         st, mu = carry.st, carry.mu
         s, v, z = st.s, st.v, st.lam
         te = s[0, 3 * n]
-        d = _derivatives(scen, s, v, z.node, z.interval, exact, opts.ip_hessian_nodes)
+        d = _derivatives(scen, s, v, z.node, z.interval, exact, opts.ip_hessian_nodes, dyn)
         w_n, w_i = -d.c_node, -d.c_int
         # optimality of the current iterate, from the derivatives just computed
-        r_t = terminal_residual(scen, s[-1])
+        r_t = stage_terminal(scen, s[-1], dyn)
         lam_eff = z.terminal + rho_t * r_t
-        stat = stationarity(scen, s, d, z.node, z.interval, lam_eff)
+        if linear:
+            a_k, b_k = a, b
+            stat = stationarity(scen, s, d, z.node, z.interval, lam_eff)
+        else:
+            a_k, b_k, dfc_nl = stage_dynamics.jacobians(dyn, s, v)
+            stat, costate = stage_costates(scen, s, d, z.node, z.interval, lam_eff, a_k, b_k, dyn)
+            if exact:  # the dynamics' curvature, weighted by the costates
+                d = d._replace(h_int=d.h_int + stage_dynamics.curvature(dyn, s, v, costate))
         comp0 = jnp.maximum(jnp.max(z.node * w_n), jnp.max(z.interval * w_i))
         comp_mu = jnp.maximum(jnp.max(jnp.abs(z.node * w_n - mu)), jnp.max(jnp.abs(z.interval * w_i - mu)))
         # the objective's distance to the optimum is bounded by the duality gap sum z w, not
         # by its largest term: with ~10^4 constraints, max z w = 1e-7 can leave 1e-3 in t_e
         gap = jnp.sum(z.node * w_n) + jnp.sum(z.interval * w_i)
         viol = violation(Constraints(d.c_node, d.c_int, r_t))
+        if not linear:
+            viol = jnp.maximum(viol, jnp.max(jnp.abs(dfc_nl)))
         kkt = jnp.maximum(stat, comp0)
         converged = (viol <= opts.tol_feas) & (kkt <= opts.tol_kkt) & (gap <= opts.tol_kkt * jnp.maximum(1.0, te))
         # barrier update (Ipopt's monotone rule) and the terminal multiplier's AL update
@@ -430,15 +517,16 @@ def ip_iterations(scen: Scenario, carry: IPCarry, stop_at, opts: SolverOptions) 
         lam_t = jnp.where(sub_done, lam_eff, z.terminal)
 
         def take_step(_):
-            model = _model(scen, s, d, z.node, z.interval, lam_t, rho_t, mu)
-            dfc = defects(scen, s, v)
+            model = _model(scen, s, d, z.node, z.interval, lam_t, rho_t, mu, dyn)
+            dfc = defects(scen, s, v) if linear else dfc_nl
+            ds0_fixed = y0 - s[0, : 3 * n] if not n_extra else jnp.concatenate([y0 - s[0, : 3 * n], x0_extra - s[0, 3 * n + 1 :]])
             scale_v = jnp.square(te**3 * control_scale(scen))
             c_here = Constraints(d.c_node, d.c_int, r_t)
             m0 = _merit_of(scen, s, v, c_here, lam_t, rho_t, mu)
 
             def attempt(reg):
-                fac = factorize(model, a, b, 3 * n, reg / scale_v, jnp.reshape(reg / te**2, (1,)))
-                stp = back_substitute(fac, model.g_s, model.g_v, a, b, dfc, y0 - s[0, : 3 * n], 3 * n)
+                fac = factorize(model, a_k, b_k, 3 * n, reg / scale_v, jnp.reshape(reg / te**2, (1,)), free_index)
+                stp = back_substitute(fac, model.g_s, model.g_v, a_k, b_k, dfc, ds0_fixed, 3 * n, free_index)
                 r_n, r_i = jnp.zeros_like(w_n), jnp.zeros_like(w_i)
                 if opts.ip_corrector:
                     # Mehrotra's second-order correction of the complementarity at the same mu:
@@ -451,7 +539,7 @@ def ip_iterations(scen: Scenario, carry: IPCarry, stop_at, opts: SolverOptions) 
                     r_i = jnp.where(jnp.all(jnp.isfinite(r_i)), r_i, 0.0)
                     # the barrier gradient J^T (mu / w) becomes J^T ((mu - r) / w)
                     g_s_c, g_v_c = _pull_back(d, -r_n / w_n, -r_i / w_i)
-                    stp_c = back_substitute(fac, model.g_s + g_s_c, model.g_v + g_v_c, a, b, dfc, y0 - s[0, : 3 * n], 3 * n)
+                    stp_c = back_substitute(fac, model.g_s + g_s_c, model.g_v + g_v_c, a_k, b_k, dfc, ds0_fixed, 3 * n, free_index)
                     slope_c = jnp.sum(model.g_s * stp_c.ds) + jnp.sum(model.g_v * stp_c.dv)
                     use = jnp.all(jnp.isfinite(stp_c.ds)) & jnp.all(jnp.isfinite(stp_c.dv)) & (slope_c < 0.0)
                     stp = jax.tree_util.tree_map(lambda c_, p_: jnp.where(use, c_, p_), stp_c, stp)
@@ -480,7 +568,8 @@ def ip_iterations(scen: Scenario, carry: IPCarry, stop_at, opts: SolverOptions) 
                 def ls_body(x):
                     j = x[0]
                     al = a_max * 0.5**j
-                    val, c_try = barrier_merit(scen, s + al * ds, v + al * dv, lam_t, rho_t, mu, w_n, w_i)
+                    s_try, v_try = trial(s, v, ds, dv, al)
+                    val, c_try = barrier_merit(scen, s_try, v_try, lam_t, rho_t, mu, w_n, w_i, dyn)
                     ok = (val <= m0 + opts.armijo * al * slope) & jnp.isfinite(val)
                     return jnp.where(ok, j, j + 1), ok, c_try
 
@@ -513,8 +602,11 @@ def ip_iterations(scen: Scenario, carry: IPCarry, stop_at, opts: SolverOptions) 
                 ri = jnp.where(dc_i > 0.0, w_i / jnp.where(dc_i > 0.0, dc_i, 1.0), jnp.inf)
                 jn, ji = jnp.argmin(rn), jnp.argmin(ri)
                 jax.debug.callback(_print_step, al, a_max, k, reg, jn, rn.reshape(-1)[jn], ji, ri.reshape(-1)[ji], w_n.reshape(-1)[jn], z.node.reshape(-1)[jn], w_n.shape[1])
-            s_new = rollout(y0, (s + al * ds)[0, 3 * n], v + al * dv, scen.N)
-            v_new = v + al * dv
+            if linear:
+                s_new = rollout(y0, (s + al * ds)[0, 3 * n], v + al * dv, scen.N)
+                v_new = v + al * dv
+            else:
+                s_new, v_new = trial(s, v, ds, dv, al)
             # dual step: z + dz = (mu - r) / w + sigma J dx (linearised complementarity)
             dz_n = _dual_direction(mu, w_n, z.node, dc_n, r_n)
             dz_i = _dual_direction(mu, w_i, z.interval, dc_i, r_i)
@@ -567,4 +659,4 @@ def ip_result(carry: IPCarry, xp=jnp) -> SolverState:
     return jax.tree_util.tree_map(lambda a_, b_: xp.where(use_best, a_, b_), best._replace(**keep), st)
 
 
-__all__ = ["IPCarry", "barrier_merit", "interior_point", "ip_iterations", "ip_result", "ip_start", "interior_start", "interior_start_constraints", "strictly_inside"]
+__all__ = ["IPCarry", "barrier_merit", "stage_constraints", "stage_costates", "stage_terminal", "interior_point", "ip_iterations", "ip_result", "ip_start", "interior_start", "interior_start_constraints", "strictly_inside"]
