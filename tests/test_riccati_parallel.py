@@ -115,6 +115,22 @@ def test_parallel_step_equals_sequential_and_dense(case):
             _close(getattr(fac, name), getattr(fac_ref, name))
 
 
+def test_parallel_step_equals_sequential_with_per_stage_dynamics_and_free_components():
+    """Per-stage A_k, B_k and a free component between fixed ones (t_e free, extra states after it
+    fixed: the interior point with nonlinear stage dynamics): both sweeps give the same step."""
+    n_stages, ns, nv = 9, 6, 2
+    free = (3,)
+    model, a, b, defects, _, reg_v, _ = _problem(77, n_stages, ns, nv, 3, True)
+    ds0_fixed = jnp.asarray(np.random.default_rng(3).normal(size=ns - len(free)))
+    reg_free = jnp.asarray([0.3])
+    step = jax.jit(riccati_parallel.solve_step, static_argnums=(5, 8))(model, a, b, defects, ds0_fixed, 3, reg_v, reg_free, free)
+    ref = jax.jit(riccati.solve_step, static_argnums=(5, 8))(model, a, b, defects, ds0_fixed, 3, reg_v, reg_free, free)
+    _close(step.ds, ref.ds)
+    _close(step.dv, ref.dv)
+    fixed = [i for i in range(ns) if i not in free]
+    _close(step.ds[0, np.asarray(fixed)], ds0_fixed)
+
+
 STIFF = [(16, 4, 1, 3), (30, 19, 6, 18)]
 
 

@@ -48,7 +48,7 @@ class Factorization(NamedTuple):
     p_free_row: Any
 
 
-def _free(ns: int, n_fixed: int, free_index):
+def free_components(ns: int, n_fixed: int, free_index):
     """(free, fixed) static index arrays of the initial state's components."""
     free = np.arange(n_fixed, ns) if free_index is None else np.asarray(free_index, dtype=int)
     return free, np.setdiff1d(np.arange(ns), free)
@@ -88,7 +88,7 @@ def factorize(model: QuadraticModel, a, b, n_fixed: int, reg_v, reg_free, free_i
     p0, (p_next, chol, gain) = jax.lax.scan(backward, model.h_ss[-1], xs, reverse=True)
     if free_index is None:
         return Factorization(p_next, chol, gain, p0[n_fixed:, n_fixed:] + jnp.diag(reg_free), p0[n_fixed:, :])
-    free, _ = _free(p0.shape[0], n_fixed, free_index)
+    free, _ = free_components(p0.shape[0], n_fixed, free_index)
     return Factorization(p_next, chol, gain, p0[np.ix_(free, free)] + jnp.diag(reg_free), p0[free, :])
 
 
@@ -120,7 +120,7 @@ def back_substitute(fac: Factorization, g_s, g_v, a, b, defects, ds0_fixed, n_fi
         ds_free = -jnp.linalg.solve(fac.p_free, rhs)
         ds0 = ds_fixed + jnp.pad(ds_free, (n_fixed, 0))
     else:
-        free, fixed = _free(ns, n_fixed, free_index)
+        free, fixed = free_components(ns, n_fixed, free_index)
         ds_fixed = jnp.zeros(ns, g_s.dtype).at[fixed].set(ds0_fixed)
         ds_free = -jnp.linalg.solve(fac.p_free, p0_vec[free] + fac.p_free_row @ ds_fixed)
         ds0 = ds_fixed.at[free].set(ds_free)

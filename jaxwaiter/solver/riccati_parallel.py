@@ -43,6 +43,7 @@ from types import SimpleNamespace
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from . import riccati
 from .options import RICCATI
@@ -129,10 +130,12 @@ def _uncontrolled_hessians(model: QuadraticModel, a):
     return jax.lax.associative_scan(combine, elems, reverse=True)[1]
 
 
-def factorize(model: QuadraticModel, a, b, n_fixed: int, reg_v, reg_free) -> Factorization:
+def factorize(model: QuadraticModel, a, b, n_fixed: int, reg_v, reg_free, free_index=None) -> Factorization:
     """The Hessian part of the step (``riccati.factorize``'s result, by a parallel scan).
-    ``reg_v`` [nv] is added to the diagonal of every Q_vv and ``reg_free`` [ns - n_fixed] to the
-    free part of the initial value function (Levenberg-Marquardt damping in the caller's scaling)."""
+    ``reg_v`` [nv] is added to the diagonal of every Q_vv and ``reg_free`` [n_free] to the
+    free part of the initial value function (Levenberg-Marquardt damping in the caller's scaling);
+    ``free_index``: the free components of the initial state (static; None: those from
+    ``n_fixed`` on), as in ``riccati.factorize``."""
     n_stages = model.h_vv.shape[0]
     # the scan on the model shifted by the zero-control cost-to-go, then once more shifted by
     # that result: accurate where H_vv + diag(reg_v) is nearly singular (see _value_hessians)
@@ -146,12 +149,15 @@ def factorize(model: QuadraticModel, a, b, n_fixed: int, reg_v, reg_free) -> Fac
     chol = jnp.linalg.cholesky(q_vv)
     gain = -jax.vmap(lambda l_, q: jax.scipy.linalg.cho_solve((l_, True), q))(chol, q_vs)
     p0 = p[0]
-    return Factorization(p_next, chol, gain, p0[n_fixed:, n_fixed:] + jnp.diag(reg_free), p0[n_fixed:, :])
+    free, _ = riccati.free_components(p0.shape[0], n_fixed, free_index)
+    return Factorization(p_next, chol, gain, p0[np.ix_(free, free)] + jnp.diag(reg_free), p0[free, :])
 
 
-def back_substitute(fac: Factorization, g_s, g_v, a, b, defects, ds0_fixed, n_fixed: int) -> Step:
+def back_substitute(fac: Factorization, g_s, g_v, a, b, defects, ds0_fixed, n_fixed: int, free_index=None) -> Step:
     """The step for gradients ``g_s`` [N+1, ns], ``g_v`` [N, nv] from a ``factorize``d model:
-    the vector part of the backward sweep, then the roll-out, each an associative scan."""
+    the vector part of the backward sweep, then the roll-out, each an associative scan.
+    ``ds0_fixed``: the given components of ds_0 (the first ``n_fixed``, or, with ``free_index``,
+    all but those, in order)."""
     n_stages, ns = fac.gain.shape[0], fac.p_next.shape[-1]
     a_k, b_k = _stages(a, n_stages), _stages(b, n_stages)
     closed = a_k + b_k @ fac.gain  # A + B K [N, ns, ns]
@@ -168,11 +174,10 @@ def back_substitute(fac: Factorization, g_s, g_v, a, b, defects, ds0_fixed, n_fi
     ffs = -jax.vmap(lambda l_, q: jax.scipy.linalg.cho_solve((l_, True), q))(fac.chol, q_v)
 
     # initial step: fixed part given, free part minimises the value function
-    free = jnp.arange(ns) >= n_fixed
-    ds_fixed = jnp.where(free, 0.0, jnp.pad(ds0_fixed, (0, ns - n_fixed)))
-    rhs = p_vec[0, n_fixed:] + fac.p_free_row @ ds_fixed
-    ds_free = -jnp.linalg.solve(fac.p_free, rhs)
-    ds0 = ds_fixed + jnp.pad(ds_free, (n_fixed, 0))
+    free, fixed = riccati.free_components(ns, n_fixed, free_index)
+    ds_fixed = jnp.zeros(ns, g_s.dtype).at[fixed].set(ds0_fixed)
+    ds_free = -jnp.linalg.solve(fac.p_free, p_vec[0, free] + fac.p_free_row @ ds_fixed)
+    ds0 = ds_fixed.at[free].set(ds_free)
 
     # forward: ds_{k+1} = (A + B K) ds_k + B ff_k + d_k, from ds_0 (a constant map first)
     elems = (jnp.concatenate([jnp.zeros_like(closed[:1]), closed]),
@@ -182,12 +187,12 @@ def back_substitute(fac: Factorization, g_s, g_v, a, b, defects, ds0_fixed, n_fi
     return Step(ds_all, dv_all)
 
 
-def solve_step(model: QuadraticModel, a, b, defects, ds0_fixed, n_fixed: int, reg_v, reg_free) -> Step:
+def solve_step(model: QuadraticModel, a, b, defects, ds0_fixed, n_fixed: int, reg_v, reg_free, free_index=None) -> Step:
     """``factorize`` then ``back_substitute`` (the parallel form of ``riccati.solve_step``).
     ``reg_v`` [nv] is added to the diagonal of every Q_vv and ``reg_free`` [ns - n_fixed] to the
     free part of the initial value function (Levenberg-Marquardt damping in the caller's scaling)."""
-    fac = factorize(model, a, b, n_fixed, reg_v, reg_free)
-    return back_substitute(fac, model.g_s, model.g_v, a, b, defects, ds0_fixed, n_fixed)
+    fac = factorize(model, a, b, n_fixed, reg_v, reg_free, free_index)
+    return back_substitute(fac, model.g_s, model.g_v, a, b, defects, ds0_fixed, n_fixed, free_index)
 
 
 def riccati_functions(kind: str) -> SimpleNamespace:
