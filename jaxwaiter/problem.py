@@ -9,7 +9,8 @@ t_e is carried as a constant extra state, s = (y, t_e), which keeps the problem 
 Shapes (fixed for the whole module; n joints, k cups):
   s  [N+1, 3n+1]  node states (q, q', q'', t_e)
   v  [N, n]       jerk in normalised time per interval
-  node constraints    [N+1, 8n+4k]   (q_max, q_min, qd+, qd-, qdd+, qdd-, tau+, tau-, lift, slip, tip, twist)
+  node constraints    [N+1, 8n+4k(+B O)] (q_max, q_min, qd+, qd-, qdd+, qdd-, tau+, tau-, lift, slip, tip, twist,
+                      and with obstacles the clearance of B body capsules from O obstacles)
   interval constraints [N, 2n]       (jerk +, jerk -)
   terminal residual   [3n]           y_N - (qe, 0, 0), normalised
 All constraints are normalised and hold where <= 0 (limits: value / limit - 1; cups: the
@@ -25,6 +26,7 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
+from .dynamics.clearance import clearance_names, clearance_rows
 from .dynamics.contact import contact_margins
 from .dynamics.inverse_dynamics import _link_spatial_inertias, backward_pass, cup_wrenches_from_motion, motor_torques
 from .dynamics.kinematics import link_motion
@@ -33,6 +35,15 @@ from .scenario.scenario import Scenario
 
 NODE_GROUPS = ("q_max", "q_min", "qd_pos", "qd_neg", "qdd_pos", "qdd_neg", "tau_pos", "tau_neg")
 CUP_GROUPS = ("lift", "slip", "tip", "twist")
+CLEARANCE_GROUP = "clearance"
+"""The node rows of the distance to the obstacles (``dynamics/clearance.py``), last, only in a
+scenario with obstacles."""
+
+
+def newton_euler_rows(scenario: Scenario) -> slice:
+    """The node rows that depend on the Newton-Euler pass: the torque rows and the cup rows."""
+    n = scenario.robot.n_joints
+    return slice(6 * n, 8 * n + 4 * scenario.n_cups)
 
 
 def _inv(limit):
@@ -189,6 +200,8 @@ def node_constraints_from(scenario: Scenario, ph: Physical, tau, wrench):
     if scenario.n_cups:
         m = contact_margins(wrench, scenario.cups, slip_twist_coupling=scenario.slip_twist_coupling)
         parts += [m.lift, m.slip, m.tip, m.twist]
+    if scenario.obstacles is not None:
+        parts.append(clearance_rows(scenario, ph.q))
     return jnp.concatenate(parts)
 
 
@@ -252,4 +265,6 @@ def constraint_names(scenario: Scenario) -> list[str]:
     r = scenario.robot
     names = [f"{g}:{j}" for g in NODE_GROUPS for j in r.joint_names]
     names += [f"{g}:{c}" for g in CUP_GROUPS for c in scenario.cup_names]
+    if scenario.obstacles is not None:
+        names += clearance_names(scenario)
     return names

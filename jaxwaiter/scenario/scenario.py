@@ -24,12 +24,13 @@ from ..model.cup import Cup, cylinder_inertia, make_cup, stack_cups
 from ..model.loader import BUILTIN_ROBOTS, load_robot, resolve_robot_path
 from ..model.payload import mount_on_ee
 from ..model.robot import LIMIT_FIELDS, Robot
+from .obstacles import Obstacles, obstacles_to_dict, parse_obstacles
 from .tray import parse_tray
 
 BUILTIN_SCENARIOS = ("paper", "ur5e", "panda")
 """Names of the scenarios shipped with the package."""
 
-_TOP_KEYS = {"name", "description", "robot", "tray", "cups", "start", "goal", "ocp", "assumptions"}
+_TOP_KEYS = {"name", "description", "robot", "tray", "cups", "start", "goal", "ocp", "assumptions", "obstacles", "clearance"}
 _ROBOT_KEYS = {"file", "ee_link", "tray_offset", "coulomb_eps", "gravity", "limits"}
 _CUP_KEYS = {"name", "position", "mass", "footprint_radius", "mu0", "height", "com_height", "inertia"}
 _POSE_KEYS = {"q", "position", "cardan", "q_guess"}
@@ -59,6 +60,9 @@ class Scenario:
     """[] c in [0, 1] of the slip condition |f_t| + c |M_z| / ((2/3) r0) <= mu0 f_z
     (``dynamics.contact.contact_margins``): the number behind ``contact_model``, 1 "coupled"
     (the default), 0 "paper" (the paper's separate slip and twist conditions)."""
+    obstacles: Any = None
+    """The static obstacles and the clearance they demand (``scenario.obstacles.Obstacles``), or
+    None: no clearance rows."""
     N: int = static_field(default=150)
     """Number of shooting intervals."""
     cup_names: tuple = static_field(default=())
@@ -127,6 +131,10 @@ def _checked_change(scen: Scenario, field: str, value: Any) -> Any:
     if field == "cups":
         if not isinstance(value, Cup):
             raise field_error("cups", type(value).__name__, "a jaxwaiter Cup stack (jaxwaiter.model.cup.stack_cups)")
+        return value
+    if field == "obstacles":
+        if value is not None and not isinstance(value, Obstacles):
+            raise field_error("obstacles", type(value).__name__, "None or a jaxwaiter Obstacles (jaxwaiter.scenario.obstacles)")
         return value
     if _is_tracer(value):
         return value
@@ -455,6 +463,7 @@ def scenario_from_dict(data: dict, base_dir: str = ".", source: str = "", check_
         name=str(data.get("name", os.path.splitext(os.path.basename(source))[0] if source else "scenario")),
         source=source,
         assumptions=tuple((str(a), str(b)) for a, b in assumptions.items()),
+        obstacles=parse_obstacles(data.get("obstacles", []), data.get("clearance", {}), n),
     )
     if check_static and scen.n_cups:
         check_static_margins(scen)
@@ -574,7 +583,7 @@ def scenario_to_dict(scenario: Scenario) -> dict:
         for f in ("position", "mass", "com_height", "inertia", "footprint_radius", "mu0"):
             c[f] = shaped(getattr(scenario.cups, f)[i])
         cups.append(c)
-    return {
+    out = {
         "name": scenario.name,
         "source": scenario.source,
         "robot": robot,
@@ -586,6 +595,9 @@ def scenario_to_dict(scenario: Scenario) -> dict:
                 "slip_twist_coupling": float(scenario.slip_twist_coupling)},
         "assumptions": dict(scenario.assumptions),
     }
+    if scenario.obstacles is not None:
+        out.update(obstacles_to_dict(scenario.obstacles))
+    return out
 
 
 def scenario_json(scenario: Scenario) -> str:

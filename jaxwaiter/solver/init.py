@@ -49,7 +49,13 @@ def quintic_controls(scenario: Scenario):
     tau = (jnp.arange(N) + 0.5) / N
     p3 = 60.0 - 360.0 * tau + 360.0 * tau**2
     dq = (goal_state(scenario) - start_state(scenario))[:n]
-    v = p3[:, None] * dq[None, :]
+    return project_to_goal(scenario, p3[:, None] * dq[None, :])
+
+
+def project_to_goal(scenario: Scenario, v):
+    """The controls v [N, n] corrected by the least change that makes the rest-to-rest roll-out
+    from the start end exactly at the goal at rest."""
+    n, N = n_dof(scenario), scenario.N
     y0, yg = start_state(scenario), goal_state(scenario)
 
     def end(vv):
@@ -86,6 +92,10 @@ def initial_guess(scenario: Scenario, margin: float = 0.1, n_grid: int = 48) -> 
     path are evaluated once (``problem.time_scaling``): every trial final time costs only the
     constraint rows."""
     v1 = quintic_controls(scenario)
+    if scenario.obstacles is not None and not scenario.path_following:
+        from .detour import detour_controls
+
+        v1 = detour_controls(scenario, v1, margin)
     y0 = start_state(scenario)
     # the roll-out's normalised states do not depend on t_e (its own, constant, column)
     s1 = rollout(y0, jnp.ones((), v1.dtype), v1, scenario.N)

@@ -44,6 +44,7 @@ from ..problem import (
     interval_constraints,
     joint_physical,
     n_dof,
+    newton_euler_rows,
     node_constraints,
     node_constraints_from,
     objective,
@@ -161,8 +162,7 @@ def node_derivatives_batch(scen: Scenario, s, z, hessian_nodes: float = 1.0):
     if n_hess >= n_all:
         return jax.vmap(lambda x, zz: node_derivatives(scen, x, zz))(s, z)
     c, j, h, p, ybar, pmat = jax.vmap(lambda x, zz: _node_first_order(scen, x, zz))(s, z)
-    first_ne_row = 6 * scen.robot.n_joints  # torque rows, then the cup rows
-    _, idx = jax.lax.top_k(jnp.sum(z[:, first_ne_row:], axis=1), n_hess)
+    _, idx = jax.lax.top_k(jnp.sum(z[:, newton_euler_rows(scen)], axis=1), n_hess)
     h_p = jax.vmap(lambda pp, yy: _newton_euler_hessian(scen, pp, yy))(p[idx], ybar[idx])
     h = h.at[idx].add(jnp.einsum("kai,kab,kbj->kij", pmat[idx], h_p, pmat[idx]))
     return c, j, 0.5 * (h + jnp.swapaxes(h, 1, 2))
