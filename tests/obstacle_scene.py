@@ -1,6 +1,7 @@
 """A small waiter task with a wall between start and goal: a two-joint arm (yaw, then pitch at
 the shoulder) carries one cup a quarter turn around its base; a box wall taller than the arm's
-shoulder stands across the horizontal path, so the arm must lift the tray over it."""
+shoulder stands across the horizontal path, so the arm must lift the tray over it; the
+shoulder (pitch) is slower than the base (yaw), so the detour takes time."""
 
 from __future__ import annotations
 
@@ -29,13 +30,15 @@ WALL_TOP = 0.45
 """[m] height of the wall's top (the shoulder is at 0.4 m)."""
 
 
-def wall_dict(with_wall: bool = True, N: int = 24) -> dict:
-    """The scenario table (robot file ``lifter.urdf`` next to it)."""
+def wall_dict(with_wall: bool = True, N: int = 24, wall_distance: float = 0.55) -> dict:
+    """The scenario table (robot file ``lifter.urdf`` next to it); ``wall_distance`` [m]: of the
+    wall's middle from the base axis (out of reach beyond 1 m: the same problem structure, the
+    clearance rows never active)."""
     import math
 
-    r_mid, half_len, half_thick = 0.55, 0.25, 0.02
+    r_mid, half_len, half_thick = wall_distance, 0.25, 0.02
     d = {
-        "robot": {"file": "lifter.urdf", "ee_link": "plate", "limits": {"qdd_max": [6.0, 6.0], "qddd_max": [60.0, 60.0]}},
+        "robot": {"file": "lifter.urdf", "ee_link": "plate", "limits": {"qdd_max": [6.0, 1.5], "qddd_max": [60.0, 15.0]}},
         "tray": {"extent": [-0.08, 0.08, -0.08, 0.08]},
         "cups": [{"name": "cup", "position": [0.0, 0.0], "mass": 0.2, "footprint_radius": 0.03, "mu0": 0.8, "height": 0.08}],
         "start": {"q": [0.0, 0.0]},
@@ -52,9 +55,9 @@ def wall_dict(with_wall: bool = True, N: int = 24) -> dict:
     return d
 
 
-def wall_scenario(tmp_path, with_wall: bool = True, N: int = 24, **changes):
+def wall_scenario(tmp_path, with_wall: bool = True, N: int = 24, wall_distance: float = 0.55, **changes):
     """The scenario, its robot file written to ``tmp_path``."""
     (tmp_path / "lifter.urdf").write_text(LIFTER)
-    d = copy.deepcopy(wall_dict(with_wall, N))
+    d = copy.deepcopy(wall_dict(with_wall, N, wall_distance))
     d.update(changes)
     return scenario_from_dict(d, base_dir=str(tmp_path))

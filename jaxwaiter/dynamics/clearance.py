@@ -58,13 +58,13 @@ def body_capsules(scenario, q):
 
     ta, tb = in_e(lo_l + zero, mids, zero), in_e(hi_l + zero, mids, zero)
     r_tray = jnp.broadcast_to(share / 2.0, (TRAY_CAPSULES,))
-    parts_a, parts_b, radii = [a_link, pos_e + ta @ rot_e.T], [b_link, pos_e + tb @ rot_e.T], [obs.link_radius, r_tray]
+    parts_a, parts_b, radii = [a_link, pos_e[None, :] + ta @ rot_e.T], [b_link, pos_e[None, :] + tb @ rot_e.T], [obs.link_radius, r_tray]
     if scenario.n_cups:
         cups = scenario.cups
         foot = jnp.concatenate([cups.position, jnp.zeros_like(cups.com_height)[:, None]], axis=1)
         top = jnp.concatenate([cups.position, 2.0 * cups.com_height[:, None]], axis=1)
-        parts_a.append(pos_e + foot @ rot_e.T)
-        parts_b.append(pos_e + top @ rot_e.T)
+        parts_a.append(pos_e[None, :] + foot @ rot_e.T)
+        parts_b.append(pos_e[None, :] + top @ rot_e.T)
         radii.append(cups.footprint_radius)
     return jnp.concatenate(parts_a), jnp.concatenate(parts_b), jnp.concatenate(radii)
 

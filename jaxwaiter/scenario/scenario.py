@@ -467,7 +467,27 @@ def scenario_from_dict(data: dict, base_dir: str = ".", source: str = "", check_
     )
     if check_static and scen.n_cups:
         check_static_margins(scen)
+    if check_static and scen.obstacles is not None:
+        check_static_clearance(scen)
     return scen
+
+
+def check_static_clearance(scenario: Scenario) -> None:
+    """Raise if the robot, the tray or a cup is closer to an obstacle than the clearance margin
+    at the start or the goal."""
+    from ..dynamics.clearance import body_obstacle_distances, clearance_names
+
+    names = clearance_names(scenario)
+    margin = float(scenario.obstacles.margin)
+    for where, q in (("start", scenario.q0), ("goal", scenario.qe)):
+        d = np.asarray(body_obstacle_distances(scenario, jnp.asarray(q))).ravel()
+        i = int(np.argmin(d))
+        if d[i] < margin:
+            raise field_error(
+                f"{where} ({names[i]})", np.asarray(q).round(6).tolist(),
+                f"a configuration at least clearance.margin = {margin} m from every obstacle; the distance is "
+                f"{d[i]:.4f} m (move the {where} or the obstacle)",
+            )
 
 
 def static_margins(scenario: Scenario, q) -> dict[str, np.ndarray]:
