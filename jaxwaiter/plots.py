@@ -74,7 +74,8 @@ def figures(scenario, solution) -> dict[str, object]:
     fig3_joints (positions, speeds / qd_max with the +-1 limits), fig3b_accelerations (qdd_max),
     fig4_jerk (qddd_max), fig5_torques (tau_max), and with cups fig6_forces (friction against
     mu0 f_z; the coupled slip quantity when slip_twist_coupling > 0; normal force against the
-    lift limit f_z = 0) and fig7_tip_twist (|M_t| against r0 f_z, |M_z| against (2/3) mu0 r0 f_z).
+    lift limit f_z = 0) and fig7_tip_twist (|M_t| against r0 f_z, |M_z| against (2/3) mu0 r0 f_z),
+    and with obstacles fig8_clearance (each body's distance to the nearest obstacle, the margin).
     The caller closes them (``matplotlib.pyplot.close``)."""
     plt = _plt()
     r = scenario.robot
@@ -113,7 +114,27 @@ def figures(scenario, solution) -> dict[str, object]:
     )
     if scenario.n_cups:
         figs.update(_cup_figures(plt, scenario, t, np.asarray(solution.wrench, dtype=float)))
+    if scenario.obstacles is not None:
+        figs["fig8_clearance.png"] = _clearance_figure(plt, scenario, t, q)
     return figs
+
+
+def _clearance_figure(plt, scenario, t, q):
+    """fig8_clearance: each body's distance to its nearest obstacle at the nodes, and the margin."""
+    import jax
+    import jax.numpy as jnp
+
+    from .dynamics.clearance import body_names, body_obstacle_distances
+
+    d = np.asarray(jax.vmap(lambda x: body_obstacle_distances(scenario, x))(jnp.asarray(q)))  # [T, B, O]
+    fig, ax = plt.subplots(1, 1, figsize=(9.5, 4.2), layout="constrained")
+    for b, name in enumerate(body_names(scenario)):
+        ax.plot(t, np.min(d[:, b, :], axis=1), label=name, gid=f"clearance:{name}")
+    ax.axhline(float(scenario.obstacles.margin), gid="clearance:margin", label="margin (limit)", **_LIMIT_STYLE)
+    ax.set(xlabel="time t (s)", ylabel="distance to the nearest obstacle (m)", title="Clearance of the links, tray and cups")
+    ax.grid(alpha=0.3)
+    _legend_right(ax)
+    return fig
 
 
 def _cup_figures(plt, scenario, t, w) -> dict[str, object]:

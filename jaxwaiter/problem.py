@@ -10,7 +10,8 @@ Shapes (fixed for the whole module; n joints, k cups):
   s  [N+1, 3n+1]  node states (q, q', q'', t_e)
   v  [N, n]       jerk in normalised time per interval
   node constraints    [N+1, 8n+4k(+B O)] (q_max, q_min, qd+, qd-, qdd+, qdd-, tau+, tau-, lift, slip, tip, twist,
-                      and with obstacles the clearance of B body capsules from O obstacles)
+                      and with obstacles the clearance of B body capsules from O obstacles,
+                      3 B O rows: at the node and half an interval before and after it)
   interval constraints [N, 2n]       (jerk +, jerk -)
   terminal residual   [3n]           y_N - (qe, 0, 0), normalised
 All constraints are normalised and hold where <= 0 (limits: value / limit - 1; cups: the
@@ -26,7 +27,7 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from .dynamics.clearance import clearance_names, clearance_rows
+from .dynamics.clearance import clearance_names, node_clearance_rows
 from .dynamics.contact import contact_margins
 from .dynamics.inverse_dynamics import _link_spatial_inertias, backward_pass, cup_wrenches_from_motion, motor_torques
 from .dynamics.kinematics import link_motion
@@ -201,7 +202,7 @@ def node_constraints_from(scenario: Scenario, ph: Physical, tau, wrench):
         m = contact_margins(wrench, scenario.cups, slip_twist_coupling=scenario.slip_twist_coupling)
         parts += [m.lift, m.slip, m.tip, m.twist]
     if scenario.obstacles is not None:
-        parts.append(clearance_rows(scenario, ph.q))
+        parts.append(node_clearance_rows(scenario, ph.q, ph.qd, ph.qdd, ph.t_e))
     return jnp.concatenate(parts)
 
 

@@ -99,7 +99,7 @@ def test_obstacle_tables_give_clear_errors(tmp_path):
             wall_scenario(tmp_path, obstacles=[ob])
     with pytest.raises(ScenarioError, match="clearance.margin"):
         wall_scenario(tmp_path, clearance={"margin": -0.01})
-    with pytest.raises(ScenarioError, match=r"start.*clearance:arm/wall"):
+    with pytest.raises(ScenarioError, match=r"start \(clearance:\w+/wall\)"):
         wall_scenario(tmp_path, start={"q": [0.75, 0.0]})
 
 
@@ -134,7 +134,7 @@ def test_wall_forces_a_detour_with_clearance_at_and_between_the_nodes(wall_solut
     assert float(np.min(np.asarray(sol.q)[:, 1])) < -0.2
     names = list(sol.constraint_names)
     rows = [i for i, nm in enumerate(names) if nm.startswith("clearance:")]
-    assert len(rows) == 5 and names[rows[1]] == "clearance:arm/wall"
+    assert len(rows) == 15 and names[rows[1]] == "clearance:arm/wall" and names[rows[6]] == "clearance:arm/wall@-h/2"
     assert np.max(np.asarray(sol.node_margins)[:, rows]) <= 1e-6
     # the distances on a fine grid of the solution's piecewise-cubic joint path
     traj = trajectory_from_solution(sol)
@@ -157,3 +157,20 @@ def test_mujoco_replay_of_the_detour_has_no_contact_with_the_wall(wall_solutions
 
     line = replay_clearance(scen, lambda t: jnp.asarray([1.5 * t, 0.0]), np.linspace(0.0, 1.0, 41))
     assert line.contacts.max() > 0 and line.min_distance.min() < 0.0
+
+
+def test_clearance_figure_shows_every_body_above_the_margin(wall_solutions):
+    import matplotlib.pyplot as plt
+
+    from jaxwaiter.plots import figures
+
+    scen, sol = wall_solutions["near"]
+    figs = figures(scen, sol)
+    ax = figs["fig8_clearance.png"].axes[0]
+    lines = {ln.get_gid(): ln for ln in ax.get_lines()}
+    margin = float(scen.obstacles.margin)
+    assert float(lines["clearance:margin"].get_ydata()[0]) == margin
+    arm = np.asarray(lines["clearance:arm"].get_ydata())
+    assert arm.min() >= margin - 1e-6 and arm.min() < margin + 1e-3  # the arm touches the margin over the wall
+    for f in figs.values():
+        plt.close(f)

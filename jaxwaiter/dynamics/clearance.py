@@ -12,7 +12,8 @@ read):
   height, radius its footprint radius (it covers an upright cylinder of that height).
 
 A clearance row per (body, obstacle) pair, normalised as every node row (<= 0 holds):
-(margin - distance) / ``CLEARANCE_SCALE``."""
+(margin - distance) / ``CLEARANCE_SCALE``, at every node and half an interval before and after it
+(``HALF_STEPS``)."""
 
 from __future__ import annotations
 
@@ -82,12 +83,28 @@ def body_obstacle_distances(scenario, q):
     return jax.vmap(one_body)(a, b, r)
 
 
+HALF_STEPS = ("", "@-h/2", "@+h/2")
+"""Where a node's clearance rows look: at the node, and half an interval h = t_e / N before and
+after it on the node's own quadratic motion q +- qd h/2 + qdd h^2/8 (the rows of the next and
+previous interval's midpoints, whose cubic term u h^3/48 is left out), so that a thin obstacle
+cannot pass between two nodes."""
+
+
 def clearance_rows(scenario, q):
-    """[B * O] normalised clearance rows (margin - distance) / ``CLEARANCE_SCALE``, body-major."""
+    """[B * O] normalised clearance rows (margin - distance) / ``CLEARANCE_SCALE`` at joint values
+    q [n], body-major."""
     d = body_obstacle_distances(scenario, q)
     return ((scenario.obstacles.margin - d) / CLEARANCE_SCALE).reshape(-1)
 
 
+def node_clearance_rows(scenario, q, qd, qdd, t_e):
+    """[3 B O] the clearance rows of a node (joint values, speeds, accelerations, final time t_e) at
+    the ``HALF_STEPS``."""
+    h = t_e / scenario.N
+    qs = [q, q - 0.5 * h * qd + 0.125 * h * h * qdd, q + 0.5 * h * qd + 0.125 * h * h * qdd]
+    return jnp.concatenate([clearance_rows(scenario, x) for x in qs])
+
+
 def clearance_names(scenario) -> list[str]:
-    """Names ``clearance:BODY/OBSTACLE`` of the clearance rows."""
-    return [f"clearance:{b}/{o}" for b in body_names(scenario) for o in scenario.obstacles.names]
+    """Names ``clearance:BODY/OBSTACLE[@-h/2 | @+h/2]`` of the node clearance rows."""
+    return [f"clearance:{b}/{o}{w}" for w in HALF_STEPS for b in body_names(scenario) for o in scenario.obstacles.names]

@@ -8,9 +8,9 @@ point method needs a strictly feasible start. The detour adds a bump to the line
 which passes through line(1/2) + delta at mid-time and leaves the start and the goal at rest
 (value, speed and acceleration of the bump are zero at both ends). The candidates delta are
 the straight line itself (delta = 0), every joint alone and every pair of joints moved by
-+-``DETOUR_STEPS`` (rad, or m for a slide joint). A candidate's score is its largest clearance
-or joint-position row over the nodes (kinematics only: it does not depend on the final time);
-the guess is the smallest detour (|delta|) whose score is at most -2 ``margin``, else the one of
++-``DETOUR_STEPS`` (rad, or m for a slide joint). A candidate's score is its largest
+clearance row (at the nodes and half-steps) or joint-position row (kinematics only: it does not
+depend on the final time); the guess is the smallest detour (|delta|) whose score is at most -2 ``margin``, else the one of
 the smallest score (then the initial guess reports the clearance row it violates)."""
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..dynamics.clearance import clearance_rows
+from ..dynamics.clearance import node_clearance_rows
 from ..problem import start_state
 from ..scenario.scenario import Scenario
 
@@ -51,13 +51,15 @@ def _bump_jerk(N: int):
     return 64.0 * (6.0 - 72.0 * tau + 180.0 * tau**2 - 120.0 * tau**3)
 
 
-def path_score(scenario: Scenario, q):
-    """[] largest clearance or joint-position row of the joint path q [N+1, n]."""
-    robot = scenario.robot
+def path_score(scenario: Scenario, s):
+    """[] largest clearance or joint-position row of the normalised node states s [N+1, 3n+1]
+    (the clearance rows' half steps do not depend on the final time: h qd = q' / N)."""
+    robot, n = scenario.robot, scenario.robot.n_joints
+    q, qp, qpp = s[:, :n], s[:, n : 2 * n], s[:, 2 * n : 3 * n]
     rng = jnp.where(jnp.isfinite(robot.q_max - robot.q_min), robot.q_max - robot.q_min, 1.0)
     hi = jnp.where(jnp.isfinite(robot.q_max), (q - robot.q_max) / rng, -1.0)
     lo = jnp.where(jnp.isfinite(robot.q_min), (robot.q_min - q) / rng, -1.0)
-    clear = jax.vmap(lambda x: clearance_rows(scenario, x))(q)
+    clear = jax.vmap(lambda x, xp, xpp: node_clearance_rows(scenario, x, xp, xpp, 1.0))(q, qp, qpp)
     return jnp.maximum(jnp.max(jnp.maximum(hi, lo)), jnp.max(clear))
 
 
@@ -72,8 +74,7 @@ def detour_controls(scenario: Scenario, v_line, margin):
 
     def candidate(delta):
         v = project_to_goal(scenario, v_line + bump[:, None] * delta[None, :])
-        q = rollout(y0, jnp.ones((), v.dtype), v, N)[:, :n]
-        return v, path_score(scenario, q)
+        return v, path_score(scenario, rollout(y0, jnp.ones((), v.dtype), v, N))
 
     vs, scores = jax.vmap(candidate)(deltas)
     size = jnp.linalg.norm(deltas, axis=1)
