@@ -56,9 +56,10 @@ def path_score(scenario: Scenario, s):
     (the clearance rows' half steps do not depend on the final time: h qd = q' / N)."""
     robot, n = scenario.robot, scenario.robot.n_joints
     q, qp, qpp = s[:, :n], s[:, n : 2 * n], s[:, 2 * n : 3 * n]
-    rng = jnp.where(jnp.isfinite(robot.q_max - robot.q_min), robot.q_max - robot.q_min, 1.0)
-    hi = jnp.where(jnp.isfinite(robot.q_max), (q - robot.q_max) / rng, -1.0)
-    lo = jnp.where(jnp.isfinite(robot.q_min), (robot.q_min - q) / rng, -1.0)
+    q_min, q_max = robot.q_min[None, :], robot.q_max[None, :]
+    rng = jnp.where(jnp.isfinite(q_max - q_min), q_max - q_min, 1.0)
+    hi = jnp.where(jnp.isfinite(q_max), (q - q_max) / rng, -1.0)
+    lo = jnp.where(jnp.isfinite(q_min), (q_min - q) / rng, -1.0)
     clear = jax.vmap(lambda x, xp, xpp: node_clearance_rows(scenario, x, xp, xpp, 1.0))(q, qp, qpp)
     return jnp.maximum(jnp.max(jnp.maximum(hi, lo)), jnp.max(clear))
 
