@@ -47,7 +47,6 @@ from __future__ import annotations
 import datetime
 from typing import Any
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import scipy.linalg

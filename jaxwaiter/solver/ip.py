@@ -581,7 +581,7 @@ def ip_iterations(scen: Scenario, carry: IPCarry, stop_at, opts: SolverOptions, 
                 return ok, jnp.where(ok, a_max * 0.5**j, 0.0), a_max, ds, dv, jax.tree_util.tree_map(lambda a_, b_: jnp.where(ok, a_, b_), c_try, c_here), r_n, r_i
 
             def retry_cond(x):
-                k, reg, acc = x[0], x[1], x[2]
+                k, acc = x[0], x[2]
                 return ~acc & (k < opts.ip_reg_tries)
 
             def retry_body(x):
