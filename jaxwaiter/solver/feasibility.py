@@ -29,15 +29,9 @@ REST_TIME = 1e6
 """Final time (s) at which the path counts as held at rest (speeds ~1e-6 of their t_e = 1 values)."""
 
 
-class RestFeasibility(NamedTuple):
-    """The constraints of the path held at rest and what follows from them."""
+class RestVerdict(NamedTuple):
+    """What the path held at rest says of the problem (scalars: small enough to carry per lane)."""
 
-    rest: Any
-    """[N+1, m] node constraints of the path at rest."""
-    margin: Any
-    """[N+1, m] start margin per node and row (0 for the joint-position rows)."""
-    path_ok: Any
-    """[] bool: every row of the path at rest is < 0 (a slow enough run is strictly feasible)."""
     certificate: Any
     """[] the largest row at the start and goal nodes (fixed at rest): > 0 proves infeasibility."""
     certificate_node: Any
@@ -52,6 +46,19 @@ class RestFeasibility(NamedTuple):
     """[] int: its row."""
 
 
+class RestFeasibility(NamedTuple):
+    """The constraints of the path held at rest and what follows from them."""
+
+    rest: Any
+    """[N+1, m] node constraints of the path at rest."""
+    margin: Any
+    """[N+1, m] start margin per node and row (0 for the joint-position rows)."""
+    path_ok: Any
+    """[] bool: every row of the path at rest is < 0 (a slow enough run is strictly feasible)."""
+    verdict: RestVerdict
+    """The certificate of infeasibility and the worst row at rest."""
+
+
 class StartCheck(NamedTuple):
     """Whether the default initial guess found a start, and why not (scalars, ``start_failure``)."""
 
@@ -61,23 +68,13 @@ class StartCheck(NamedTuple):
     """[] the guess's largest normalised constraint."""
     worst_row: Any
     """[] int: its node-constraint row (-1: a jerk row)."""
-    certificate: Any
-    """[] ``RestFeasibility.certificate`` (> 0: the problem is infeasible)."""
-    certificate_node: Any
-    """[] int: ``RestFeasibility.certificate_node``."""
-    certificate_row: Any
-    """[] int: ``RestFeasibility.certificate_row``."""
-    worst_rest: Any
-    """[] ``RestFeasibility.worst_rest``."""
-    worst_rest_node: Any
-    """[] int: ``RestFeasibility.worst_rest_node``."""
-    worst_rest_row: Any
-    """[] int: ``RestFeasibility.worst_rest_row``."""
+    verdict: RestVerdict
+    """The path at rest: the certificate of infeasibility and the worst row (``RestFeasibility``)."""
 
     def no_start_status(self):
         """[] int32: the status of a solve without a start: INFEASIBLE with the certificate,
         else MAX_ITERATIONS (no start along the default path is no proof of infeasibility)."""
-        return jnp.where(self.certificate > 0.0, int(Status.INFEASIBLE), int(Status.MAX_ITERATIONS)).astype(jnp.int32)
+        return jnp.where(self.verdict.certificate > 0.0, int(Status.INFEASIBLE), int(Status.MAX_ITERATIONS)).astype(jnp.int32)
 
 
 def rest_feasibility(scenario: Scenario, ts: TimeScaling, margin, fraction) -> RestFeasibility:
@@ -97,13 +94,15 @@ def rest_feasibility(scenario: Scenario, ts: TimeScaling, margin, fraction) -> R
         rest=rest,
         margin=marg,
         path_ok=jnp.all(rest < 0.0),
-        certificate=ends[k_end, row_end],
-        certificate_node=jnp.where(k_end == 0, 0, n_nodes - 1),
-        certificate_row=row_end,
-        worst_rest=rest.reshape(-1)[flat],
-        worst_rest_node=flat // m,
-        worst_rest_row=flat % m,
+        verdict=RestVerdict(
+            certificate=ends[k_end, row_end],
+            certificate_node=jnp.where(k_end == 0, 0, n_nodes - 1),
+            certificate_row=row_end,
+            worst_rest=rest.reshape(-1)[flat],
+            worst_rest_node=flat // m,
+            worst_rest_row=flat % m,
+        ),
     )
 
 
-__all__ = ["REST_TIME", "RestFeasibility", "StartCheck", "rest_feasibility"]
+__all__ = ["REST_TIME", "RestFeasibility", "RestVerdict", "StartCheck", "rest_feasibility"]

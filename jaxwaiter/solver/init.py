@@ -35,9 +35,7 @@ class InitialGuess(NamedTuple):
     @property
     def check(self) -> StartCheck:
         """Whether a start was found, and why not (``feasibility.StartCheck``)."""
-        r = self.rest
-        return StartCheck(self.feasible, self.max_constraint, self.worst_row, r.certificate, r.certificate_node,
-                          r.certificate_row, r.worst_rest, r.worst_rest_node, r.worst_rest_row)
+        return StartCheck(self.feasible, self.max_constraint, self.worst_row, self.rest.verdict)
 
 
 def rollout(y0, t_e, v, N: int):

@@ -57,17 +57,18 @@ def start_failure(constraint_names, check, opts: SolverOptions) -> tuple[int, st
         r = int(r)
         return constraint_names[r] if 0 <= r < len(constraint_names) else "jerk"
 
-    if float(check.certificate) > 0.0:
-        where = "start" if int(check.certificate_node) == 0 else "goal"
+    v = check.verdict
+    if float(v.certificate) > 0.0:
+        where = "start" if int(v.certificate_node) == 0 else "goal"
         return int(Status.INFEASIBLE), (
-            f"infeasible (certified): at the {where}, held at rest by the problem, {row_name(check.certificate_row)} = "
-            f"{float(check.certificate):+.3g} > 0; no motion changes it, so every trajectory violates a constraint by at "
-            f"least {float(check.certificate):.3g} (a cup that slips or tips at rest, or a torque limit below the static load)"
+            f"infeasible (certified): at the {where}, held at rest by the problem, {row_name(v.certificate_row)} = "
+            f"{float(v.certificate):+.3g} > 0; no motion changes it, so every trajectory violates a constraint by at "
+            f"least {float(v.certificate):.3g} (a cup that slips or tips at rest, or a torque limit below the static load)"
         )
-    if float(check.worst_rest) >= 0.0:
+    if float(v.worst_rest) >= 0.0:
         return int(Status.MAX_ITERATIONS), (
-            f"no strictly feasible start: the default path q0 -> qe held at rest violates {row_name(check.worst_rest_row)} "
-            f"at node {int(check.worst_rest_node)} ({float(check.worst_rest):+.3g}); start and goal meet every constraint, "
+            f"no strictly feasible start: the default path q0 -> qe held at rest violates {row_name(v.worst_rest_row)} "
+            f"at node {int(v.worst_rest_node)} ({float(v.worst_rest):+.3g}); start and goal meet every constraint, "
             f"so another path may be feasible (not a certificate of infeasibility)"
         )
     return int(Status.MAX_ITERATIONS), (
