@@ -7,6 +7,8 @@ import numpy as np
 
 from jaxwaiter.solver.riccati import QuadraticModel, back_substitute, factorize, solve_step
 
+from dense_kkt import dense_step
+
 NS, NV, N, N_FIXED = 4, 2, 5, 3
 
 
@@ -27,41 +29,8 @@ def _problem(seed):
 
 
 def _dense(model, a, b, defects, ds0_fixed, reg_v, reg_free, free=None):
-    """Stationary point of the damped QP from one dense KKT solve (numpy); ``a``, ``b`` constant
-    or per stage, ``free``: the free initial components (None: those from N_FIXED on)."""
-    free = np.arange(N_FIXED, NS) if free is None else np.asarray(free)
-    fixed = np.setdiff1d(np.arange(NS), free)
-    a_k = lambda k: np.asarray(a if a.ndim == 2 else a[k])  # noqa: E731
-    b_k = lambda k: np.asarray(b if b.ndim == 2 else b[k])  # noqa: E731
-    nx = (N + 1) * NS + N * NV
-    hess, grad = np.zeros((nx, nx)), np.zeros(nx)
-    s_idx = lambda k: slice(k * NS, (k + 1) * NS)  # noqa: E731
-    v_idx = lambda k: slice((N + 1) * NS + k * NV, (N + 1) * NS + (k + 1) * NV)  # noqa: E731
-    for k in range(N + 1):
-        hess[s_idx(k), s_idx(k)] += np.asarray(model.h_ss[k])
-        grad[s_idx(k)] += np.asarray(model.g_s[k])
-    for k in range(N):
-        hess[s_idx(k), v_idx(k)] += np.asarray(model.h_sv[k])
-        hess[v_idx(k), s_idx(k)] += np.asarray(model.h_sv[k]).T
-        hess[v_idx(k), v_idx(k)] += np.asarray(model.h_vv[k]) + np.diag(np.asarray(reg_v))
-        grad[v_idx(k)] += np.asarray(model.g_v[k])
-    hess[np.ix_(free, free)] += np.diag(np.asarray(reg_free))
-    rows, rhs = [], []
-    for k in range(N):  # ds_{k+1} - A ds_k - B dv_k = d_k
-        e = np.zeros((NS, nx))
-        e[:, s_idx(k + 1)] = np.eye(NS)
-        e[:, s_idx(k)] = -a_k(k)
-        e[:, v_idx(k)] = -b_k(k)
-        rows.append(e)
-        rhs.append(np.asarray(defects[k]))
-    e = np.zeros((fixed.size, nx))
-    e[np.arange(fixed.size), fixed] = 1.0
-    rows.append(e)
-    rhs.append(np.asarray(ds0_fixed))
-    eq, beq = np.concatenate(rows), np.concatenate(rhs)
-    kkt = np.block([[hess, eq.T], [eq, np.zeros((eq.shape[0], eq.shape[0]))]])
-    sol = np.linalg.solve(kkt, np.concatenate([-grad, beq]))[:nx]
-    return sol[: (N + 1) * NS].reshape(N + 1, NS), sol[(N + 1) * NS :].reshape(N, NV)
+    """The dense KKT reference; ``free``: the free initial components (None: those from N_FIXED on)."""
+    return dense_step(model, a, b, defects, ds0_fixed, reg_v, reg_free, np.arange(N_FIXED, NS) if free is None else free)
 
 
 def test_riccati_step_equals_the_dense_kkt_solution():

@@ -14,6 +14,7 @@ from jaxwaiter.scenario.scenario import scenario_from_dict
 from jaxwaiter.solver import riccati, riccati_parallel
 from jaxwaiter.solver.options import SolverOptions
 from jaxwaiter.solver.riccati import QuadraticModel
+from dense_kkt import dense_step
 from test_studies import SPINNER_URDF
 
 # (N, ns, nv, n_fixed, per-stage dynamics); STIFF below has the paper arm's size (ns = 3 n + 1)
@@ -48,40 +49,8 @@ def _problem(seed, n_stages, ns, nv, n_fixed, per_stage, stiff=False):
 
 
 def _dense(model, a, b, defects, ds0_fixed, reg_v, reg_free):
-    """Stationary point of the damped QP from one dense KKT solve (numpy)."""
-    n_stages, ns, nv = model.h_sv.shape
-    n_fixed = ds0_fixed.shape[0]
-    a = np.broadcast_to(np.asarray(a), (n_stages, ns, ns))
-    b = np.broadcast_to(np.asarray(b), (n_stages, ns, nv))
-    nx = (n_stages + 1) * ns + n_stages * nv
-    hess, grad = np.zeros((nx, nx)), np.zeros(nx)
-    s_idx = lambda k: slice(k * ns, (k + 1) * ns)  # noqa: E731
-    v_idx = lambda k: slice((n_stages + 1) * ns + k * nv, (n_stages + 1) * ns + (k + 1) * nv)  # noqa: E731
-    for k in range(n_stages + 1):
-        hess[s_idx(k), s_idx(k)] += np.asarray(model.h_ss[k])
-        grad[s_idx(k)] += np.asarray(model.g_s[k])
-    for k in range(n_stages):
-        hess[s_idx(k), v_idx(k)] += np.asarray(model.h_sv[k])
-        hess[v_idx(k), s_idx(k)] += np.asarray(model.h_sv[k]).T
-        hess[v_idx(k), v_idx(k)] += np.asarray(model.h_vv[k]) + np.diag(np.asarray(reg_v))
-        grad[v_idx(k)] += np.asarray(model.g_v[k])
-    hess[n_fixed:ns, n_fixed:ns] += np.diag(np.asarray(reg_free))
-    rows, rhs = [], []
-    for k in range(n_stages):  # ds_{k+1} - A_k ds_k - B_k dv_k = d_k
-        e = np.zeros((ns, nx))
-        e[:, s_idx(k + 1)] = np.eye(ns)
-        e[:, s_idx(k)] = -a[k]
-        e[:, v_idx(k)] = -b[k]
-        rows.append(e)
-        rhs.append(np.asarray(defects[k]))
-    e = np.zeros((n_fixed, nx))
-    e[:, :n_fixed] = np.eye(n_fixed)
-    rows.append(e)
-    rhs.append(np.asarray(ds0_fixed))
-    eq, beq = np.concatenate(rows), np.concatenate(rhs)
-    kkt = np.block([[hess, eq.T], [eq, np.zeros((eq.shape[0], eq.shape[0]))]])
-    sol = np.linalg.solve(kkt, np.concatenate([-grad, beq]))[:nx]
-    return sol[: (n_stages + 1) * ns].reshape(n_stages + 1, ns), sol[(n_stages + 1) * ns :].reshape(n_stages, nv)
+    """The dense KKT reference; the first ``ds0_fixed.shape[0]`` initial components fixed."""
+    return dense_step(model, a, b, defects, ds0_fixed, reg_v, reg_free, np.arange(ds0_fixed.shape[0], model.h_ss.shape[1]))
 
 
 def _close(x, ref, rtol=1e-9):
