@@ -6,11 +6,21 @@ these badly (paper scenario, N = 150, 151 nodes: Jacobians 26 ms instead of 5 ms
 Hessian of the node constraints 31 s instead of 26 ms; ``scripts/profile_ip.py``); the classic
 emitters do not. The options are per program (``jax.jit(..., compiler_options=...)``), so they
 change nothing else in the user's process, and they are part of the persistent cache key.
+
+``JAXWAITER_CPU_OPT_LEVEL`` (environment, 0-3; unset: XLA's default, 2) sets XLA:CPU's backend
+optimisation level of these programs: level 0 compiles the paper solve about a third faster
+(CLI ``solve paper --N 30``: 141 s of CPU time instead of 214, the same optimum to the last
+digit) and runs its iterations several times slower; worth it where programs are compiled once
+and run briefly (the test suite sets it), not for sweeps or repeated solves.
 """
 
 from __future__ import annotations
 
+import os
+
 import jax
+
+from .errors import JaxwaiterError
 
 CPU_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
 """Debug options for CPU compiles of the OCP's programs."""
@@ -18,7 +28,15 @@ CPU_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
 
 def compiler_options() -> dict:
     """The options for the default backend (none off the CPU)."""
-    return dict(CPU_OPTIONS) if jax.default_backend() == "cpu" else {}
+    if jax.default_backend() != "cpu":
+        return {}
+    opts = dict(CPU_OPTIONS)
+    level = os.environ.get("JAXWAITER_CPU_OPT_LEVEL", "").strip()
+    if level:
+        if level not in ("0", "1", "2", "3"):
+            raise JaxwaiterError(f"JAXWAITER_CPU_OPT_LEVEL = {level!r} is invalid: one of 0, 1, 2, 3 (XLA:CPU backend optimisation level)")
+        opts["xla_backend_optimization_level"] = int(level)
+    return opts
 
 
 def jit(fn, **kwargs):

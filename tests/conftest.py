@@ -13,6 +13,11 @@ if "JAXWAITER_CACHE_DIR" not in os.environ:
     os.environ["JAXWAITER_CACHE_DIR"] = tempfile.mkdtemp(prefix="jaxwaiter-test-cache-")
     os.environ["JAXWAITER_TEST_CACHE_OWNER"] = str(os.getpid())
 
+# The OCP's programs (the solver, its derivatives) are compiled at XLA:CPU's backend
+# optimisation level 0 (``jaxwaiter._xla``): the suite compiles many programs and runs each
+# briefly, and level 0 compiles them about a third faster with the same results.
+os.environ.setdefault("JAXWAITER_CPU_OPT_LEVEL", "0")
+
 import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)

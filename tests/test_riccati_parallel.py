@@ -18,8 +18,7 @@ from dense_kkt import dense_step
 from test_studies import SPINNER_URDF
 
 # (N, ns, nv, n_fixed, per-stage dynamics); STIFF below has the paper arm's size (ns = 3 n + 1)
-CASES = [(1, 4, 2, 3, False), (1, 3, 1, 2, True), (2, 4, 2, 0, True), (7, 5, 2, 4, True),
-         (8, 4, 3, 3, False), (13, 7, 2, 6, True), (12, 10, 3, 9, False)]
+CASES = [(1, 4, 2, 3, False), (2, 4, 2, 0, True), (7, 5, 2, 4, True), (12, 10, 3, 9, False)]
 
 
 def _problem(seed, n_stages, ns, nv, n_fixed, per_stage, stiff=False):

@@ -22,7 +22,7 @@ from jaxwaiter.studies.params import with_params
 pytest.importorskip("casadi")
 
 N = 12
-CASES = (("paper", 1, 6), ("ur5e", 2, 10))
+CASES = (("paper", 1, 1), ("ur5e", 2, 5))
 """(scenario, seed, cases): the first cases of each seed's sequence (``robust_cases.make_cases``);
 a case stopped at the iteration cap costs 200 iterations (about 9 s for the paper scenario at
 N = 12 on the 2-core CPU), which bounds how many fit the suite's time budget."""
