@@ -172,8 +172,9 @@ def _cmd_solve(args) -> int:
             return 2
         write_solution(scen, sol, os.path.join(args.out, "rigid"))
         print(f"rigid optimum t_e {float(sol.t_e):.6f} s (written to {os.path.join(args.out, 'rigid')}); slosh-aware, fill {args.fill} m ...", flush=True)
-        _, sol, res = solve_filled(scen, sol, args.fill, args.fill_margin)
-        print(f"slosh-aware t_e {res.t_e:.6f} s, rim max {res.rim_max * 1e3:.1f} mm, violation {res.max_violation:.1e}, SLSQP {res.message}")
+        _, sol, res = solve_filled(scen, sol, args.fill, args.fill_margin, options=opts)
+        print(f"slosh-aware t_e {res.t_e:.6f} s, rim max {res.rim_max * 1e3:.1f} mm, violation {res.max_violation:.1e}, "
+              f"kkt {res.kkt:.1e}, {res.message}")
     files = write_solution(scen, sol, args.out)
     figs = [] if args.no_plots else paper_figures(scen, sol, args.out)
     act = ", ".join(f"{k} {v:.0%}" for k, v in sol.active_fractions().items() if v > 0)

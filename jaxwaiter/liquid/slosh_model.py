@@ -122,27 +122,34 @@ def slosh_rhs(model: SloshModel, z, s):
     return jnp.concatenate([v, acc])
 
 
-def simulate(model: SloshModel, s_traj, dt, z0=None, substeps: int = 1):
-    """Slosh states [T, 4] under specific forces s_traj [T, 3] sampled every dt (RK4 with the
-    drive interpolated linearly, ``substeps`` steps per sample). Differentiable in everything."""
-    z0 = jnp.zeros(4, s_traj.dtype) if z0 is None else z0
+def rk4_interval(model: SloshModel, z, s_a, s_b, dt, substeps: int = 1):
+    """Slosh state [4] one sample interval dt after z [4], the drive going linearly from s_a to
+    s_b [3] (``substeps`` classical RK4 steps)."""
     h = dt / substeps
 
+    def sub(z, i):
+        t0 = i / substeps
+        t1 = (i + 0.5) / substeps
+        t2 = (i + 1.0) / substeps
+        sa, sm, sb = (s_a + t * (s_b - s_a) for t in (t0, t1, t2))
+        k1 = slosh_rhs(model, z, sa)
+        k2 = slosh_rhs(model, z + 0.5 * h * k1, sm)
+        k3 = slosh_rhs(model, z + 0.5 * h * k2, sm)
+        k4 = slosh_rhs(model, z + h * k3, sb)
+        return z + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4), None
+
+    z, _ = jax.lax.scan(sub, z, jnp.arange(substeps))
+    return z
+
+
+def simulate(model: SloshModel, s_traj, dt, z0=None, substeps: int = 1):
+    """Slosh states [T, 4] under specific forces s_traj [T, 3] sampled every dt (RK4 with the
+    drive interpolated linearly, ``substeps`` steps per sample, ``rk4_interval``).
+    Differentiable in everything."""
+    z0 = jnp.zeros(4, s_traj.dtype) if z0 is None else z0
+
     def interval(z, ss):
-        s_a, s_b = ss
-
-        def sub(z, i):
-            t0 = i / substeps
-            t1 = (i + 0.5) / substeps
-            t2 = (i + 1.0) / substeps
-            sa, sm, sb = (s_a + t * (s_b - s_a) for t in (t0, t1, t2))
-            k1 = slosh_rhs(model, z, sa)
-            k2 = slosh_rhs(model, z + 0.5 * h * k1, sm)
-            k3 = slosh_rhs(model, z + 0.5 * h * k2, sm)
-            k4 = slosh_rhs(model, z + h * k3, sb)
-            return z + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4), None
-
-        z, _ = jax.lax.scan(sub, z, jnp.arange(substeps))
+        z = rk4_interval(model, z, ss[0], ss[1], dt, substeps)
         return z, z
 
     _, zs = jax.lax.scan(interval, z0, (s_traj[:-1], s_traj[1:]))

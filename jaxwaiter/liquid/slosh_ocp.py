@@ -1,54 +1,64 @@
 """Slosh-aware time-optimal control: the filled cup's first-mode slosh states (``slosh_model``)
-join the optimal control problem of ``jaxwaiter.problem``.
+as shooting states of the main solver's optimal control problem.
 
-Formulation (single shooting for the slosh states): the arm keeps its exact normalised
-triple integrator (node states S [N+1, 3n+1] rolled out from the jerks V [N, n] and t_e);
-the slosh states Z [N+1, 4] are an explicit, differentiable function of the node trajectory,
-obtained by integrating the mechanical model (RK4, ``substeps`` per interval, drive linear
-between nodes) under the specific force at the slosh mass. Constraints, all normalised and
-<= 0 where they hold:
-  - the robot rows of ``node_constraints`` (limits, torques with the liquid as rigid mass),
-  - the four contact margins of every cup, the filled cup's wrench plus the slosh reaction,
-  - the jerk limits (``interval_constraints``) and the goal (``terminal_residual``, == 0),
-  - the free surface at the wall below the rim minus ``margin`` at every node, and after the
-    stop: h + G sqrt(|xs|^2 + |xs'|^2 / omega^2) (the free oscillation's amplitude) at t_e.
-The decision variables are (V, t_e); the problem is solved with SciPy's SLSQP on JAX
-gradients / Jacobians, warm-started from the rigid optimum at the same N. This leaves the
-rigid problem and its Riccati solver (``jaxwaiter.solver``) untouched: a defect-based
-multiple-shooting formulation with slosh states inside the Riccati recursion would need
-stage-wise linearised dynamics there (not done).
+Formulation. The node state s = (q, q', q'', t_e) [3n+1] of ``jaxwaiter.problem`` gets five
+extra states after t_e (``solver.dynamics.Nonlinear``), e = (x1 / L, y1 / L, x1' / (omega L),
+y1' / (omega L), tau) [5]: the slosh mass's displacement xs = (x1, y1) (m) and velocity (m/s) in
+the cup frame C, scaled by L = (h_cup - h) / G, the displacement at which the free surface at
+the wall reaches the rim (G the rim gain, h the filling height), and omega L, and the normalised
+time tau (the node's place in [0, 1]). One interval's step f(s_k, v_k):
+  - the arm's normalised triple integrator, exact (``dynamics.step_of_integrator``);
+  - the slosh states by ``substeps`` classical RK4 steps of the mechanical model
+    xs'' + 2 zeta omega xs' + omega^2 (s_z / g) xs = -s_xy over the interval's t_e / N seconds,
+    the specific force s = R^T (a_P - g) at the slosh mass's rest point P (``trajectory.
+    specific_force``) going linearly from node k to node k+1 (``slosh_model.rk4_interval``,
+    the integration of ``slosh_model.simulate``);
+  - tau + 1 / N.
+The extra states start at rest (zeros). Rows, normalised, <= 0 where they hold:
+  - every rigid row of ``problem.node_constraints`` of the solver's scenario: the filled cup
+    (cup and liquid as one rigid body at its rest centre of mass, ``filled_scenario``) is
+    lumped into the EE link (``model.payload.mount_on_ee``), so the torques carry it exactly
+    and its rigid contact rows are not among the rigid rows (the other cups' are);
+  - the filled cup's four contact margins (lift, slip, tip, twist) from the tray's wrench on
+    the rigid filled cup plus the slosh reaction (``slosh_model.slosh_wrench``);
+  - the free surface at the wall below the rim minus ``margin``: (h + G |xs| + margin - h_cup)
+    / (h_cup - h), at every node;
+  - at the last node (tau = 1), the rim level of the free oscillation left after the stop,
+    h + G sqrt(|xs|^2 + |xs'|^2 / omega^2), below the rim minus ``margin`` (-1 elsewhere);
+  - the jerk limits and the goal of the rigid problem.
+The interior point (``solver/ip.py``) linearises f per interval by forward-mode autodiff and
+adds the costate-weighted curvature of f to its Newton steps; ``jaxwaiter.solve(...,
+dynamics=...)`` (``solver/staged.py``) runs it from the rigid optimum's controls and final time
+rolled out through f (slowed down until every row holds strictly).
 
-Shapes: n joints, k cups, N intervals; W = (V.ravel() / v_scale, t_e / t_ref) [N n + 1].
+Shapes: n joints, k cups, N intervals; extra states [N+1, 5]; slosh states z = (xs, xs') [N+1, 4].
 """
 
 from __future__ import annotations
 
+import functools
 import math
-import time
 from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._pytree import replace
-from .._xla import jit as xla_jit
+from .._pytree import pytree_dataclass, replace
 from ..dynamics.contact import contact_margins
-from ..problem import (
-    control_scale,
-    interval_constraints,
-    joint_physical,
-    n_dof,
-    node_constraints,
-    objective,
-    start_state,
-    terminal_residual,
-    torques_and_wrenches,
-)
-from ..solver.init import rollout
+from ..dynamics.newton_euler import rnea_with_cups
+from ..model.cup import Cup
+from ..model.payload import mount_on_ee
+from ..problem import CUP_GROUPS, physical
+from ..solver.dynamics import Nonlinear, step_of_integrator
 from .geometry import PAPER_CUP, ConicalCup
-from .slosh_model import SloshModel, cup_model, rim_height, simulate, slosh_wrench
+from .slosh_model import SloshModel, cup_model, rim_height, rk4_interval, slosh_wrench
 from .trajectory import specific_force
+
+N_EXTRA = 5
+"""Extra states per filled cup: xs / L [2], xs' / (omega L) [2], tau."""
+ROW_NAMES = tuple(f"{g}:slosh" for g in CUP_GROUPS) + ("rim:slosh", "rim_after_stop:slosh")
+"""Names of the slosh node rows."""
 
 
 def filled_scenario(scen, cup_index: int, model: SloshModel):
@@ -63,22 +73,72 @@ def filled_scenario(scen, cup_index: int, model: SloshModel):
     return replace(scen, cups=cups)
 
 
-class SloshTrajectory(NamedTuple):
-    """Slosh states ``z`` [N+1, 4] and drive ``s`` [N+1, 3] along node states S."""
-
-    z: Any
-    s: Any
+def _one_cup(cups: Cup, i: int) -> Cup:
+    """Cup ``i`` of the stacked cups, as a stack of one."""
+    return jax.tree_util.tree_map(lambda a: a[i : i + 1], cups)
 
 
-def slosh_along(scen, model: SloshModel, cup_index: int, S, substeps: int = 4) -> SloshTrajectory:
-    """Integrate the slosh model along the node trajectory S [N+1, 3n+1]."""
-    ph = jax.vmap(lambda x: joint_physical(scen, x))(S)
-    xy = scen.cups.position[cup_index]
-    r_p = jnp.concatenate([xy, jnp.reshape(jnp.asarray(model.h_slosh, xy.dtype), (1,))])
-    s = jax.vmap(lambda q, qd, qdd: specific_force(scen.robot, q, qd, qdd, r_p))(ph.q, ph.qd, ph.qdd)
-    te = S[0, 3 * n_dof(scen)]
-    z = simulate(model, s, te / scen.N, substeps=substeps)
-    return SloshTrajectory(z, s)
+def lumped_scenario(fs, cup_index: int):
+    """The solver's scenario: the filled scenario ``fs`` with the filled cup (a rigid body of the
+    cup and the liquid at rest) fixed to the EE link instead of standing among the cups, so that
+    the torques include it and its contact rows are the slosh rows alone."""
+    c = _one_cup(fs.cups, cup_index)
+    rot, pos = np.asarray(fs.robot.tray_rot, float), np.asarray(fs.robot.tray_pos, float)
+    com_tray = np.concatenate([np.asarray(c.position[0], float), [float(c.com_height[0])]])
+    robot = mount_on_ee(fs.robot, float(c.mass[0]), pos + rot @ com_tray, rot @ np.asarray(c.inertia[0], float) @ rot.T)
+    keep = [i for i in range(fs.n_cups) if i != cup_index]
+    cups = jax.tree_util.tree_map(lambda a: a[np.asarray(keep, int)], fs.cups)
+    return replace(fs, robot=robot, cups=cups, cup_names=tuple(fs.cup_names[i] for i in keep))
+
+
+@pytree_dataclass
+class SloshParams:
+    """Numbers of the slosh step and rows (traced)."""
+
+    robot: Any
+    """The arm (its kinematics move the tray)."""
+    cup: Cup
+    """The filled cup as a rigid body (stack of one)."""
+    model: SloshModel
+    """The first-mode mechanical model of the filling."""
+    r_slosh: Any
+    """[3] rest point P of the slosh mass in the tray frame E (m)."""
+    length: Any
+    """[] L: slosh displacement (m) that brings the free surface at the wall to the rim."""
+    margin: Any
+    """[] distance (m) the surface keeps below the rim."""
+    n_intervals: Any
+    """[] N, as a number (the last node is where tau = 1)."""
+    slip_twist_coupling: Any
+    """[] the contact model's coupling c of the scenario."""
+
+
+def slosh_states(e, p: SloshParams):
+    """Physical slosh states z = (xs, xs') [..., 4] (m, m/s) of the scaled extra states e [..., >= 4]."""
+    w = p.model.omega
+    return jnp.concatenate([e[..., :2] * p.length, e[..., 2:4] * (w * p.length)], axis=-1)
+
+
+def _drive(s, n: int, p: SloshParams):
+    ph = physical(s, n)
+    return specific_force(p.robot, ph.q, ph.qd, ph.qdd, p.r_slosh)
+
+
+@functools.lru_cache(maxsize=None)
+def slosh_step(N: int, substeps: int):
+    """The ``Nonlinear`` step f(s, v, params) for N intervals and ``substeps`` RK4 steps per
+    interval (one function per pair: its identity keys the compiled program)."""
+
+    def step(s, v, p: SloshParams):
+        n = v.shape[-1]
+        nxt = step_of_integrator(s, v, N)
+        z = slosh_states(s[3 * n + 1 : 3 * n + 5], p)
+        z1 = rk4_interval(p.model, z, _drive(s, n, p), _drive(nxt, n, p), s[3 * n] / N, substeps)
+        w = p.model.omega
+        e1 = jnp.concatenate([z1[:2] / p.length, z1[2:] / (w * p.length), s[3 * n + 5 : 3 * n + 6] + 1.0 / N])
+        return jnp.concatenate([nxt[: 3 * n + 1], e1])
+
+    return step
 
 
 def residual_amplitude_rim(model: SloshModel, z_end):
@@ -88,42 +148,70 @@ def residual_amplitude_rim(model: SloshModel, z_end):
     return model.fill + model.rim_gain * amp
 
 
-class SloshConstraints(NamedTuple):
-    """Constraint blocks (<= 0 holds; ``terminal`` == 0)."""
+def slosh_rows_at(p: SloshParams, q, qd, qdd, z, last):
+    """[6] the slosh rows (``ROW_NAMES``) at one node from the joint motion, the slosh state z [4]
+    (physical) and whether it is the last node."""
+    _, wrench = rnea_with_cups(p.robot, p.cup, q, qd, qdd)
+    drive = specific_force(p.robot, q, qd, qdd, p.r_slosh)
+    m = contact_margins(wrench + slosh_wrench(p.model, z, drive)[None], p.cup, slip_twist_coupling=p.slip_twist_coupling)
+    md = p.model
+    span = md.h_cup - md.fill
+    rim = (rim_height(md, z) + p.margin - md.h_cup) / span
+    after = (residual_amplitude_rim(md, z) + p.margin - md.h_cup) / span
+    return jnp.concatenate([m.lift, m.slip, m.tip, m.twist, rim[None], jnp.where(last, after, -1.0)[None]])
 
-    robot: Any
-    cups: Any
-    rim: Any
-    jerk: Any
-    terminal: Any
+
+def slosh_node_rows(s, p: SloshParams):
+    """The ``Nonlinear`` node rows g(s, params) [6] of the filled cup (module doc)."""
+    n = (s.shape[0] - 1 - N_EXTRA) // 3
+    ph = physical(s, n)
+    last = s[3 * n + 5] > 1.0 - 0.5 / p.n_intervals
+    return slosh_rows_at(p, ph.q, ph.qd, ph.qdd, slosh_states(s[3 * n + 1 : 3 * n + 5], p), last)
 
 
-def constraints(scen, model: SloshModel, cup_index: int, margin, S, V, substeps: int = 4) -> SloshConstraints:
-    """All constraints of the slosh-aware problem (module doc); ``scen`` is the filled scenario."""
-    n = scen.robot.n_joints
-    tr = slosh_along(scen, model, cup_index, S, substeps)
-    robot_rows = jax.vmap(lambda x: node_constraints(scen, x)[: 8 * n])(S)
+class SloshProblem(NamedTuple):
+    """The slosh-aware problem of one filling: the filled scenario ``filled`` (every cup, for
+    reports), the solver's scenario ``lumped`` (``lumped_scenario``), the stage dynamics
+    ``dynamics``, the ``model``, the filled cup's index ``cup_index``."""
 
-    def cup_rows(x, z, s):
-        ph = joint_physical(scen, x)
-        _, wrench = torques_and_wrenches(scen, ph.q, ph.qd, ph.qdd)
-        wrench = wrench.at[cup_index].add(slosh_wrench(model, z, s))
-        m = contact_margins(wrench, scen.cups, slip_twist_coupling=scen.slip_twist_coupling)
-        return jnp.concatenate([m.lift, m.slip, m.tip, m.twist])
+    filled: Any
+    lumped: Any
+    dynamics: Nonlinear
+    model: SloshModel
+    cup_index: int
 
-    cups = jax.vmap(cup_rows)(S, tr.z, tr.s)
-    span = model.h_cup - model.fill
-    rim = (rim_height(model, tr.z) + margin - model.h_cup) / span
-    rim_end = (residual_amplitude_rim(model, tr.z[-1]) + margin - model.h_cup) / span
-    jerk = jax.vmap(lambda x, u: interval_constraints(scen, x, u))(S[:-1], V)
-    return SloshConstraints(robot_rows, cups, jnp.concatenate([rim, rim_end[None]]), jerk, terminal_residual(scen, S[-1]))
+
+def slosh_problem(scen, fill: float, *, cup_index: int | None = None, cup: ConicalCup = PAPER_CUP, margin: float = 0.005,
+                  substeps: int = 4) -> SloshProblem:
+    """The slosh-aware problem for cup ``cup_index`` (default: the last cup, the paper's cup 2)
+    filled to ``fill`` (m), the surface kept ``margin`` (m) below the rim."""
+    if scen.path_following:
+        raise ValueError("path_following = True is invalid for the slosh-aware problem: point to point only")
+    if not isinstance(substeps, int) or substeps < 1:
+        raise ValueError(f"substeps = {substeps!r} is invalid: an integer >= 1")
+    ci = scen.n_cups - 1 if cup_index is None else int(cup_index)
+    model = cup_model(cup, fill)
+    if not 0.0 <= margin < model.h_cup - model.fill:
+        raise ValueError(f"margin = {margin} is invalid: 0 <= margin < h_cup - fill = {model.h_cup - model.fill:.4f} m")
+    fs = filled_scenario(scen, ci, model)
+    ls = lumped_scenario(fs, ci)
+    xy = fs.cups.position[ci]
+    r_p = jnp.concatenate([xy, jnp.reshape(jnp.asarray(model.h_slosh, xy.dtype), (1,))])
+    f64 = lambda x: jnp.asarray(x, jnp.float64)  # noqa: E731
+    params = SloshParams(ls.robot, _one_cup(fs.cups, ci), jax.tree_util.tree_map(f64, model), r_p,
+                         f64((model.h_cup - model.fill) / model.rim_gain), f64(margin), f64(float(scen.N)),
+                         f64(fs.slip_twist_coupling))
+    dyn = Nonlinear(step=slosh_step(int(scen.N), substeps), params=params, n_extra=N_EXTRA, node_rows=slosh_node_rows,
+                    row_names=ROW_NAMES)
+    return SloshProblem(fs, ls, dyn, model, ci)
 
 
 class SloshAwareResult(NamedTuple):
-    """Result of ``solve_slosh_aware``: node states ``s``, controls ``v``, ``t_e`` (s), slosh
-    states ``z`` [N+1, 4], the highest rim level ``rim_max`` (m, incl. after the stop), the
-    largest violation ``max_violation`` (normalised), SLSQP ``success``/``message``/``nit``,
-    and ``solve_time`` (s)."""
+    """Result of ``solve_slosh_aware``: node states ``s`` [N+1, 3n+1], controls ``v``, ``t_e``
+    (s), slosh states ``z`` [N+1, 4] (m, m/s), the highest rim level ``rim_max`` (m, incl. after
+    the stop), the largest violation ``max_violation`` (normalised, every row), ``success``
+    (converged), ``message``, interior-point iterations ``nit``, ``solve_time`` (s), the KKT
+    residual ``kkt`` and the main solver's ``Solution`` of the lumped scenario ``solution``."""
 
     s: Any
     v: Any
@@ -135,136 +223,77 @@ class SloshAwareResult(NamedTuple):
     message: str
     nit: int
     solve_time: float
+    kkt: float = math.nan
+    solution: Any = None
 
 
-def solve_slosh_aware(scen, fill: float, init, *, cup_index: int | None = None, cup: ConicalCup = PAPER_CUP,
-                      margin: float = 0.005, substeps: int = 4, maxiter: int = 200, tol: float = 1e-9) -> SloshAwareResult:
-    """Slosh-aware time-optimal motion for cup ``cup_index`` (default: the last cup, the
-    paper's cup 2) filled to ``fill`` (m), from ``init`` (a rigid ``Solution`` at the same N)."""
-    from scipy.optimize import minimize
+def solve_slosh_aware(scen, fill: float, init=None, *, cup_index: int | None = None, cup: ConicalCup = PAPER_CUP,
+                      margin: float = 0.005, substeps: int = 4, options=None) -> SloshAwareResult:
+    """Slosh-aware time-optimal motion for cup ``cup_index`` filled to ``fill`` (m) by the main
+    solver (``jaxwaiter.solve`` with the slosh dynamics), from ``init`` (a rigid ``Solution`` at
+    the same N: its controls and final time; None: the default initial guess)."""
+    from ..solver.options import SolverOptions
+    from ..solver.solve import solve
 
-    if scen.path_following:
-        raise ValueError("path_following = True is invalid for the slosh-aware problem: point to point only")
-    ci = scen.n_cups - 1 if cup_index is None else int(cup_index)
-    model = cup_model(cup, fill)
-    fs = filled_scenario(scen, ci, model)
-    n, N = fs.robot.n_joints, fs.N
-    if np.shape(init.v) != (N, n):
-        raise ValueError(f"init has controls of shape {np.shape(init.v)}; this scenario (N = {N}) needs {(N, n)}")
-    y0 = start_state(fs)
-    te0 = float(init.t_e)
-    vs = te0**3 * control_scale(fs)
-
-    def unpack(w):
-        v = w[:-1].reshape(N, n) * vs[None, :]
-        te = w[-1] * te0
-        return rollout(y0, te, v, N), v
-
-    def f(w):
-        s, v = unpack(w)
-        return objective(fs, s, v)
-
-    def node_rows(x, z):
-        ph = joint_physical(fs, x)
-        _, wrench = torques_and_wrenches(fs, ph.q, ph.qd, ph.qdd)
-        xy = fs.cups.position[ci]
-        r_p = jnp.concatenate([xy, jnp.reshape(jnp.asarray(model.h_slosh, xy.dtype), (1,))])
-        s_p = specific_force(fs.robot, ph.q, ph.qd, ph.qdd, r_p)
-        wrench = wrench.at[ci].add(slosh_wrench(model, z, s_p))
-        m = contact_margins(wrench, fs.cups, slip_twist_coupling=fs.slip_twist_coupling)
-        return jnp.concatenate([node_constraints(fs, x)[: 8 * n], m.lift, m.slip, m.tip, m.twist])
-
-    span = model.h_cup - model.fill
-
-    def rim_rows(z):
-        rim = (rim_height(model, z) + margin - model.h_cup) / span
-        end = (residual_amplitude_rim(model, z[-1]) + margin - model.h_cup) / span
-        return jnp.concatenate([rim, end[None]])
-
-    def zeta(w):
-        s, _ = unpack(w)
-        return slosh_along(fs, model, ci, s, substeps).z
-
-    def jerk_rows(w):
-        s, v = unpack(w)
-        return jax.vmap(lambda x, u: interval_constraints(fs, x, u))(s[:-1], v).ravel()
-
-    def eq(w):
-        s, _ = unpack(w)
-        return terminal_residual(fs, s[-1])
-
-    @xla_jit
-    def ineq_and_jac(w):
-        # stage-wise Jacobians chained with the (linear) roll-out and the slosh sensitivities:
-        # no reverse pass through the whole trajectory
-        s, _ = unpack(w)
-        ds_dw = jax.jacfwd(lambda u: unpack(u)[0])(w)  # [N+1, ns, nw] (constant: linear roll-out)
-        z, dz_dw = zeta(w), jax.jacfwd(zeta)(w)  # [N+1, 4], [N+1, 4, nw]
-        c_n = jax.vmap(node_rows)(s, z)
-        j_s, j_z = jax.vmap(jax.jacfwd(node_rows, argnums=(0, 1)))(s, z)
-        j_n = jnp.einsum("kms,ksw->kmw", j_s, ds_dw) + jnp.einsum("kmz,kzw->kmw", j_z, dz_dw)
-        c_r = rim_rows(z)
-        j_r = jnp.einsum("rkz,kzw->rw", jax.jacfwd(rim_rows)(z), dz_dw)
-        c_j, j_j = jerk_rows(w), jax.jacfwd(jerk_rows)(w)
-        c = jnp.concatenate([c_n.ravel(), c_r, c_j])
-        jac = jnp.concatenate([j_n.reshape(-1, w.shape[0]), j_r, j_j])
-        return -c, -jac
-
-    cache = {}
-
-    def ineq_cached(w, which):
-        key = w.tobytes()
-        if key not in cache:
-            cache.clear()
-            c, j = ineq_and_jac(jnp.asarray(w))
-            cache[key] = (np.asarray(c), np.asarray(j))
-        return cache[key][which]
-
-    fj = xla_jit(jax.value_and_grad(f))
-    ej, ejac = xla_jit(eq), xla_jit(jax.jacfwd(eq))
-    w0 = np.concatenate([np.asarray(init.v).ravel() / np.tile(np.asarray(vs), N), [1.0]])
-    t0 = time.perf_counter()
-    res = minimize(
-        lambda w: tuple(np.asarray(a, float) for a in fj(jnp.asarray(w))), w0, jac=True, method="SLSQP",
-        constraints=[
-            {"type": "ineq", "fun": lambda w: ineq_cached(w, 0), "jac": lambda w: ineq_cached(w, 1)},
-            {"type": "eq", "fun": lambda w: np.asarray(ej(jnp.asarray(w))), "jac": lambda w: np.asarray(ejac(jnp.asarray(w)))},
-        ],
-        bounds=[(None, None)] * (N * n) + [(0.05, 20.0)],
-        options={"maxiter": maxiter, "ftol": tol},
-    )
-    wall = time.perf_counter() - t0
-    w = jnp.asarray(res.x)
-    s, v = unpack(w)
-    viol = max(float(np.max(-ineq_cached(np.asarray(res.x), 0))), 0.0)
-    viol = max(viol, float(jnp.max(jnp.abs(ej(w)))))
-    tr = slosh_along(fs, model, ci, s, substeps)
-    rim = max(float(jnp.max(rim_height(model, tr.z))), float(residual_amplitude_rim(model, tr.z[-1])))
-    return SloshAwareResult(s, v, float(s[0, 3 * n]), tr.z, rim, viol, bool(res.success), str(res.message), int(res.nit), wall)
+    prob = slosh_problem(scen, fill, cup_index=cup_index, cup=cup, margin=margin, substeps=substeps)
+    opts = options or SolverOptions()
+    sol = solve(prob.lumped, options=opts, init=init, dynamics=prob.dynamics)
+    z = slosh_states(jnp.asarray(sol.extra_states), prob.dynamics.params)
+    rim = max(float(jnp.max(rim_height(prob.model, z))), float(residual_amplitude_rim(prob.model, z[-1])))
+    return SloshAwareResult(sol.s, sol.v, float(sol.t_e), z, rim, float(sol.max_violation), bool(sol.success), sol.message,
+                            int(sol.inner_iterations), float(sol.solve_time), float(sol.kkt), sol)
 
 
-def as_solution(scen, fill: float, res: SloshAwareResult, cup_index: int | None = None, cup: ConicalCup = PAPER_CUP):
-    """A ``jaxwaiter.Solution`` of the filled scenario for the slosh-aware trajectory (margins
-    of the rigid rows; for ``write_solution`` and ``jaxwaiter slosh``). Status 0 when SLSQP
-    converged with violation <= 1e-6, else 1."""
+def as_solution(scen, fill: float, res: SloshAwareResult, cup_index: int | None = None, cup: ConicalCup = PAPER_CUP,
+                margin: float = 0.005):
+    """(filled scenario, ``jaxwaiter.Solution`` of it) for the slosh-aware trajectory, for
+    ``write_solution`` and ``jaxwaiter slosh``: every cup's rows, the filled cup's contact
+    margins with the slosh reaction (from ``res.z``), status, KKT residual, iterations and
+    times of the solve (``res.solution``; without one, status 0 only where ``res.success`` and
+    the violation <= 1e-6)."""
     from ..problem import constraint_names
     from ..solver.al import Multipliers, SolverState
     from ..solver.al import constraints as rigid_constraints
     from ..solver.solution import Solution
     from ..solver.solve import postprocess
+    from .._xla import jit as xla_jit
 
     ci = scen.n_cups - 1 if cup_index is None else int(cup_index)
-    fs = filled_scenario(scen, ci, cup_model(cup, fill))
-    c = rigid_constraints(fs, res.s, res.v)
+    model = cup_model(cup, fill)
+    fs = filled_scenario(scen, ci, model)
+    s, v = jnp.asarray(res.s), jnp.asarray(res.v)
+    c = rigid_constraints(fs, s, v)
     lam = Multipliers(jnp.zeros_like(c.node), jnp.zeros_like(c.interval), jnp.zeros_like(c.terminal))
-    ok = res.success and res.max_violation <= 1e-6
-    st = SolverState(s=res.s, v=res.v, lam=lam, rho=jnp.asarray(1.0), reg=jnp.asarray(0.0), outer=jnp.asarray(res.nit),
-                     inner_total=jnp.asarray(0), violation=jnp.asarray(res.max_violation), kkt=jnp.asarray(math.nan),
-                     status=jnp.asarray(0 if ok else 1), done=jnp.asarray(True), stall=jnp.asarray(0), still=jnp.asarray(0))
+    st = SolverState(s=s, v=v, lam=lam, rho=jnp.asarray(1.0), reg=jnp.asarray(0.0), outer=jnp.asarray(res.nit),
+                     inner_total=jnp.asarray(res.nit), violation=jnp.asarray(res.max_violation), kkt=jnp.asarray(res.kkt),
+                     status=jnp.asarray(0), done=jnp.asarray(True), stall=jnp.asarray(0), still=jnp.asarray(0))
     post = xla_jit(postprocess, static_argnums=(2,))(fs, st, 10)
+    extra = None
+    if res.z is not None:
+        # the filled cup's contact rows with the slosh reaction replace its rigid ones
+        n, k = fs.robot.n_joints, fs.n_cups
+        prob = slosh_problem(scen, fill, cup_index=ci, cup=cup, margin=margin)
+        p = prob.dynamics.params
+        N = fs.N
+        last = jnp.arange(N + 1) == N
+        rows = jax.jit(jax.vmap(lambda q, qd, qdd, z, l: slosh_rows_at(p, q, qd, qdd, z, l)))(
+            post["q"], post["qd"], post["qdd"], jnp.asarray(res.z), last)
+        cols = jnp.asarray([8 * n + g * k + ci for g in range(4)])
+        node = post["node_margins"].at[:, cols].set(rows[:, :4])
+        post.update(node_margins=node)
+        extra = jnp.asarray(res.z)
+    sol = res.solution
+    ok = int(sol.status) if sol is not None else (0 if res.success and res.max_violation <= 1e-6 else 1)
+    post.update(max_violation=jnp.asarray(res.max_violation),
+                max_violation_fine=jnp.maximum(post["max_violation_fine"], res.max_violation))
+    if sol is not None:
+        post.update(stationarity=sol.stationarity, complementarity=sol.complementarity)
+    reason = (f"slosh-aware (slosh states as shooting states of the interior point), fill {fill * 1e3:.1f} mm"
+              + (f": {sol.reason}" if sol is not None and sol.reason else ""))
     return fs, Solution(
-        status=jnp.asarray(0 if ok else 1), multipliers=lam, kkt=jnp.asarray(math.nan), outer_iterations=jnp.asarray(res.nit),
-        inner_iterations=jnp.asarray(0), rho=jnp.asarray(1.0), s=res.s, v=res.v, compile_time=0.0, solve_time=res.solve_time,
+        status=jnp.asarray(ok), multipliers=lam, kkt=jnp.asarray(res.kkt), outer_iterations=jnp.asarray(res.nit),
+        inner_iterations=jnp.asarray(res.nit), rho=jnp.asarray(1.0), s=s, v=v, extra_states=extra,
+        compile_time=float(sol.compile_time) if sol is not None else 0.0, solve_time=res.solve_time,
         constraint_names=tuple(constraint_names(fs)), joint_names=fs.robot.joint_names, cup_names=fs.cup_names,
-        reason=f"slosh-aware (SLSQP single shooting), fill {fill * 1e3:.1f} mm: {res.message}", **post,
+        reason=reason, **post,
     )

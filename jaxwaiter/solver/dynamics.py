@@ -56,6 +56,8 @@ class Nonlinear:
     terminal_rows: Callable | None = static_field(default=None)
     """r(s_N [ns], params) -> [r_extra] normalised terminal conditions (== 0), appended to the
     terminal residual; None: none."""
+    row_names: tuple = static_field(default=())
+    """Names of the ``node_rows`` (for reports; empty: 'extra:i')."""
 
 
 StageDynamics = Linear | Nonlinear
@@ -135,6 +137,13 @@ def extra_node_rows(dyn, s):
     return jax.vmap(lambda x: dyn.node_rows(x, dyn.params))(s)
 
 
+def extra_row_names(dyn, s) -> tuple:
+    """Names of the extra states' node rows (``Nonlinear.row_names``, else 'extra:i')."""
+    m = jax.eval_shape(lambda: extra_node_rows(dyn, s)).shape[1]
+    names = tuple(getattr(dyn, "row_names", ()) or ())
+    return names if len(names) == m else tuple(f"extra:{i}" for i in range(m))
+
+
 def extra_terminal_rows(dyn, s_n):
     """[r_extra] the extra states' terminal conditions (empty where there are none)."""
     if is_linear(dyn) or dyn.terminal_rows is None:
@@ -142,5 +151,5 @@ def extra_terminal_rows(dyn, s_n):
     return dyn.terminal_rows(s_n, dyn.params)
 
 
-__all__ = ["LINEAR", "Linear", "Nonlinear", "StageDynamics", "curvature", "defects", "extra_node_rows", "extra_terminal_rows",
+__all__ = ["LINEAR", "Linear", "Nonlinear", "StageDynamics", "curvature", "defects", "extra_node_rows", "extra_row_names", "extra_terminal_rows",
            "is_linear", "jacobians", "rollout", "start_extra", "step_of_integrator"]

@@ -318,14 +318,25 @@ def interior_start(scen: Scenario, s, v, n_grid: int = 24):
     return s, v
 
 
-def interior_start_constraints(scen: Scenario, s, v, n_grid: int = 24):
+def interior_start_constraints(scen: Scenario, s, v, n_grid: int = 24, dyn=None):
     """``interior_start`` and the constraints at the returned iterate, ``(s, v, Constraints)``.
     The factors are tried one after another (one evaluation for the default guess, a few for a
-    previous optimum), so the compiled program holds a single copy of the constraints."""
+    previous optimum), so the compiled program holds a single copy of the constraints.
+    ``dyn``: the stage dynamics; with ``dynamics.Nonlinear`` the slowed paths are roll-outs of
+    the same controls through f (extra states included) and the rows are ``stage_constraints``."""
     n = n_dof(scen)
     y0 = start_state(scen)
     te = s[0, 3 * n]
     factors = jnp.concatenate([jnp.ones(1, s.dtype), 1.0 + jnp.geomspace(1e-4, 1.0, n_grid - 1).astype(s.dtype)])
+    roll_k, rows_k = rollout, constraints
+    if not stage_dynamics.is_linear(dyn):
+        x0_extra = stage_dynamics.start_extra(dyn, s.dtype)
+
+        def roll_k(y, te_k, v_, N_):
+            return stage_dynamics.rollout(dyn, jnp.concatenate([y, jnp.reshape(te_k, (1,)), x0_extra]), v_)
+
+        def rows_k(sc, s_, v_):
+            return stage_constraints(sc, s_, v_, dyn)
 
     def cond(x):
         k, ok = x[0], x[3]
@@ -334,13 +345,13 @@ def interior_start_constraints(scen: Scenario, s, v, n_grid: int = 24):
     def body(x):
         k = x[0] + 1
         # k = 0 is the start as given (its own states, not a roll-out of them)
-        s_k = jnp.where(k == 0, s, rollout(y0, te * factors[k], v, scen.N))
-        c_k = constraints(scen, s_k, v)
+        s_k = jnp.where(k == 0, s, roll_k(y0, te * factors[k], v, scen.N))
+        c_k = rows_k(scen, s_k, v)
         ok = strictly_inside(c_k)
         c_first = jax.tree_util.tree_map(lambda a_, b_: jnp.where(k == 0, a_, b_), c_k, x[4])
         return k, s_k, c_k, ok, c_first
 
-    c_shape = jax.eval_shape(lambda: constraints(scen, s, v))
+    c_shape = jax.eval_shape(lambda: rows_k(scen, s, v))
     c_none = jax.tree_util.tree_map(lambda a_: jnp.zeros(a_.shape, a_.dtype), c_shape)
     x0 = (-jnp.ones((), jnp.int32), s, c_none, jnp.zeros((), bool), c_none)
     _, s_k, c_k, ok, c_first = jax.lax.while_loop(cond, body, x0)

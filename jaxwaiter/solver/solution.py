@@ -72,6 +72,9 @@ class Solution:
     """[k] smallest friction coefficient at which each cup holds by the scenario's contact model:
     the largest over the nodes and the fine grid of the mu its slip and twist conditions need
     (``dynamics.contact.required_friction``); inf if a cup lifts; None where not computed."""
+    extra_states: Any = None
+    """[N+1, n_extra] the extra states after t_e of nonlinear stage dynamics
+    (``solver.dynamics.Nonlinear``) at the nodes; None for the problem's own triple integrator."""
     constraint_names: tuple = static_field(default=())
     """Name of each node-constraint row (group:joint or group:cup)."""
     joint_names: tuple = static_field(default=())

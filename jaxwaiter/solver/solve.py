@@ -33,6 +33,7 @@ from ..problem import (
 from ..scenario.scenario import Scenario, load_scenario
 from .al import Constraints, SolverState, violation, zero_multipliers
 from . import driver
+from .dynamics import Linear
 from .init import initial_guess, rollout
 from .options import SolverOptions
 from .reason import final_status, start_failure
@@ -179,7 +180,8 @@ def _iterate(scen: Scenario, s0, v0, lam0, rho0, opts: SolverOptions):
     return jax.tree_util.tree_map(jnp.asarray, st), ct, solve_time
 
 
-def solve(scenario_or_problem: Any, *, options: SolverOptions | None = None, init: Solution | None = None) -> Solution:
+def solve(scenario_or_problem: Any, *, options: SolverOptions | None = None, init: Solution | None = None,
+          dynamics: Any = None) -> Solution:
     """Solve the time-optimal waiter-motion problem of a scenario.
 
     Args:
@@ -189,6 +191,10 @@ def solve(scenario_or_problem: Any, *, options: SolverOptions | None = None, ini
         iterate, multipliers and penalty. Where the interior-point method cannot start from it
         (not strictly feasible for this scenario even slowed down), the default initial guess
         is used and ``solution.reason`` says so.
+      dynamics: the stage dynamics: None (the problem's own triple integrator) or a
+        ``solver.dynamics.Nonlinear`` step with extra states after t_e (interior point only,
+        ``staged.py``): the start's extra states are its controls and final time rolled out
+        through f, and ``solution.extra_states`` holds their trajectory.
     Returns a ``Solution``; check ``solution.status`` / ``solution.message``.
 
     Called with traced numbers (inside ``jax.jit``, ``jax.vmap``, ``jax.grad``), it runs the
@@ -198,9 +204,15 @@ def solve(scenario_or_problem: Any, *, options: SolverOptions | None = None, ini
     """
     enable_persistent_cache()
     scen = scenario_or_problem
+    nonlinear = dynamics is not None and not isinstance(dynamics, Linear)
     if isinstance(scen, Scenario) and _is_traced(scen):
         # inside jit / vmap / grad: the pure, differentiable path (no host steps)
         from .functional import solve_jax
+
+        if nonlinear:
+            from .staged import refuse_traced
+
+            refuse_traced(dynamics)
 
         return solve_jax(scen, options, init)
     if isinstance(scen, str):
@@ -208,6 +220,10 @@ def solve(scenario_or_problem: Any, *, options: SolverOptions | None = None, ini
     if not isinstance(scen, Scenario):
         raise TypeError(f"scenario_or_problem = {type(scen).__name__} is invalid: a Scenario, a built-in name or a TOML path")
     opts = options or SolverOptions()
+    if nonlinear:
+        from .staged import solve_staged
+
+        return solve_staged(scen, opts, init, dynamics)
     compile_time = 0.0
     reason = ""
     warm_fallback = False  # init given, but the interior point could not start from it

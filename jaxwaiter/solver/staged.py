@@ -1,0 +1,191 @@
+"""``jaxwaiter.solve(..., dynamics=Nonlinear(...))``: the host solve with general stage dynamics.
+
+The interior point (``ip.py``) takes a ``dynamics.Nonlinear`` step with extra states after t_e
+(``dynamics.py``). This module gives it the front end of ``solve.py``: the start (the rigid
+warm start or the default guess, its controls and final time rolled out through f, so the
+extra states start consistent; slowed down where that is not strictly inside every row, as
+``ip.interior_start_constraints``), the iterations as compiled programs (cached in memory: the
+step function is part of the program), the post-processing (the rigid trajectory, torques and
+margins of ``solve.postprocess`` plus the extra rows, the violation of every row and the KKT
+residual of the problem with the stage dynamics, ``ip.stage_costates``) and an honest status:
+CONVERGED only with the KKT residual <= ``tol_kkt`` and every row, the extra states' included,
+<= ``tol_feas``.
+
+Only the interior point (``method = 'ip'``) runs stage dynamics; the augmented Lagrangian, the
+polish and the sensitivities through the optimality conditions (``functional.solve_jax``) take
+the problem's own triple integrator only and are refused here with an error.
+"""
+
+from __future__ import annotations
+
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .. import progress
+from ..errors import JaxwaiterError
+from ..problem import constraint_names, n_dof, start_state
+from ..scenario.scenario import Scenario
+from . import dynamics as stage_dynamics
+from .al import Constraints, Multipliers, SolverState, violation
+from .options import SolverOptions
+from .reason import final_status
+from .solution import Solution
+from .status import Status
+
+
+def check_supported(opts: SolverOptions, dyn) -> None:
+    """A clear error where the options ask for what nonlinear stage dynamics do not support."""
+    if opts.method != "ip":
+        raise JaxwaiterError(f"SolverOptions.method = {opts.method!r} is invalid with dynamics = {type(dyn).__name__}: "
+                             "nonlinear stage dynamics are solved by the interior point only (method = 'ip')")
+
+
+def _start_program(scen: Scenario, dyn, s0, v0, lam0, rho0, opts: SolverOptions):
+    from .ip import interior_start_constraints, ip_start
+
+    s0, v0, c0 = interior_start_constraints(scen, s0, v0, dyn=dyn)
+    return ip_start(scen, s0, v0, lam0, rho0, opts, c0, dyn)
+
+
+def _steps_program(scen: Scenario, dyn, carry, stop_at, opts: SolverOptions):
+    from .ip import ip_iterations
+
+    return ip_iterations(scen, carry, stop_at, opts, dyn)
+
+
+def _rollout_program(scen: Scenario, dyn, te, v):
+    n = n_dof(scen)
+    x0 = jnp.concatenate([start_state(scen), jnp.reshape(te, (1,)), stage_dynamics.start_extra(dyn, v.dtype)])
+    return stage_dynamics.rollout(dyn, x0, v)
+
+
+def postprocess_staged(scen: Scenario, dyn, st: SolverState, fine_factor: int) -> dict:
+    """``solve.postprocess`` of the joint part of ``st`` (trajectory, torques, wrenches, rigid
+    margins), with the extra states' rows appended to the node margins and terminal residual,
+    the violation of every row (and of the dynamics' defects), and the stationarity and
+    complementarity of the problem with the stage dynamics (pure JAX)."""
+    from .ip import _derivatives, stage_constraints, stage_costates
+    from .solve import postprocess
+
+    n = n_dof(scen)
+    ns0 = 3 * n + 1
+    m0 = jax.eval_shape(lambda: postprocess_rows(scen, st)).shape[1]
+    lam = st.lam
+    head = st._replace(s=st.s[:, :ns0], lam=Multipliers(lam.node[:, :m0], lam.interval, lam.terminal[: 3 * n]))
+    post = postprocess(scen, head, fine_factor)
+    s, v = st.s, st.v
+    c = stage_constraints(scen, s, v, dyn)
+    a_k, b_k, dfc = stage_dynamics.jacobians(dyn, s, v)
+    viol = jnp.maximum(violation(c), jnp.max(jnp.abs(dfc)))
+    d = _derivatives(scen, s, v, lam.node, lam.interval, False, 1.0, dyn)
+    stat, _ = stage_costates(scen, s, d, lam.node, lam.interval, lam.terminal, a_k, b_k, dyn)
+    comp = jnp.maximum(jnp.max(jnp.abs(lam.node * c.node)), jnp.max(jnp.abs(lam.interval * c.interval)))
+    post.update(node_margins=c.node, terminal_residual=c.terminal, max_violation=viol,
+                max_violation_fine=jnp.maximum(post["max_violation_fine"], viol), stationarity=stat, complementarity=comp)
+    return post
+
+
+def postprocess_rows(scen: Scenario, st: SolverState):
+    """The rigid node rows' shape of ``scen`` (for splitting the multipliers)."""
+    from .al import constraints
+
+    n = n_dof(scen)
+    return constraints(scen, st.s[:, : 3 * n + 1], st.v).node
+
+
+def solve_staged(scen: Scenario, opts: SolverOptions, init: Solution | None, dyn) -> Solution:
+    """``jaxwaiter.solve`` with the stage dynamics ``dyn`` (a ``dynamics.Nonlinear``)."""
+    from .solve import _compiled, _default_start, _program_options
+
+    check_supported(opts, dyn)
+    n, N = n_dof(scen), scen.N
+    compile_time, reason = 0.0, ""
+    if init is not None and np.shape(init.v) != (N, n):
+        raise ValueError(f"init has controls of shape {np.shape(init.v)}; this scenario (N = {N}) needs {(N, n)}")
+    popts = _program_options(opts)
+    show = opts.verbose >= 1
+
+    def start_from(te0, v0, held):
+        """The loop state from the controls v0 and final time te0, rolled out through f."""
+        nonlocal compile_time
+        roll, ct = _compiled("rollout-staged", _rollout_program, (), scen, dyn, te0, v0, cacheable=False)
+        s0 = roll(scen, dyn, te0, v0)
+        from .ip import stage_constraints
+
+        shape = jax.eval_shape(lambda: stage_constraints(scen, s0, v0, dyn))
+        zeros = Multipliers(*(jnp.zeros(a.shape, a.dtype) for a in shape))
+        same = held is not None and all(np.shape(a) == np.shape(b) for a, b in zip(held, zeros))
+        lam0 = jax.tree_util.tree_map(jnp.asarray, held) if same else zeros
+        rho0 = jnp.asarray(opts.rho_init)
+        exe, ct2 = _compiled("start-staged", _start_program, (popts,), scen, dyn, s0, v0, lam0, rho0, show=show, cacheable=False)
+        compile_time += ct + ct2
+        return exe(scen, dyn, s0, v0, lam0, rho0)
+
+    def no_start(c) -> bool:
+        return int(c.st.status) == int(Status.INFEASIBLE) and int(c.st.outer) == 0
+
+    t0, ct0 = time.perf_counter(), compile_time
+    carry = None
+    if init is not None:
+        carry = start_from(jnp.asarray(init.s[0, 3 * n]), jnp.asarray(init.v), init.multipliers)
+        if no_start(carry):
+            # a rigid optimum sits on its active rows; slowed down it may still violate the
+            # extra rows (or, on a tilted tray, slip more): start from the default guess
+            reason = "the warm start is not strictly feasible with the stage dynamics (not even slowed down): solved from the default initial guess"
+            carry = None
+    if carry is None:
+        s_g, v_g, _, _, feasible, _, why, ct = _default_start(scen, opts)
+        compile_time += ct
+        if not feasible:
+            raise JaxwaiterError(f"no start for {scen.name}: {why}")
+        carry = start_from(s_g[0, 3 * n], v_g, None)
+    solve_time = time.perf_counter() - t0 - (compile_time - ct0)
+    cap = opts.ip_max_iterations
+    stop = np.asarray(cap, np.int32)
+    steps_exe, ct = _compiled("steps-staged", _steps_program, (popts,), scen, dyn, carry, stop, show=show, cacheable=False)
+    compile_time += ct
+    chunked = show and progress.enabled()
+    from .driver import progress_line
+
+    t0 = time.perf_counter()
+    while not bool(carry.st.done) and int(carry.st.outer) < cap:
+        if chunked:
+            before = carry
+            carry = steps_exe(scen, dyn, carry, np.asarray(int(carry.st.outer) + 1, np.int32))
+            progress.update(progress_line(before, carry, opts))
+        else:
+            carry = steps_exe(scen, dyn, carry, stop)
+    carry = jax.block_until_ready(carry)
+    solve_time += time.perf_counter() - t0
+    from .ip import ip_result
+
+    st = jax.tree_util.tree_map(jnp.asarray, ip_result(jax.tree_util.tree_map(np.asarray, carry), np))
+    started = not (int(st.status) == int(Status.INFEASIBLE) and int(st.outer) == 0)
+    if not started:
+        reason = "no strictly feasible start: the initial guess (slowed down up to 2x) violates a row of the stage dynamics"
+    post_exe, ct = _compiled("post-staged", postprocess_staged, (opts.fine_factor,), scen, dyn, st, show=show, cacheable=False)
+    compile_time += ct
+    post = post_exe(scen, dyn, st)
+    names = tuple(constraint_names(scen)) + stage_dynamics.extra_row_names(dyn, st.s)
+    kkt = jnp.maximum(post["stationarity"], post["complementarity"])
+    status, reason = final_status(int(st.status), post, names, scen.robot.joint_names, opts, reason, started=started)
+    if status == int(Status.CONVERGED) and float(kkt) > opts.tol_kkt:
+        status, reason = int(Status.MAX_ITERATIONS), f"converged flag overridden: KKT residual {float(kkt):.1e} above tol_kkt"
+    ns0 = 3 * n + 1
+    return Solution(
+        status=jnp.asarray(status), multipliers=st.lam, kkt=kkt, outer_iterations=st.outer, inner_iterations=st.inner_total,
+        rho=st.rho, s=st.s[:, :ns0], v=st.v, extra_states=st.s[:, ns0:], compile_time=compile_time, solve_time=solve_time,
+        constraint_names=names, joint_names=scen.robot.joint_names, cup_names=scen.cup_names, reason=reason, **post,
+    )
+
+
+def refuse_traced(dyn) -> None:
+    """The error for nonlinear stage dynamics on the differentiable path (``functional.solve_jax``)."""
+    raise JaxwaiterError(f"dynamics = {type(dyn).__name__} is not supported with traced scenario numbers (jit / vmap / grad): "
+                         "the differentiable solve, its polish and sensitivities take the problem's own triple integrator only")
+
+
+__all__ = ["check_supported", "postprocess_staged", "refuse_traced", "solve_staged"]

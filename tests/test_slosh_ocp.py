@@ -1,0 +1,155 @@
+"""The slosh-aware problem in the main solver (``liquid/slosh_ocp.py``): a one-joint turntable
+carrying a filled paper cup off its axis. Checked against an evaluation written here: the
+cup's specific force in closed form (rigid rotation), the slosh states from
+``slosh_model.simulate`` along the solution's node trajectory, the rows recomputed from them
+(the filled cup standing on the tray, not lumped into the arm), and the KKT conditions of a
+plain-jnp Lagrangian through the roll-out."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from test_solver import SPINNER
+
+import jaxwaiter as jw
+from jaxwaiter.dynamics.contact import contact_margins
+from jaxwaiter.errors import JaxwaiterError
+from jaxwaiter.liquid import slosh_ocp as so
+from jaxwaiter.liquid.geometry import PAPER_CUP
+from jaxwaiter.liquid.slosh_model import cup_model, rim_height, simulate, slosh_wrench
+from jaxwaiter.problem import integrator_matrices, torques_and_wrenches
+from jaxwaiter.scenario.scenario import scenario_from_dict
+from jaxwaiter.solver.options import SolverOptions
+from jaxwaiter.solver.status import Status
+
+N, SUB = 16, 4
+RADIUS, V_MAX, J_MAX, Q_GOAL = 0.35, 4.0, 60.0, 1.5  # plate off the axis (m), rad/s, rad/s^3, rad
+FILL, MARGIN = 0.07, 0.005  # m
+PLATE_Z = 0.05
+
+
+@pytest.fixture(scope="module")
+def turntable(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("turntable")
+    (tmp / "spinner.urdf").write_text(SPINNER.format(vel=V_MAX, radius=RADIUS))
+    cup = {"position": [0.0, 0.0], "mass": 0.05, "footprint_radius": 0.025, "mu0": 1.5, "height": 0.088}
+    return scenario_from_dict({"robot": {"file": str(tmp / "spinner.urdf"), "ee_link": "plate", "limits": {"qddd_max": [J_MAX]}},
+                               "tray": {"extent": [-0.3, 0.3, -0.3, 0.3]}, "cups": [cup], "start": {"q": [0.0]},
+                               "goal": {"q": [Q_GOAL]}, "ocp": {"N": N, "k": 0.0}}, base_dir=str(tmp))
+
+
+@pytest.fixture(scope="module")
+def solved(turntable):
+    prob = so.slosh_problem(turntable, FILL, margin=MARGIN, substeps=SUB)
+    rigid = jw.solve(prob.filled)
+    res = so.solve_slosh_aware(turntable, FILL, rigid, margin=MARGIN, substeps=SUB)
+    return prob, rigid, res
+
+
+def _roll(v, te):
+    """Node states [N+1, 4] of the one-joint triple integrator (closed-form step)."""
+    a, b = integrator_matrices(1, N)
+    s = [jnp.concatenate([jnp.zeros(3), te[None]])]
+    for k in range(N):
+        s.append(a @ s[-1] + b @ v[k])
+    return jnp.stack(s)
+
+
+def _specific_force(q, qd, qdd, model):
+    """s = R^T (a_P - g) at the slosh mass's rest point on the turntable, in closed form: the
+    point turns at radius RADIUS about the vertical axis, so its tray-frame acceleration is
+    alpha x r + omega x (omega x r) with r = (RADIUS, 0) and gravity -9.81 e_z."""
+    one = jnp.ones_like(q)
+    return jnp.stack([-qd**2 * RADIUS, qdd * RADIUS, 9.81 * one], axis=-1)
+
+
+def _plain_rows(scen_filled, model, s, v):
+    """(node [N+1, 14], interval [N, 2], terminal [3], slosh states [N+1, 4]) written out."""
+    q, qp, qpp, te = s[:, 0], s[:, 1], s[:, 2], s[0, 3]
+    qd, qdd, u = qp / te, qpp / te**2, v[:, 0] / te**3
+    drive = _specific_force(q, qd, qdd, model)
+    z = simulate(model, drive, te / N, substeps=SUB)
+    tau, wrench = jax.vmap(lambda a, b, c: torques_and_wrenches(scen_filled, a[None], b[None], c[None]))(q, qd, qdd)
+    tau = tau[:, 0]
+    wrench = wrench[:, 0] + jax.vmap(lambda zz, dd: slosh_wrench(model, zz, dd))(z, drive)
+    m = jax.vmap(lambda w: contact_margins(w[None], scen_filled.cups, slip_twist_coupling=scen_filled.slip_twist_coupling))(wrench)
+    span = model.h_cup - model.fill
+    rim = (rim_height(model, z) + MARGIN - model.h_cup) / span
+    w = model.omega
+    amp = jnp.sqrt(jnp.sum(z[-1, :2] ** 2) + jnp.sum(z[-1, 2:] ** 2) / w**2 + 1e-12)
+    after = jnp.full(N + 1, -1.0).at[-1].set((model.fill + model.rim_gain * amp + MARGIN - model.h_cup) / span)
+    one = jnp.ones_like(q)
+    node = jnp.stack([(q - 6.0) / 12.0, (-6.0 - q) / 12.0, qd / V_MAX - 1.0, -qd / V_MAX - 1.0, -one, -one,
+                      tau / 1000.0 - 1.0, -tau / 1000.0 - 1.0, m.lift[:, 0], m.slip[:, 0], m.tip[:, 0], m.twist[:, 0], rim, after],
+                     axis=1)
+    interval = jnp.stack([u / J_MAX - 1.0, -u / J_MAX - 1.0], axis=1)
+    terminal = jnp.stack([s[-1, 0] - Q_GOAL, s[-1, 1] / (te * V_MAX), s[-1, 2] / (te**2 * 100.0)])
+    return node, interval, terminal, z
+
+
+def test_extra_states_are_the_slosh_model_along_the_solution(solved):
+    prob, _, res = solved
+    sol = res.solution
+    s = jnp.asarray(sol.s)
+    te = s[0, 3]
+    z_ref = simulate(prob.model, _specific_force(s[:, 0], s[:, 1] / te, s[:, 2] / te**2, prob.model), te / N, substeps=SUB)
+    assert float(jnp.max(jnp.abs(z_ref))) > 1e-3  # it sloshes (mm of displacement)
+    np.testing.assert_allclose(res.z, z_ref, rtol=0, atol=1e-8 * float(jnp.max(jnp.abs(z_ref))) + 1e-12)
+    np.testing.assert_allclose(sol.extra_states[:, 4], jnp.arange(N + 1) / N, rtol=0, atol=1e-12)
+
+
+def test_slosh_rows_bind_where_the_rigid_optimum_spills(solved):
+    """The rigid optimum of the filled cup lifts the surface above the rim minus the margin;
+    the slosh-aware one is converged, longer and holds the surface limit with it active."""
+    prob, rigid, res = solved
+    s = jnp.asarray(rigid.s)
+    te = s[0, 3]
+    z_rigid = simulate(prob.model, _specific_force(s[:, 0], s[:, 1] / te, s[:, 2] / te**2, prob.model), te / N, substeps=SUB)
+    limit = prob.model.h_cup - MARGIN
+    assert rigid.status == jw.Status.CONVERGED
+    assert float(jnp.max(rim_height(prob.model, z_rigid))) > limit + 1e-3
+    assert Status(int(res.solution.status)) == Status.CONVERGED, res.message
+    assert res.t_e > float(rigid.t_e) * 1.02
+    assert limit - 1e-6 * (prob.model.h_cup - prob.model.fill) <= res.rim_max <= limit + 1e-6
+
+
+def test_kkt_of_a_plain_lagrangian_at_the_slosh_aware_optimum(solved):
+    """Rows recomputed here equal the solver's; stationarity of t_e + z^T c + lam^T r in
+    (v, t_e) through the roll-out and the slosh model's simulation, and complementarity."""
+    prob, _, res = solved
+    sol = res.solution
+    z = sol.multipliers
+    fs = prob.filled
+
+    def lagrangian(v, te):
+        node, interval, terminal, _ = _plain_rows(fs, prob.model, _roll(v, te), v)
+        return te + jnp.sum(z.node * node) + jnp.sum(z.interval * interval) + jnp.sum(z.terminal * terminal)
+
+    s, v = jnp.asarray(sol.s), jnp.asarray(sol.v)
+    te = s[0, 3]
+    node, interval, terminal, _ = _plain_rows(fs, prob.model, s, v)
+    np.testing.assert_allclose(node, sol.node_margins, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(interval, sol.jerk_margins, rtol=0, atol=1e-12)
+    assert max(float(jnp.max(node)), float(jnp.max(interval)), float(jnp.max(jnp.abs(terminal)))) <= 1e-6
+    g_v, g_te = jax.jit(jax.grad(lagrangian, argnums=(0, 1)))(v, te)
+    stat = max(float(jnp.max(jnp.abs(g_v))) * float(te) ** 3 * J_MAX, abs(float(g_te)) * float(te)) / max(1.0, float(te))
+    assert stat <= 1e-6, stat
+    assert float(jnp.max(jnp.abs(z.node * node))) <= 1e-6 and float(jnp.max(jnp.abs(z.interval * interval))) <= 1e-6
+    assert float(jnp.max(z.node[:, 12:])) > 1e-3  # the surface limit carries a multiplier
+
+
+def test_lumped_cup_gives_the_filled_scenarios_torques(solved):
+    prob, rigid, _ = solved
+    s = jnp.asarray(rigid.s)
+    te = s[0, 3]
+    for k in (3, N // 2):
+        args = (s[k, :1], s[k, 1:2] / te, s[k, 2:3] / te**2)
+        np.testing.assert_allclose(torques_and_wrenches(prob.lumped, *args)[0], torques_and_wrenches(prob.filled, *args)[0],
+                                   rtol=1e-12, atol=1e-12)
+    assert prob.lumped.n_cups == 0 and prob.filled.n_cups == 1
+
+
+def test_nonlinear_dynamics_refuse_the_augmented_lagrangian(solved, turntable):
+    prob, rigid, _ = solved
+    with pytest.raises(JaxwaiterError, match="method = 'al' is invalid"):
+        jw.solve(prob.lumped, options=SolverOptions(method="al"), init=rigid, dynamics=prob.dynamics)
