@@ -61,6 +61,7 @@ def bench(N: int, fill: float, margin: float, warm: int, substeps: int) -> dict:
     r_first, rigid, r_wall0, r_walls = timed(lambda: jw.solve(prob.filled), warm)
     a_first, aware, a_wall0, a_walls = timed(lambda: so.solve_slosh_aware(scen, fill, rigid, margin=margin, substeps=substeps), warm)
     sol = aware.solution
+    _, written = so.as_solution(scen, fill, aware, margin=margin)  # what ``jaxwaiter solve --fill`` writes
     r_med, a_med = statistics.median(r_walls), statistics.median(a_walls)
     return {
         "N": N,
@@ -70,7 +71,9 @@ def bench(N: int, fill: float, margin: float, warm: int, substeps: int) -> dict:
                   "rim_max_m": rigid_rim_max(prob, rigid, substeps)},
         "slosh_aware": {"status": sol.message, "t_e": aware.t_e, "kkt": aware.kkt, "max_violation": aware.max_violation,
                         "iterations": aware.nit, "first_call_s": a_wall0, "compile_s": float(a_first.solution.compile_time),
-                        "solve_s": aware.solve_time, "warm_wall_s": a_walls, "warm_wall_median_s": a_med, "rim_max_m": aware.rim_max},
+                        "solve_s": aware.solve_time, "warm_wall_s": a_walls, "warm_wall_median_s": a_med, "rim_max_m": aware.rim_max,
+                        "reason": sol.reason, "written_status": written.message,
+                        "written_max_violation": float(written.max_violation)},
         "time_ratio_warm": a_med / r_med,
         "rim_limit_m": prob.model.h_cup - margin,
         "h_cup_m": prob.model.h_cup,

@@ -15,9 +15,8 @@ import jaxwaiter as jw
 from jaxwaiter.dynamics.contact import contact_margins
 from jaxwaiter.errors import JaxwaiterError
 from jaxwaiter.liquid import slosh_ocp as so
-from jaxwaiter.liquid.geometry import PAPER_CUP
-from jaxwaiter.liquid.slosh_model import cup_model, rim_height, simulate, slosh_wrench
-from jaxwaiter.problem import integrator_matrices, torques_and_wrenches
+from jaxwaiter.liquid.slosh_model import rim_height, simulate, slosh_wrench
+from jaxwaiter.problem import integrator_matrices, node_constraints, torques_and_wrenches
 from jaxwaiter.scenario.scenario import scenario_from_dict
 from jaxwaiter.solver.options import SolverOptions
 from jaxwaiter.solver.status import Status
@@ -32,27 +31,41 @@ PLATE_Z = 0.05
 def turntable(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("turntable")
     (tmp / "spinner.urdf").write_text(SPINNER.format(vel=V_MAX, radius=RADIUS))
-    cup = {"position": [0.0, 0.0], "mass": 0.05, "footprint_radius": 0.025, "mu0": 1.5, "height": 0.088}
+    cup = {"position": [0.0, 0.0], "mass": 0.05, "footprint_radius": 0.06, "mu0": 1.5, "height": 0.088}
     return scenario_from_dict({"robot": {"file": str(tmp / "spinner.urdf"), "ee_link": "plate", "limits": {"qddd_max": [J_MAX]}},
                                "tray": {"extent": [-0.3, 0.3, -0.3, 0.3]}, "cups": [cup], "start": {"q": [0.0]},
                                "goal": {"q": [Q_GOAL]}, "ocp": {"N": N, "k": 0.0}}, base_dir=str(tmp))
 
 
-@pytest.fixture(scope="module")
-def solved(turntable):
-    prob = so.slosh_problem(turntable, FILL, margin=MARGIN, substeps=SUB)
-    rigid = jw.solve(prob.filled)
-    res = so.solve_slosh_aware(turntable, FILL, rigid, margin=MARGIN, substeps=SUB)
-    return prob, rigid, res
-
-
 def _roll(v, te):
     """Node states [N+1, 4] of the one-joint triple integrator (closed-form step)."""
     a, b = integrator_matrices(1, N)
-    s = [jnp.concatenate([jnp.zeros(3), te[None]])]
-    for k in range(N):
-        s.append(a @ s[-1] + b @ v[k])
-    return jnp.stack(s)
+
+    def one(s, vk):
+        s1 = a @ s + b @ vk
+        return s1, s1
+
+    s0 = jnp.concatenate([jnp.zeros(3), te[None]])
+    return jnp.concatenate([s0[None], jax.lax.scan(one, s0, v)[1]])
+
+
+def _bang_bang():
+    """The rigid optimum in closed form: with the jerk limit alone binding (the rigid rows are
+    checked to hold with slack below), rest to rest over Q_GOAL takes T = 4 (D / (2 J))^(1/3)
+    with jerk +J, -J, +J on [0, T/4), [T/4, 3T/4), [3T/4, T] (the switches fall on nodes for N
+    divisible by 4): (node states [N+1, 4], controls [N, 1])."""
+    te = 4.0 * (Q_GOAL / (2.0 * J_MAX)) ** (1.0 / 3.0)
+    k = np.arange(N)
+    u = np.where((k < N // 4) | (k >= 3 * N // 4), J_MAX, -J_MAX)
+    v = jnp.asarray(u * te**3)[:, None]
+    return _roll(v, jnp.asarray(te)), v
+
+
+@pytest.fixture(scope="module")
+def solved(turntable):
+    prob = so.slosh_problem(turntable, FILL, margin=MARGIN, substeps=SUB)
+    res = so.solve_slosh_aware(turntable, FILL, None, margin=MARGIN, substeps=SUB)
+    return prob, _bang_bang(), res
 
 
 def _specific_force(q, qd, qdd, model):
@@ -99,17 +112,19 @@ def test_extra_states_are_the_slosh_model_along_the_solution(solved):
 
 
 def test_slosh_rows_bind_where_the_rigid_optimum_spills(solved):
-    """The rigid optimum of the filled cup lifts the surface above the rim minus the margin;
-    the slosh-aware one is converged, longer and holds the surface limit with it active."""
-    prob, rigid, res = solved
-    s = jnp.asarray(rigid.s)
+    """The rigid optimum of the filled cup (closed form) lifts the surface above the rim minus
+    the margin; the slosh-aware one is converged, longer and holds the surface limit with it
+    active."""
+    prob, (s, v), res = solved
     te = s[0, 3]
+    assert abs(float(s[-1, 0]) - Q_GOAL) <= 1e-12 and float(jnp.max(jnp.abs(s[-1, 1:3]))) <= 1e-12
+    rigid_rows = jax.jit(jax.vmap(lambda x: node_constraints(prob.filled, x)))(s)
+    assert float(jnp.max(rigid_rows)) < -0.05  # the jerk limit alone binds: the closed form is the rigid optimum
     z_rigid = simulate(prob.model, _specific_force(s[:, 0], s[:, 1] / te, s[:, 2] / te**2, prob.model), te / N, substeps=SUB)
     limit = prob.model.h_cup - MARGIN
-    assert rigid.status == jw.Status.CONVERGED
     assert float(jnp.max(rim_height(prob.model, z_rigid))) > limit + 1e-3
     assert Status(int(res.solution.status)) == Status.CONVERGED, res.message
-    assert res.t_e > float(rigid.t_e) * 1.02
+    assert res.t_e > float(te) * 1.02
     assert limit - 1e-6 * (prob.model.h_cup - prob.model.fill) <= res.rim_max <= limit + 1e-6
 
 
@@ -139,8 +154,7 @@ def test_kkt_of_a_plain_lagrangian_at_the_slosh_aware_optimum(solved):
 
 
 def test_lumped_cup_gives_the_filled_scenarios_torques(solved):
-    prob, rigid, _ = solved
-    s = jnp.asarray(rigid.s)
+    prob, (s, _), _ = solved
     te = s[0, 3]
     for k in (3, N // 2):
         args = (s[k, :1], s[k, 1:2] / te, s[k, 2:3] / te**2)
@@ -149,7 +163,7 @@ def test_lumped_cup_gives_the_filled_scenarios_torques(solved):
     assert prob.lumped.n_cups == 0 and prob.filled.n_cups == 1
 
 
-def test_nonlinear_dynamics_refuse_the_augmented_lagrangian(solved, turntable):
-    prob, rigid, _ = solved
+def test_nonlinear_dynamics_refuse_the_augmented_lagrangian(solved):
+    prob, _, res = solved
     with pytest.raises(JaxwaiterError, match="method = 'al' is invalid"):
-        jw.solve(prob.lumped, options=SolverOptions(method="al"), init=rigid, dynamics=prob.dynamics)
+        jw.solve(prob.lumped, options=SolverOptions(method="al"), init=res.solution, dynamics=prob.dynamics)
