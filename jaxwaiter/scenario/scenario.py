@@ -24,13 +24,14 @@ from ..model.cup import Cup, cylinder_inertia, make_cup, stack_cups
 from ..model.loader import BUILTIN_ROBOTS, load_robot, resolve_robot_path
 from ..model.payload import mount_on_ee
 from ..model.robot import LIMIT_FIELDS, Robot
+from .compliance import compliance_to_dict, parse_compliance
 from .obstacles import Obstacles, obstacles_to_dict, parse_obstacles
 from .tray import parse_tray
 
-BUILTIN_SCENARIOS = ("paper", "ur5e", "panda")
+BUILTIN_SCENARIOS = ("paper", "ur5e", "panda", "paper_compliant")
 """Names of the scenarios shipped with the package."""
 
-_TOP_KEYS = {"name", "description", "robot", "tray", "cups", "start", "goal", "ocp", "assumptions", "obstacles", "clearance"}
+_TOP_KEYS = {"name", "description", "robot", "tray", "cups", "start", "goal", "ocp", "assumptions", "obstacles", "clearance", "compliance"}
 _ROBOT_KEYS = {"file", "ee_link", "tray_offset", "coulomb_eps", "gravity", "limits"}
 _CUP_KEYS = {"name", "position", "mass", "footprint_radius", "mu0", "height", "com_height", "inertia"}
 _POSE_KEYS = {"q", "position", "cardan", "q_guess"}
@@ -63,6 +64,9 @@ class Scenario:
     obstacles: Any = None
     """The static obstacles and the clearance they demand (``scenario.obstacles.Obstacles``), or
     None: no clearance rows."""
+    compliance: Any = None
+    """Flexible joints between motors and links (``dynamics.compliance.Compliance``, the
+    ``[compliance]`` table), or None: a rigid arm. Read by ``solver.compliant``."""
     N: int = static_field(default=150)
     """Number of shooting intervals."""
     cup_names: tuple = static_field(default=())
@@ -135,6 +139,12 @@ def _checked_change(scen: Scenario, field: str, value: Any) -> Any:
     if field == "obstacles":
         if value is not None and not isinstance(value, Obstacles):
             raise field_error("obstacles", type(value).__name__, "None or a jaxwaiter Obstacles (jaxwaiter.scenario.obstacles)")
+        return value
+    if field == "compliance":
+        from ..dynamics.compliance import Compliance
+
+        if value is not None and not isinstance(value, Compliance):
+            raise field_error("compliance", type(value).__name__, "None or a jaxwaiter Compliance (jaxwaiter.dynamics.compliance)")
         return value
     if _is_tracer(value):
         return value
@@ -464,6 +474,7 @@ def scenario_from_dict(data: dict, base_dir: str = ".", source: str = "", check_
         source=source,
         assumptions=tuple((str(a), str(b)) for a, b in assumptions.items()),
         obstacles=parse_obstacles(data.get("obstacles", []), data.get("clearance", {}), n),
+        compliance=parse_compliance(data.get("compliance"), n),
     )
     if check_static and scen.n_cups:
         check_static_margins(scen)
@@ -617,6 +628,8 @@ def scenario_to_dict(scenario: Scenario) -> dict:
     }
     if scenario.obstacles is not None:
         out.update(obstacles_to_dict(scenario.obstacles))
+    if scenario.compliance is not None:
+        out["compliance"] = compliance_to_dict(scenario.compliance)
     return out
 
 

@@ -1,0 +1,252 @@
+"""Flexible joints (Spong's model): a spring and a damper between each motor and its link.
+
+The plan is the motor trajectory q_m(t) (the problem's joint state). Each link follows it
+through the joint's torsional stiffness K [N m/rad] and damping D [N m s/rad]:
+
+    M(q_l) q_l'' + h(q_l, q_l') = K (q_m - q_l) + D (q_m' - q_l'),     q_l = q_m - delta,
+
+M the link-side mass matrix and h the Coriolis, centrifugal and gravity torques of the arm with
+the tray and the cups rigidly attached (``newton_euler.rnea_with_cups``); the motors' own
+inertia and friction act on the motor side, which the plan prescribes. The deflection
+(delta, delta') per joint is carried as extra states after t_e of a ``solver.dynamics.Nonlinear``
+step, in normalised time (tau = t / t_e; delta' = t_e d delta / dt), with a clock c (c' = 1, so
+c = k / N at node k) that marks the goal node:
+
+  s = (q_m, q_m', q_m'', t_e, delta [n], delta' [n], c)     [5n + 2]
+
+The step: the triple integrator exact (``step_of_integrator``); the deflection by ``substeps``
+RK4 steps per interval of delta'' = q_m'' - t_e^2 M^-1 (K delta + D delta' / t_e - h(q_l, q_l'/t_e)),
+the motor state at each stage the exact polynomial of the interval, h at every stage, M at the
+link pose at the interval's start (held over the interval: M changes over an interval by
+the arm's motion in 1 / N of t_e; the deflection against C MuJoCo in tests/test_compliance.py).
+
+Node rows (<= 0): the cup conditions (``contact.contact_margins``) of the link-side tray motion
+(q_l, q_l', q_l'') at every node, and at the goal node the residual vibration: after t_e the
+motors hold q_e and the deflection oscillates freely about its static value delta_e; with the
+undamped modes of (M_e, K) at the goal (M_e phi_i omega_i^2 = K phi_i, phi^T M_e phi = 1) each
+mode's amplitude is A_i = sqrt(eta_i^2 + (eta_i' / omega_i)^2) and the tray's linear
+acceleration amplitude is at most sum_i |J phi_i| omega_i^2 A_i (damping only lowers it), J the
+linear Jacobian of the cups' centres of mass (the largest over the cups). The row asks this to
+stay below ``residual_acc_max``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._pytree import pytree_dataclass, static_field
+from ..model.cup import Cup
+from ..model.robot import Robot
+from .contact import contact_margins
+from .kinematics import tray_pose
+from .newton_euler import rnea_with_cups
+
+
+@pytree_dataclass
+class Compliance:
+    """Per-joint stiffness and damping between motor and link, and the residual vibration limit."""
+
+    stiffness: Any
+    """[n] torsional stiffness K of each joint (gear and shaft) (N m/rad, > 0)."""
+    damping: Any
+    """[n] damping D across each joint's spring (N m s/rad, >= 0)."""
+    residual_acc_max: Any
+    """[] the largest amplitude of the cups' linear acceleration after the stop (m/s^2, > 0)."""
+    substeps: int = static_field(default=6)
+    """RK4 steps per shooting interval for the deflection."""
+
+
+@pytree_dataclass
+class FlexParams:
+    """The numbers of the compliant step (traced: new values need no recompilation)."""
+
+    robot: Robot
+    """The arm with the tray (cups separate)."""
+    cups: Cup
+    """The cups, rigidly attached for the link dynamics."""
+    compliance: Compliance
+    """Stiffness, damping, residual limit."""
+    n_intervals: Any
+    """[] N as a number (interval 1 / N of normalised time)."""
+    coupling: Any
+    """[] the scenario's slip-twist coupling of the cup conditions."""
+    modal: Any
+    """[n, n] Phi^T M_e: modal coordinates eta = modal @ (delta - delta_e) at the goal."""
+    omega: Any
+    """[n] undamped natural frequencies at the goal (rad/s)."""
+    gain: Any
+    """[n] |J phi_i|: the cups' largest linear acceleration per unit modal acceleration (m)."""
+    delta_goal: Any
+    """[n] static deflection at the goal (rad)."""
+
+
+def mass_matrix(robot: Robot, cups: Cup | None, q):
+    """[n, n] link-side mass matrix with the cups rigidly attached (no armature)."""
+    n = q.shape[0]
+    zero = jnp.zeros(n, q.dtype)
+    return jax.jacfwd(lambda a: rnea_with_cups(robot, cups, q, zero, a)[0])(zero)
+
+
+def bias_torques(robot: Robot, cups: Cup | None, q, qd):
+    """[n] h(q, qd): Coriolis, centrifugal and gravity torques (link side, cups attached)."""
+    return rnea_with_cups(robot, cups, q, qd, jnp.zeros_like(q))[0]
+
+
+def link_acceleration(p: FlexParams, q_l, qd_l, delta, delta_d, mass):
+    """[n] physical link acceleration from the spring-damper torques (delta_d: physical rate)."""
+    c = p.compliance
+    torque = c.stiffness * delta + c.damping * delta_d - bias_torques(p.robot, p.cups, q_l, qd_l)
+    return jnp.linalg.solve(mass, torque)
+
+
+def _split(s, n):
+    return s[:n], s[n : 2 * n], s[2 * n : 3 * n], s[3 * n], s[3 * n + 1 : 4 * n + 1], s[4 * n + 1 : 5 * n + 1]
+
+
+def _motor_at(s, v, theta, N):
+    """(q_m, q_m', q_m'') at fraction theta of the interval (exact polynomial, N traced)."""
+    n = v.shape[0]
+    d = theta / N
+    q, qp, qpp = s[:n], s[n : 2 * n], s[2 * n : 3 * n]
+    return q + d * qp + d * d / 2 * qpp + d**3 / 6 * v, qp + d * qpp + d * d / 2 * v, qpp + d * v
+
+
+def _rhs(p: FlexParams, motor, te, x, mass):
+    """d/dtau of x = (delta, delta') for the motor state (q_m, q_m', q_m'')."""
+    q, qp, qpp = motor
+    n = q.shape[0]
+    delta, ddelta = x[:n], x[n:]
+    qdd_l = link_acceleration(p, q - delta, (qp - ddelta) / te, delta, ddelta / te, mass)
+    return jnp.concatenate([ddelta, qpp - te * te * qdd_l])
+
+
+def step(s, v, p: FlexParams):
+    """The compliant stage step s_{k+1} = f(s_k, v_k) (module doc)."""
+    from ..solver.dynamics import step_of_integrator
+
+    n = v.shape[0]
+    N = p.n_intervals
+    sub = p.compliance.substeps
+    te = s[3 * n]
+    x = s[3 * n + 1 : 5 * n + 1]
+    mass = mass_matrix(p.robot, p.cups, s[:n] - x[:n])
+    h = 1.0 / sub
+
+    def one(j, x):
+        th = j * h
+        f = lambda t, y: _rhs(p, _motor_at(s, v, t, N), te, y, mass)  # noqa: E731
+        k1 = f(th, x)
+        k2 = f(th + h / 2, x + (h / (2 * N)) * k1)
+        k3 = f(th + h / 2, x + (h / (2 * N)) * k2)
+        k4 = f(th + h, x + (h / N) * k3)
+        return x + (h / (6 * N)) * (k1 + 2 * k2 + 2 * k3 + k4)
+
+    x = jax.lax.fori_loop(0, sub, one, x)
+    head = step_of_integrator(s, v, N)
+    clock = s[5 * n + 1] + 1.0 / N
+    return jnp.concatenate([head[: 3 * n + 1], x, clock[None]])
+
+
+def link_state(p: FlexParams, s, n: int):
+    """(q_l, qd_l, qdd_l) [n] physical link-side motion at a node state s."""
+    q, qp, _, te, delta, ddelta = _split(s, n)
+    q_l, qd_l = q - delta, (qp - ddelta) / te
+    mass = mass_matrix(p.robot, p.cups, q_l)
+    return q_l, qd_l, link_acceleration(p, q_l, qd_l, delta, ddelta / te, mass)
+
+
+def cup_rows(p: FlexParams, s, n: int):
+    """[4k] lift, slip, tip, twist margins of the link-side tray motion at node state s."""
+    q_l, qd_l, qdd_l = link_state(p, s, n)
+    _, wrench = rnea_with_cups(p.robot, p.cups, q_l, qd_l, qdd_l)
+    m = contact_margins(wrench, p.cups, slip_twist_coupling=p.coupling)
+    return jnp.concatenate([m.lift, m.slip, m.tip, m.twist])
+
+
+def residual_acceleration(p: FlexParams, s, n: int):
+    """[] bound on the cups' linear acceleration amplitude after the stop (m/s^2), from the
+    deflection at node state s (meaningful at the goal node, where the motors stop)."""
+    te, delta, ddelta = s[3 * n], s[3 * n + 1 : 4 * n + 1], s[4 * n + 1 : 5 * n + 1]
+    eta = p.modal @ (delta - p.delta_goal)
+    eta_d = p.modal @ (ddelta / te)
+    amp = jnp.sqrt(eta * eta + (eta_d / p.omega) ** 2 + 1e-18)
+    return jnp.sum(p.gain * p.omega**2 * amp)
+
+
+def node_rows(s, p: FlexParams):
+    """Normalised node rows (<= 0): link-side cup conditions, and the residual vibration at the
+    goal node (-1 elsewhere)."""
+    n = (s.shape[0] - 2) // 5
+    at_goal = s[5 * n + 1] > 1.0 - 0.5 / p.n_intervals
+    res = jnp.where(at_goal, residual_acceleration(p, s, n) / p.compliance.residual_acc_max - 1.0, -1.0)
+    return jnp.concatenate([cup_rows(p, s, n), res[None]])
+
+
+def node_row_names(cup_names) -> list[str]:
+    """Names of ``node_rows``."""
+    return [f"link_{g}:{c}" for g in ("lift", "slip", "tip", "twist") for c in cup_names] + ["residual_acc"]
+
+
+def static_deflection(robot: Robot, cups: Cup | None, stiffness, q_m, iterations: int = 8) -> np.ndarray:
+    """[n] the deflection at rest with the motors at q_m: K delta = G(q_m - delta) (fixed point)."""
+    q_m = jnp.asarray(q_m)
+    delta = jnp.zeros_like(q_m)
+    zero = jnp.zeros_like(q_m)
+    for _ in range(iterations):
+        delta = bias_torques(robot, cups, q_m - delta, zero) / stiffness
+    return np.asarray(delta)
+
+
+def _cup_points(robot: Robot, cups: Cup, q):
+    pose = tray_pose(robot, q)
+    com = jnp.concatenate([cups.position, cups.com_height[:, None]], axis=-1)
+    return pose.pos[None, :] + com @ pose.rot.T
+
+
+def modes(robot: Robot, cups: Cup, stiffness, q_l):
+    """(modal [n, n] = Phi^T M, omega [n], gain [n]) of the undamped link oscillation about q_l."""
+    import scipy.linalg
+
+    mass = np.asarray(mass_matrix(robot, cups, jnp.asarray(q_l)))
+    w2, phi = scipy.linalg.eigh(np.diag(np.asarray(stiffness, dtype=float)), mass)
+    jac = np.asarray(jax.jacfwd(lambda q: _cup_points(robot, cups, q))(jnp.asarray(q_l)))  # [k, 3, n]
+    gain = np.max(np.linalg.norm(np.einsum("kin,nm->kim", jac, phi), axis=1), axis=0) if cups.mass.shape[0] else np.zeros(len(w2))
+    return phi.T @ mass, np.sqrt(w2), gain
+
+
+def flex_params(scenario, compliance: Compliance) -> FlexParams:
+    """The numbers of the compliant step for ``scenario`` (modes and static deflection at the goal)."""
+    robot, cups = scenario.robot, scenario.cups
+    delta_e = static_deflection(robot, cups, compliance.stiffness, scenario.qe)
+    modal, omega, gain = modes(robot, cups, compliance.stiffness, np.asarray(scenario.qe) - delta_e)
+    f = lambda x: jnp.asarray(x, dtype=jnp.float64)  # noqa: E731
+    return FlexParams(robot=robot, cups=cups, compliance=compliance, n_intervals=f(float(scenario.N)),
+                      coupling=f(scenario.slip_twist_coupling), modal=f(modal), omega=f(omega), gain=f(gain), delta_goal=f(delta_e))
+
+
+def start_extra(scenario, compliance: Compliance) -> np.ndarray:
+    """[2n + 1] the extra states at the start: the static deflection at q0, at rest, clock 0."""
+    n = scenario.robot.n_joints
+    d0 = static_deflection(scenario.robot, scenario.cups, compliance.stiffness, scenario.q0)
+    return np.concatenate([d0, np.zeros(n + 1)])
+
+
+def compliant_dynamics(scenario, compliance: Compliance | None = None):
+    """The ``solver.dynamics.Nonlinear`` of the flexible joints of ``scenario`` (its
+    ``compliance`` table unless given)."""
+    from ..solver.dynamics import Nonlinear
+
+    compliance = compliance if compliance is not None else scenario.compliance
+    n = scenario.robot.n_joints
+    return Nonlinear(step=step, params=flex_params(scenario, compliance), n_extra=2 * n + 1,
+                     start_extra=jnp.asarray(start_extra(scenario, compliance)), node_rows=node_rows)
+
+
+def natural_frequencies(scenario, compliance: Compliance, q_l=None) -> np.ndarray:
+    """[n] natural frequencies (Hz) of the loaded arm's link oscillation about q_l (default q0)."""
+    q_l = scenario.q0 if q_l is None else q_l
+    return modes(scenario.robot, scenario.cups, compliance.stiffness, q_l)[1] / (2 * np.pi)

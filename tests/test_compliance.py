@@ -1,0 +1,131 @@
+"""Flexible joints (``dynamics.compliance``, ``solver.compliant``, ``verification.compliant``):
+the deflection states against C MuJoCo's simulation of the same compliant arm driven by the
+same motor trajectory, the ``[compliance]`` table's errors, and a small compliance-aware solve
+whose link-side motion is re-simulated in C MuJoCo."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from test_solver import SPINNER
+
+from jaxwaiter._pytree import replace
+from jaxwaiter.dynamics import compliance as C
+from jaxwaiter.errors import ScenarioError
+from jaxwaiter.scenario.scenario import load_scenario, scenario_from_dict
+from jaxwaiter.solver import dynamics as dy
+from jaxwaiter.solver.compliant import link_rows, motor_trajectory, solve_compliant
+from jaxwaiter.solver.init import initial_guess
+from jaxwaiter.solver.options import SolverOptions
+from jaxwaiter.solver.status import Status
+from jaxwaiter.verification import compliant as V
+from jaxwaiter.verification import replay as R
+
+
+def _trajectory(s, v, n):
+    te = float(s[0, 3 * n])
+    N = v.shape[0]
+    return R.Trajectory(jnp.linspace(0.0, te, N + 1), s[:, :n], s[:, n : 2 * n] / te, s[:, 2 * n : 3 * n] / te**2, v / te**3)
+
+
+def test_deflection_of_the_paper_arm_matches_mujoco():
+    """The six-joint RX160 stand-in with the cups, the default start motion played 2.5x faster
+    (t_e 1.2 s, tray deflections of several mrad): the link positions of the interval steps
+    (RK4, M held per interval) against C MuJoCo (implicit-fast, dt = 0.05 ms, the links driven
+    by position + velocity actuators kp = K, kv = D). Tolerance: 3 % of the largest deflection
+    swing, the size of M's change over an interval and of RK4's phase error at 6 substeps."""
+    scen = replace(load_scenario("paper_compliant"), N=20)
+    comp = replace(scen.compliance, substeps=12)
+    n = 6
+    dyn = C.compliant_dynamics(scen, comp)
+    g = jax.jit(initial_guess)(scen)
+    s = g.s.at[:, 3 * n].multiply(0.4)
+    ss = np.asarray(jax.jit(lambda a, b: dy.rollout(dyn, a, b))(jnp.concatenate([s[0], dyn.start_extra]), g.v))
+    te = float(ss[0, 3 * n])
+    per = int(round(te / scen.N / 5e-5))  # MuJoCo steps per interval: the nodes on the step grid
+    dt = te / scen.N / per
+    settle = 6000 * dt
+    t = np.arange(6000 + scen.N * per + 2) * dt
+    q_l, _ = V.link_trajectory(scen, comp, _trajectory(jnp.asarray(ss), g.v, n), t, settle, dt)
+    idx = 6000 + per * np.arange(scen.N + 1)
+    mine = ss[:, :n] - ss[:, 3 * n + 1 : 4 * n + 1]
+    swing = np.max(np.abs(ss[:, 3 * n + 1 : 4 * n + 1] - ss[0, 3 * n + 1 : 4 * n + 1]))
+    assert swing > 1e-3  # a motion that really deflects the joints
+    err = np.max(np.abs(mine - q_l[idx]))
+    assert err <= 0.03 * swing, (np.max(np.abs(mine - q_l[idx]), axis=0), swing)
+
+
+@pytest.mark.parametrize("table, field", [
+    ({"stiffness": 1e5, "damping": 10.0}, "compliance.residual_acc_max"),
+    ({"stiffness": [1e5, 1e5], "damping": 10.0, "residual_acc_max": 1.0}, "compliance.stiffness"),
+    ({"stiffness": [1e5, 1e5, -1.0, 1e5, 1e5, 1e5], "damping": 10.0, "residual_acc_max": 1.0}, "compliance.stiffness[2]"),
+    ({"stiffness": 1e5, "damping": -1.0, "residual_acc_max": 1.0}, "compliance.damping[0]"),
+    ({"stiffness": 1e5, "damping": 1.0, "residual_acc_max": 0.0}, "compliance.residual_acc_max"),
+    ({"stiffness": 1e5, "damping": 1.0, "residual_acc_max": 1.0, "substeps": 0}, "compliance.substeps"),
+    ({"stiffness": 1e5, "damping": 1.0, "residual_acc_max": 1.0, "stifness": 1.0}, "compliance.stifness"),
+    ("stiff", "compliance"),
+])
+def test_compliance_table_errors_name_the_field(table, field):
+    import tomllib
+
+    from jaxwaiter.scenario.scenario import builtin_scenario_path
+
+    with open(builtin_scenario_path("paper"), "rb") as f:
+        data = tomllib.load(f)
+    data["compliance"] = table
+    with pytest.raises(ScenarioError) as e:
+        scenario_from_dict(data, check_static=False)
+    assert str(e.value).startswith(f"{field} = ")
+
+
+def test_paper_table_frequencies_in_the_stated_band():
+    """docs/scenario.md: the stand-in's numbers give first natural frequencies of the loaded arm
+    of 8-20 Hz (at q0)."""
+    scen = load_scenario("paper_compliant")
+    f = C.natural_frequencies(scen, scen.compliance)
+    assert 8.0 <= f[0] <= 12.0 and np.all(f[:4] <= 20.0), f
+
+
+SPIN_N, SPIN_K, SPIN_D, SPIN_A = 16, 40.0, 0.2, 0.6
+
+
+@pytest.fixture(scope="module")
+def spinner_solve(tmp_path_factory):
+    """One joint (inertia 0.011 kg m^2 + the cup on a 0.3 m lever), a soft joint (about 5 Hz
+    with the cup), a cup at mu0 = 0.5 and a residual acceleration limit of 0.6 m/s^2."""
+    tmp = tmp_path_factory.mktemp("flex")
+    (tmp / "spinner.urdf").write_text(SPINNER.format(vel=3.0, radius=0.3))
+    cup = {"position": [0.0, 0.0], "mass": 0.2, "footprint_radius": 0.03, "mu0": 0.5, "height": 0.05}
+    scen = scenario_from_dict({"robot": {"file": str(tmp / "spinner.urdf"), "ee_link": "plate", "limits": {"qddd_max": [60.0]}},
+                               "tray": {"extent": [-0.1, 0.1, -0.1, 0.1]}, "cups": [cup], "start": {"q": [0.0]},
+                               "goal": {"q": [1.5]}, "ocp": {"N": SPIN_N, "k": 0.0},
+                               "compliance": {"stiffness": SPIN_K, "damping": SPIN_D, "residual_acc_max": SPIN_A}},
+                              base_dir=str(tmp))
+    return scen, solve_compliant(scen, SolverOptions())
+
+
+def test_compliance_aware_solve_holds_its_rows_in_a_mujoco_replay(spinner_solve):
+    """The solve converges with the link-side cup rows and the residual row satisfied; C
+    MuJoCo then drives the compliant joint by the planned motor motion, and from its link
+    motion the cup's friction demand (tangential over normal contact force of the rigidly
+    carried cup, the slip row's physics) stays below mu0 within 2 %, and the plate's
+    acceleration after the stop below the residual limit (the bound neglects damping)."""
+    scen, res = spinner_solve
+    assert res.status == Status.CONVERGED and res.violation <= 1e-6
+    rows = np.asarray(link_rows(res, 1))
+    assert np.max(rows) <= 1e-6
+    assert np.max(rows[:, 1]) >= -1e-3 or rows[-1, -1] >= -1e-3  # slip or residual row active
+    tr = motor_trajectory(res, 1)
+    traj = R.Trajectory(*(jnp.asarray(tr[k]) for k in ("time", "q", "qd", "qdd", "u")))
+    dt, settle = 2e-4, 0.1
+    t = np.arange(int((settle + res.t_e + 2.0) / dt)) * dt
+    q_l, qd_l = V.link_trajectory(scen, scen.compliance, traj, t, settle, dt)
+    r = 0.3
+    acc = np.gradient(qd_l[:, 0], dt)
+    after = t > settle + res.t_e
+    a_tray = np.hypot(r * acc, r * qd_l[:, 0] ** 2)
+    assert np.max(a_tray[after]) <= SPIN_A * 1.02, np.max(a_tray[after])
+    during = ~after & (t > settle)
+    g = 9.81
+    demand = a_tray[during] / g  # |f_t| / f_z of a cup rigidly carried on the level plate
+    assert np.max(demand) <= 0.5 * 1.02, np.max(demand)
