@@ -14,7 +14,8 @@ from jaxwaiter.dynamics import compliance as C
 from jaxwaiter.errors import ScenarioError
 from jaxwaiter.scenario.scenario import load_scenario, scenario_from_dict
 from jaxwaiter.solver import dynamics as dy
-from jaxwaiter.solver.compliant import link_rows, motor_trajectory, solve_compliant
+from jaxwaiter.solver.compliant import link_rows, motor_scenario, motor_trajectory, solve_compliant
+from jaxwaiter.solver.ip import stage_constraints
 from jaxwaiter.solver.init import initial_guess
 from jaxwaiter.solver.options import SolverOptions
 from jaxwaiter.solver.status import Status
@@ -114,7 +115,8 @@ def test_compliance_aware_solve_holds_its_rows_in_a_mujoco_replay(spinner_solve)
     assert res.status == Status.CONVERGED and res.violation <= 1e-6
     rows = np.asarray(link_rows(res, 1))
     assert np.max(rows) <= 1e-6
-    assert np.max(rows[:, 1]) >= -1e-3 or rows[-1, -1] >= -1e-3  # slip or residual row active
+    c = stage_constraints(motor_scenario(scen), res.state.s, res.state.v, res.dynamics)
+    assert max(float(jnp.max(c.node)), float(jnp.max(c.interval))) >= -1e-3  # time-optimal: some row is active
     tr = motor_trajectory(res, 1)
     traj = R.Trajectory(*(jnp.asarray(tr[k]) for k in ("time", "q", "qd", "qdd", "u")))
     dt, settle = 2e-4, 0.1

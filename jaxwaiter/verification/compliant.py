@@ -21,6 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._pytree import replace
 from . import replay as _replay
 
 
@@ -144,7 +145,7 @@ def verify_compliant(scenario, solution, compliance, *, params=None, settle: flo
                                           scene.params.patch_mass, scene.params.patch_inertia))[:T]
     ctrl = _replay.xfrc_controls(scene, w[None])
     fields = _replay.case_model_fields(scene, scenario, cases)
-    qpos0 = _replay.initial_qpos(scene, scenario, cases)
+    qpos0 = _replay.initial_qpos(scene, replace(scenario, q0=jnp.asarray(q_l[0])), cases)  # on the sagged tray
     qpos_all, _ = cpu.rollout(scene.model, fields, qpos0, ctrl, nthread=1)
     motion = _metrics.cup_motion(scene, scenario, qpos_all, i0)
     summary = _metrics.summarize(scenario, motion, i0, cases.position)
