@@ -6,7 +6,10 @@ rigid replay. Prints a table and writes JSON plus a markdown table.
     python scripts/compliance_check.py [--N 40] [--scenario paper_compliant] [--out benchmarks/compliance_cpu_DATE]
 
 The compliance-aware solve starts from the rigid optimum, slowed down until every link-side
-row holds (``solver.compliant.feasible_start``).
+row holds (``solver.compliant.feasible_start``). Measured on paper_compliant at N = 30 (CPU): no
+slowed rigid optimum is strictly feasible on the compliant dynamics (the link-side rows of the
+soft, lightly damped wrist stay violated), so the solve stops at its start with a RuntimeError
+that names the largest row; the table is written only where both solves ran.
 """
 
 from __future__ import annotations

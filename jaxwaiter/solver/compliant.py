@@ -72,19 +72,29 @@ def _start_rows(scen, dyn, s, v):
 
 def feasible_start(scenario, dyn, s, v, factor: float = 1.1, tries: int = 40):
     """(s [N+1, 5n+2], v) the motion (s, v) [N+1, 3n+1], [N, n] slowed by factor^i (the least
-    i) until every inequality row holds strictly on the compliant dynamics."""
+    i) until every inequality row holds strictly on the compliant dynamics. Slowing stops where
+    an RK4 substep would exceed 2 / omega_max (the highest natural frequency at the goal): beyond
+    it the deflection's roll-out is no longer accurate."""
     n = scenario.robot.n_joints
     motor = motor_scenario(scenario)
     x0 = stage_dynamics.start_extra(dyn)
+    p = dyn.params
+    te_max = 2.0 / float(jnp.max(p.omega)) * scenario.N * p.compliance.substeps
     s = jnp.asarray(s)
+    worst = None
     for _ in range(tries):
+        te = float(s[0, 3 * n])
+        if te > te_max:
+            break
         full = jnp.concatenate([s, jnp.broadcast_to(x0, (s.shape[0], x0.shape[0]))], axis=1)
         rolled, worst = _start_rows(motor, dyn, full, v)
         if float(worst) < 0.0:
             return rolled, v
         s = s.at[:, 3 * n].multiply(factor)
-    raise field_error("start", float(s[0, 3 * n]), "a start motion that some slowing makes strictly feasible with compliant joints",
-                      cls=RuntimeError)
+    raise field_error("start", None, f"a motion that slowing down to at most t_e = {te_max:.3g} s (RK4 step 2 / omega_max at "
+                      f"{p.compliance.substeps} substeps and N = {scenario.N}) makes strictly feasible on the compliant "
+                      f"dynamics; the largest row stayed {float(worst) if worst is not None else float('nan'):.3g} "
+                      "(raise compliance.substeps or N, or relax residual_acc_max)", cls=RuntimeError)
 
 
 def solve_compliant(scenario, options: SolverOptions | None = None, *, compliance=None, start=None) -> CompliantResult:
