@@ -32,9 +32,10 @@ def _trajectory(s, v, n):
 def test_deflection_of_the_paper_arm_matches_mujoco():
     """The six-joint RX160 stand-in with the cups, the default start motion played 2.5x faster
     (t_e 1.2 s, tray deflections of several mrad): the link positions of the interval steps
-    (RK4, M held per interval) against C MuJoCo (implicit-fast, dt = 0.05 ms, the links driven
+    (RK4 at 12 substeps, M held per interval) against C MuJoCo (implicit-fast, dt = 0.05 ms, the links driven
     by position + velocity actuators kp = K, kv = D). Tolerance: 3 % of the largest deflection
-    swing, the size of M's change over an interval and of RK4's phase error at 6 substeps."""
+    swing (measured: joint 1 within 6e-4 rad at dt = 0.25 ms, MuJoCo's own first-order step error; far
+    below at 0.05 ms)."""
     scen = replace(load_scenario("paper_compliant"), N=20)
     comp = replace(scen.compliance, substeps=12)
     n = 6
