@@ -2,7 +2,6 @@
 start and goal that forces a detour (clearance >= the margin at the nodes, between them, and in
 a MuJoCo replay of the solved motion with no contact)."""
 
-import math
 
 import jax
 import jax.numpy as jnp
@@ -14,7 +13,7 @@ from jaxwaiter.dynamics.distance import (
 )
 from jaxwaiter.errors import ScenarioError
 
-from obstacle_scene import wall_dict, wall_scenario
+from obstacle_scene import wall_scenario
 
 RNG = np.random.default_rng(7)
 
@@ -122,7 +121,7 @@ def test_wall_forces_a_detour_with_clearance_at_and_between_the_nodes(wall_solut
     from jaxwaiter.dynamics.clearance import body_obstacle_distances
     from jaxwaiter.verification.replay import sample, trajectory_from_solution
 
-    (far_s, far), (scen, sol) = wall_solutions["far"], wall_solutions["near"]
+    (_, far), (scen, sol) = wall_solutions["far"], wall_solutions["near"]
     for s in (far, sol):
         assert s.status in (jw.Status.CONVERGED, jw.Status.ACCEPTABLE), s.message
         assert float(s.max_violation) <= 1e-6

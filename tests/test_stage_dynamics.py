@@ -4,7 +4,6 @@ pendulum payload (two extra states, RK4 per interval, a node bound on the swing 
 the pendulum at rest at the end) against CasADi + Ipopt and against the KKT conditions of a
 Lagrangian written out in plain jnp."""
 
-import importlib.util
 
 import jax
 import jax.numpy as jnp

@@ -29,7 +29,7 @@ from ..errors import JaxwaiterError
 from ..problem import constraint_names, n_dof, start_state
 from ..scenario.scenario import Scenario
 from . import dynamics as stage_dynamics
-from .al import Constraints, Multipliers, SolverState, violation
+from .al import Multipliers, SolverState, violation
 from .options import SolverOptions
 from .reason import final_status
 from .solution import Solution
@@ -57,7 +57,6 @@ def _steps_program(scen: Scenario, dyn, carry, stop_at, opts: SolverOptions):
 
 
 def _rollout_program(scen: Scenario, dyn, te, v):
-    n = n_dof(scen)
     x0 = jnp.concatenate([start_state(scen), jnp.reshape(te, (1,)), stage_dynamics.start_extra(dyn, v.dtype)])
     return stage_dynamics.rollout(dyn, x0, v)
 
