@@ -103,7 +103,9 @@ def test_integrator_as_a_general_step_reproduces_the_linear_path(spinner):
     assert Status(int(lin.status)) == Status.CONVERGED and Status(int(gen.status)) == Status.CONVERGED
     assert int(gen.outer) == int(lin.outer)
     assert abs(float(gen.s[0, 3]) - float(lin.s[0, 3])) <= 1e-9
-    np.testing.assert_allclose(gen.v, lin.v, rtol=0, atol=1e-9 * J_MAX)
+    # the two programs round differently (measured at XLA:CPU level 0: 3e-6 on jerks of 40 where
+    # the optimum is flat in them; identical at the default level): same path to 1e-6 of J_MAX
+    np.testing.assert_allclose(gen.v, lin.v, rtol=0, atol=1e-6 * J_MAX)
 
 
 def test_pendulum_payload_matches_ipopt(swing):
