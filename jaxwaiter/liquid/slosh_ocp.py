@@ -42,13 +42,12 @@ from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from .._pytree import pytree_dataclass, replace
 from ..dynamics.contact import contact_margins
 from ..dynamics.newton_euler import rnea_with_cups
 from ..model.cup import Cup
-from ..model.payload import mount_on_ee
+from ..model.payload import lump_cups
 from ..problem import CUP_GROUPS, physical
 from ..solver.dynamics import Nonlinear, step_of_integrator
 from .geometry import PAPER_CUP, ConicalCup
@@ -81,14 +80,8 @@ def _one_cup(cups: Cup, i: int) -> Cup:
 def lumped_scenario(fs, cup_index: int):
     """The solver's scenario: the filled scenario ``fs`` with the filled cup (a rigid body of the
     cup and the liquid at rest) fixed to the EE link instead of standing among the cups, so that
-    the torques include it and its contact rows are the slosh rows alone."""
-    c = _one_cup(fs.cups, cup_index)
-    rot, pos = np.asarray(fs.robot.tray_rot, float), np.asarray(fs.robot.tray_pos, float)
-    com_tray = np.concatenate([np.asarray(c.position[0], float), [float(c.com_height[0])]])
-    robot = mount_on_ee(fs.robot, float(c.mass[0]), pos + rot @ com_tray, rot @ np.asarray(c.inertia[0], float) @ rot.T)
-    keep = [i for i in range(fs.n_cups) if i != cup_index]
-    cups = jax.tree_util.tree_map(lambda a: a[np.asarray(keep, int)], fs.cups)
-    return replace(fs, robot=robot, cups=cups, cup_names=tuple(fs.cup_names[i] for i in keep))
+    the torques include it and its contact rows are the slosh rows alone (``lump_cups``)."""
+    return lump_cups(fs, [cup_index])
 
 
 @pytree_dataclass

@@ -8,6 +8,7 @@ into the link's axes. Inverse dynamics (motor torques) then include the body exa
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -45,3 +46,20 @@ def mount_on_ee(robot: Robot, mass: float, com, inertia) -> Robot:
         com=jnp.asarray(robot.com).at[-1].set(jnp.asarray(c)),
         inertia=jnp.asarray(robot.inertia).at[-1].set(jnp.asarray(i_new)),
     )
+
+
+def lump_cups(scenario, indices):
+    """``scenario`` with the cups ``indices`` fixed to the EE link (each a rigid body at its
+    centre of mass on the tray, ``mount_on_ee``) and removed from its cups: the torques carry
+    them exactly and they have no contact rows of their own (a problem that models their
+    contact otherwise, e.g. on a vibrating tray or with sloshing liquid, adds its own rows)."""
+    robot = scenario.robot
+    cups = scenario.cups
+    rot, pos = np.asarray(robot.tray_rot, dtype=float), np.asarray(robot.tray_pos, dtype=float)
+    lumped = sorted({int(i) for i in indices})
+    for i in lumped:
+        com_tray = np.concatenate([np.asarray(cups.position[i], dtype=float), [float(cups.com_height[i])]])
+        robot = mount_on_ee(robot, float(cups.mass[i]), pos + rot @ com_tray, rot @ np.asarray(cups.inertia[i], dtype=float) @ rot.T)
+    keep = np.asarray([i for i in range(scenario.n_cups) if i not in lumped], dtype=int)
+    return replace(scenario, robot=robot, cups=jax.tree_util.tree_map(lambda a: a[keep], cups),
+                   cup_names=tuple(scenario.cup_names[i] for i in keep))

@@ -21,8 +21,7 @@ import numpy as np
 from .._pytree import replace
 from ..dynamics import compliance as _compliance
 from ..errors import field_error
-from ..model.cup import stack_cups
-from ..model.payload import mount_on_ee
+from ..model.payload import lump_cups
 from . import dynamics as stage_dynamics
 from .al import Multipliers, violation
 from .init import initial_guess
@@ -34,13 +33,7 @@ from .status import Status
 def motor_scenario(scenario):
     """``scenario`` with its cups as rigid bodies on the tray (in the torque rows) and no cup
     rows: the problem of the motor motion, to which the link-side cup rows are added."""
-    robot = scenario.robot
-    cups = scenario.cups
-    for i in range(scenario.n_cups):
-        com = np.asarray(robot.tray_pos) + np.asarray(robot.tray_rot) @ np.array([*np.asarray(cups.position[i]), float(cups.com_height[i])])
-        rot = np.asarray(robot.tray_rot)
-        robot = mount_on_ee(robot, float(cups.mass[i]), com, rot @ np.asarray(cups.inertia[i]) @ rot.T)
-    return replace(scenario, robot=robot, cups=stack_cups([]), cup_names=(), compliance=None)
+    return replace(lump_cups(scenario, range(scenario.n_cups)), compliance=None)
 
 
 class CompliantResult(NamedTuple):
