@@ -19,6 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._pytree import replace
+from .._xla import jit as xla_jit
 from ..dynamics import compliance as _compliance
 from ..errors import field_error
 from ..model.payload import lump_cups
@@ -53,10 +54,10 @@ class CompliantResult(NamedTuple):
     """Final time of the (slowed) start."""
 
 
-_ip = jax.jit(lambda scen, dyn, s0, v0, lam0, opts: interior_point(scen, s0, v0, lam0, 1.0, opts, dyn=dyn), static_argnums=5)
+_ip = xla_jit(lambda scen, dyn, s0, v0, lam0, opts: interior_point(scen, s0, v0, lam0, 1.0, opts, dyn=dyn), static_argnums=5)
 
 
-@jax.jit
+@xla_jit
 def _start_rows(scen, dyn, s, v):
     s = stage_dynamics.rollout(dyn, s[0], v)
     c = stage_constraints(scen, s, v, dyn)
@@ -100,7 +101,7 @@ def solve_compliant(scenario, options: SolverOptions | None = None, *, complianc
     opts = options or SolverOptions()
     dyn = _compliance.compliant_dynamics(scenario, comp)
     if start is None:
-        g = jax.jit(initial_guess)(scenario)
+        g = xla_jit(initial_guess)(scenario)
         start = (g.s, g.v)
     s0, v0 = feasible_start(scenario, dyn, *start)
     motor = motor_scenario(scenario)
