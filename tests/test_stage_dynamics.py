@@ -138,10 +138,13 @@ def test_kkt_of_a_plain_lagrangian_at_the_pendulum_optimum(swing, spinner):
     z = st.lam
 
     def roll(v, te):
-        s = [jnp.concatenate([jnp.zeros(3), te[None], jnp.zeros(2)])]
-        for k in range(N):
-            s.append(_pendulum_step(s[-1], v[k], jnp.array([G_L, DAMPING, R_L])))
-        return jnp.stack(s)
+        s0 = jnp.concatenate([jnp.zeros(3), te[None], jnp.zeros(2)])
+
+        def one(x, vk):
+            x1 = _pendulum_step(x, vk, jnp.array([G_L, DAMPING, R_L]))
+            return x1, x1
+
+        return jnp.concatenate([s0[None], jax.lax.scan(one, s0, v)[1]], axis=0)
 
     def lagrangian(v, te):
         node, interval, terminal = _plain_rows(roll(v, te), v)
