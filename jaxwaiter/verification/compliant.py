@@ -57,21 +57,18 @@ def compliant_arm_model(scenario, compliance, timestep: float):
         b.explicitinertial = True
     K = np.asarray(compliance.stiffness, dtype=float)
     D = np.asarray(compliance.damping, dtype=float)
-    for i, name in enumerate(names):
-        a = spec.add_actuator()
-        a.name = f"spring_{name}"
-        a.target = name
-        a.trntype = mujoco.mjtTrn.mjTRN_JOINT
-        a.set_to_position(kp=float(K[i]))
-        a.ctrllimited = False
-        a.forcelimited = False
-        a = spec.add_actuator()
-        a.name = f"damper_{name}"
-        a.target = name
-        a.trntype = mujoco.mjtTrn.mjTRN_JOINT
-        a.set_to_velocity(kv=float(D[i]))
-        a.ctrllimited = False
-        a.forcelimited = False
+    for i, name in enumerate(names):  # K (q_m - q_l) + D (q_m' - q_l'): a spring and a damper per joint
+        for kind in ("spring", "damper"):
+            a = spec.add_actuator()
+            a.name = f"{kind}_{name}"
+            a.target = name
+            a.trntype = mujoco.mjtTrn.mjTRN_JOINT
+            if kind == "spring":
+                a.set_to_position(kp=float(K[i]))
+            else:
+                a.set_to_velocity(kv=float(D[i]))
+            a.ctrllimited = False
+            a.forcelimited = False
     model = spec.compile()
     qadr = np.array([model.jnt_qposadr[model.joint(nm).id] for nm in names])
     dadr = np.array([model.jnt_dofadr[model.joint(nm).id] for nm in names])
