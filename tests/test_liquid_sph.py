@@ -190,3 +190,53 @@ def test_vmap_over_fillings_equals_single_runs():
 def test_bad_fill_height_is_a_clear_error():
     with pytest.raises(ValueError, match="filling height"):
         geometry.cup_fluid(geometry.PAPER_CUP, 0.1, 0.003)
+
+
+def _block_2d(dx, n, spacing, x0=0.0):
+    g = np.arange(n) * spacing * dx + 0.5 * dx
+    return np.stack(np.meshgrid(g + x0, g, indexing="ij"), -1).reshape(-1, 2)
+
+
+def test_fluid_leaving_the_grid_box_is_lost_not_piled_into_edge_cells():
+    """A 2-D block of 100 particles (dx = 5 mm) falls freely at 100 m/s^2 out of the bottom
+    of the grid's box. Each particle is removed when it crosses the box (lost_time = the
+    free-fall time sqrt(2 (y0 - y_box) / 100) within 1 %), is not counted as a spill, and no
+    list overflows and no list is built once all are gone. Kept and clipped into the bottom
+    row of cells (about 25 particles per cell against 21 slots), they overflowed it."""
+    dx = 0.005
+    fluid = _block_2d(dx, 10, 1.0)
+    wall = np.column_stack([np.full(6, 0.2), np.arange(6) * dx])  # a few walls, far away
+    par = sph.SPHParams(dx=dx, c0=10.0, alpha=0.1)
+    sy = sph.make_system(geometry.Particles(fluid, wall, 1000.0 * dx * dx, dx), par, lower=(-0.02, -0.02),
+                         upper=(0.25, 0.08), gravity=0.0)  # at rest density: no pressure in free fall
+    res = jax.jit(sph.simulate, static_argnums=(3, 4))(par, sy, motion.at_rest(2, gravity=[0.0, -100.0]), 40, 10)
+    lost = np.asarray(res.state.lost_time)[:100]
+    assert np.all(np.isfinite(lost)) and not np.any(np.asarray(res.state.active)[:100])
+    assert int(res.records.n_lost[-1]) == 100 and int(res.records.n_spilled[-1]) == 0
+    t_fall = np.sqrt(2.0 * (fluid[:, 1] + 0.02) / 100.0)
+    np.testing.assert_allclose(lost, t_fall, rtol=0.01)
+    assert not bool(jnp.any(res.records.overflow))
+    assert int(res.records.rebuilds[-1]) == 0
+
+
+def test_overflow_and_needed_sizes_are_reported_per_member_of_a_stack():
+    """Two 2-D systems stacked: one on the lattice, one with the same 100 particles packed at
+    half the spacing (4x the number density, more neighbours than a list holds). Only the
+    packed one reports overflow, and the needed list length (Records.peak; cells large enough
+    for it to be exact) equals the brute-force largest neighbour count within 2h + skin."""
+    dx = 0.005
+    wall = np.column_stack([np.full(6, 0.2), np.arange(6) * dx])
+    par = sph.SPHParams(dx=dx, c0=10.0, alpha=0.1)
+    blocks = [_block_2d(dx, 10, 1.0), _block_2d(dx, 10, 0.5, x0=0.01)]
+    systems = [sph.make_system(geometry.Particles(f, wall, 1000.0 * dx * dx, dx), par, lower=(-0.02, -0.02),
+                               upper=(0.25, 0.08), fill_height=0.05, max_per_cell=200) for f in blocks]
+    res = jax.jit(sph.simulate, static_argnums=(3, 4))(par, sph.stack_systems(systems), motion.at_rest(2), 1, 1)
+    over = np.asarray(res.records.overflow)[:, 0]
+    assert not over[0] and over[1]
+    radius = 2.0 * float(par.h) * (1.0 + par.skin)
+    for i, f in enumerate(blocks):
+        x = np.concatenate([f, wall])
+        dist = np.linalg.norm(f[:, None] - x[None], axis=-1)
+        brute = int(((dist < radius).sum(axis=1) - 1).max())  # itself excluded
+        assert int(np.asarray(res.records.peak)[i, 0, 0]) == brute
+    assert brute > systems[1].grid.max_neighbors

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import curve_fit
 
 
 def damped_sine_frequency(t, y) -> float:
     """Frequency (Hz) of y(t) ~ c + A exp(-lam t) cos(2 pi f t + phi), fitted by least squares
     (initial f from the extrema spacing). Raises ValueError when y does not oscillate."""
+    from scipy.optimize import curve_fit  # only this fit needs SciPy; the SPH runs without it
+
     t = np.asarray(t, float)
     y = np.asarray(y, float)
     yc = y - y.mean()

@@ -104,7 +104,9 @@ def search(grid: Grid, table: CellTable, x, q, q_on, radius, max_neighbors: int,
     """Neighbours of the query points q [Q, d] (rows with ``q_on`` [Q] False stay empty)
     among the particles x [n, d] of ``table`` within ``radius``, excluding the particle
     ``self_index`` [Q] of each row; returns (list [Q, max_neighbors] int32 with sentinel n,
-    overflow [] bool: a list or a cell was too short)."""
+    overflow [] bool: a list or a cell was too short, peak [2] int32: the longest list and
+    the fullest cell this search needed; the list length is exact when no cell overflowed,
+    a lower bound otherwise)."""
     n, d = x.shape
     kc, kn = grid.max_per_cell, int(max_neighbors)
     ncell = grid.n_cells
@@ -124,15 +126,16 @@ def search(grid: Grid, table: CellTable, x, q, q_on, radius, max_neighbors: int,
         ok = valid & (j != si) & (r2 < radius * radius) & ai
         pos = jnp.cumsum(ok.astype(jnp.int32)) - 1
         out = jnp.full(kn, n, jnp.int32).at[jnp.where(ok, pos, kn)].set(j, mode="drop")
-        return out, jnp.sum(ok) > kn
+        return out, jnp.sum(ok).astype(jnp.int32)
 
-    idx, over = jax.vmap(one)(_cell_coords(grid, q), q, q_on, own)
-    return idx, jnp.any(over) | jnp.any(table.counts[:ncell] > kc)
+    idx, count = jax.vmap(one)(_cell_coords(grid, q), q, q_on, own)
+    peak = jnp.stack([jnp.max(count, initial=0), jnp.max(table.counts[:ncell], initial=0)]).astype(jnp.int32)
+    return idx, (peak[0] > kn) | (peak[1] > kc), peak
 
 
 def neighbor_list(grid: Grid, x, active, radius) -> NeighborList:
     """Neighbours j != i of every particle i with |x_i - x_j| < radius (active ones only)."""
     p = x.shape[0]
-    idx, over = search(grid, cell_table(grid, x, active), x, x, active, radius, grid.max_neighbors,
-                       jnp.arange(p, dtype=jnp.int32))
+    idx, over, _peak = search(grid, cell_table(grid, x, active), x, x, active, radius, grid.max_neighbors,
+                              jnp.arange(p, dtype=jnp.int32))
     return NeighborList(idx, over)

@@ -23,6 +23,10 @@ Method (one concept each, all standard):
   the rim (z >= h_cup); its time, world position and world velocity are recorded, it is
   removed from the simulation, and its landing point follows from a ballistic flight to the
   ground plane z_world = ``ground`` (``landing_points``).
+- Lost: a fluid particle that leaves the neighbour grid's box by any other way (through a
+  wall, or up out of the box) is removed too and its time recorded (``lost_time``); it is no
+  spill. Kept, it would fall forever: its speed would force a list build every step or two,
+  and clipped into the box's edge cells it would fill them until they overflow.
 
 float32: the SPH runs in float32 on purpose (GPU throughput; memory). Positions live in a
 0.1 m box, so float32 resolves 1e-8 m, far below dx ~ 1e-3 m; the method's own errors (weak
@@ -113,7 +117,8 @@ class System:
 class SPHState(NamedTuple):
     """Evolving state: positions ``x`` [P, d], velocities ``v`` [P, d] (container frame),
     densities ``rho`` [P], ``active`` [P] (fluid still in the cup, and walls), spill records
-    ``spill_time`` [P] (inf if not spilled), ``spill_pos`` / ``spill_vel`` [P, d] (world)."""
+    ``spill_time`` [P] (inf if not spilled), ``spill_pos`` / ``spill_vel`` [P, d] (world),
+    ``lost_time`` [P] (when the particle left the grid's box other than over the rim; inf if not)."""
 
     x: Any
     v: Any
@@ -122,6 +127,7 @@ class SPHState(NamedTuple):
     spill_time: Any
     spill_pos: Any
     spill_vel: Any
+    lost_time: Any
 
 
 class Records(NamedTuple):
@@ -129,9 +135,13 @@ class Records(NamedTuple):
     highest fluid particle ``z_max`` [B] (m, C frame), its height at the wall ``z_wall`` [B]
     (highest fluid particle within 1.5 dx of the wall), particles spilled so far
     ``n_spilled`` [B], largest speed ``v_max`` [B] (m/s), neighbour overflow ``overflow`` [B]
-    (a list used in the block was too short: results not to be used), largest first
-    coordinate of a fluid particle ``x_front`` [B] (m, e.g. a dam-break front), and the
-    neighbour-list builds in the block ``rebuilds`` [B]."""
+    (a list used in the block was too short: results not to be used; per member of a stack),
+    largest first coordinate of a fluid particle ``x_front`` [B] (m, e.g. a dam-break front),
+    the neighbour-list builds in the block ``rebuilds`` [B], the particles lost so far
+    ``n_lost`` [B] (left the grid's box other than over the rim), and ``peak`` [B, 4] the
+    largest sizes the block's builds needed: fluid list, wall list, grid cell, wet walls
+    (compare with ``Grid.max_neighbors``, ``max_wall_neighbors``, ``max_per_cell``,
+    ``max_wet_walls``)."""
 
     t: Any
     com: Any
@@ -142,6 +152,8 @@ class Records(NamedTuple):
     overflow: Any
     x_front: Any
     rebuilds: Any
+    n_lost: Any
+    peak: Any
 
 
 class SPHResult(NamedTuple):
@@ -174,14 +186,19 @@ def make_system(particles: Particles, params: SPHParams, *, lower, upper, gravit
                 fill_height: float | None = None, cup: ConicalCup | None = None, n_fluid_max: int | None = None,
                 max_per_cell: int | None = None, max_neighbors: int | None = None,
                 max_wall_neighbors: int | None = None, max_wet_walls: int | None = None,
-                dtype=jnp.float32) -> System:
+                capacity: float = 1.0, dtype=jnp.float32) -> System:
     """Assemble a ``System`` from host particles. The fluid starts at hydrostatic density for
     a free surface at ``fill_height`` (default: the top fluid particle + dx/2). ``n_fluid_max``
     pads the fluid block with inactive particles so that systems of different fillings stack
     (``stack_systems``) for vmap. ``lower``/``upper``: the neighbour grid's box (C frame).
     ``max_wet_walls``: compute the wall pressure only for this many wall particles, those with
     fluid within 2h + skin at each build (default: all walls; more wet walls than this is
-    reported as overflow)."""
+    reported as overflow). List and cell sizes: by default a list holds 1.35 times, a cell
+    1.8 times the initial lattice's particles in the sphere of radius 2h + skin / in a cell
+    (the largest local compression and wall-corner crowding they allow); ``capacity``
+    multiplies both (a run that overflowed is run again with a larger one)."""
+    if not capacity > 0.0:
+        raise ValueError(f"capacity = {capacity} is invalid: > 0 (a factor on the default list and cell sizes)")
     fluid, wall = np.asarray(particles.fluid, float), np.asarray(particles.wall, float)
     d = fluid.shape[1]
     nf = len(fluid)
@@ -202,8 +219,8 @@ def make_system(particles: Particles, params: SPHParams, *, lower, upper, gravit
     h = params.h_factor * particles.dx
     radius = 2.0 * h * (1.0 + params.skin)
     dens = (radius / particles.dx) ** d
-    kc = max_per_cell or math.ceil(1.8 * dens) + 4
-    kn = max_neighbors or math.ceil((math.pi if d == 2 else 4.0 * math.pi / 3.0) * dens * 1.35) + 4
+    kc = max_per_cell or math.ceil(1.8 * capacity * dens) + 4
+    kn = max_neighbors or math.ceil((math.pi if d == 2 else 4.0 * math.pi / 3.0) * dens * 1.35 * capacity) + 4
     # a wall particle sees fluid on one side only: at most about half the sphere
     kw = max_wall_neighbors or math.ceil(0.6 * kn)
     grid = make_grid(lower, upper, radius, kc, kn, kw, max_wet_walls or 0)
@@ -230,7 +247,7 @@ def initial_state(sys: System) -> SPHState:
     inf = jnp.full(p, jnp.inf, sys.x0.dtype)
     active = sys.fluid_on | ~sys.is_fluid
     z = jnp.zeros_like(sys.x0)
-    return SPHState(sys.x0, z, sys.rho_init, active, inf, z, z)
+    return SPHState(sys.x0, z, sys.rho_init, active, inf, z, z, inf)
 
 
 def _fictitious(fs, x, v, dim: int):
@@ -247,13 +264,15 @@ class Lists(NamedTuple):
     particles (sentinel P), ``wall`` [W, Kw] fluid neighbours (sentinel Pf) of the wall
     particles ``wet`` [W] (indices into the walls, sentinel Pw; all walls unless
     ``Grid.max_wet_walls`` is set), the fluid positions ``x_ref`` [Pf, d] at the build,
-    ``overflow`` [] bool."""
+    ``overflow`` [] bool, ``peak`` [4] int32 the sizes this build needed (fluid list, wall
+    list, cell, wet walls)."""
 
     fluid: Any
     wall: Any
     wet: Any
     x_ref: Any
     overflow: Any
+    peak: Any
 
 
 def _radius(params: SPHParams):
@@ -265,20 +284,23 @@ def build_lists(params: SPHParams, sys: System, x, active) -> Lists:
     nf = sys.n_fluid
     grid, radius = sys.grid, _radius(params)
     xf, af = x[:nf], active[:nf]
-    fl, o1 = search(grid, cell_table(grid, x, active), x, xf, af, radius, grid.max_neighbors,
-                    jnp.arange(nf, dtype=jnp.int32))
+    fl, o1, p1 = search(grid, cell_table(grid, x, active), x, xf, af, radius, grid.max_neighbors,
+                        jnp.arange(nf, dtype=jnp.int32))
     xw = x[nf:]
     pw = xw.shape[0]
-    wl, o2 = search(grid, cell_table(grid, xf, af), xf, xw, jnp.ones(pw, bool), radius,
-                    grid.max_wall_neighbors)
+    wl, o2, p2 = search(grid, cell_table(grid, xf, af), xf, xw, jnp.ones(pw, bool), radius,
+                        grid.max_wall_neighbors)
     if 0 < grid.max_wet_walls < pw:
         wet = jnp.any(wl < nf, axis=1)
         idx = jnp.nonzero(wet, size=grid.max_wet_walls, fill_value=pw)[0].astype(jnp.int32)
         wl = jnp.concatenate([wl, jnp.full((1, wl.shape[1]), nf, wl.dtype)])[idx]
-        o2 = o2 | (jnp.sum(wet) > grid.max_wet_walls)
+        n_wet = jnp.sum(wet).astype(jnp.int32)
+        o2 = o2 | (n_wet > grid.max_wet_walls)
     else:
         idx = jnp.arange(pw, dtype=jnp.int32)
-    return Lists(fl, wl, idx, xf, o1 | o2)
+        n_wet = jnp.zeros((), jnp.int32)
+    peak = jnp.stack([p1[0], p2[0], jnp.maximum(p1[1], p2[1]), n_wet])
+    return Lists(fl, wl, idx, xf, o1 | o2, peak)
 
 
 def _with_sentinel(table, far, rho_col: int):
@@ -352,25 +374,36 @@ def rates(params: SPHParams, sys: System, st: SPHState, lists: Lists, fs, gravit
     return jnp.where(actf[:, None], acc, 0.0), jnp.where(actf, drho, 0.0), p_wall
 
 
+def _lost(sys: System, st: SPHState, t):
+    """Remove fluid particles outside the neighbour grid's box (``st`` holds the fluid slots)."""
+    g = sys.grid
+    lo = jnp.asarray(g.lower, st.x.dtype)
+    hi = lo + jnp.asarray(g.shape, st.x.dtype) * g.cell
+    out = st.active & jnp.any((st.x < lo[None, :]) | (st.x > hi[None, :]), axis=1)
+    return st._replace(active=st.active & ~out, lost_time=jnp.where(out, t, st.lost_time))
+
+
 def _spill(sys: System, st: SPHState, t, fs, dx):
-    """Mark fluid particles that left the cup over the rim (or through the wall); ``st``
-    holds the fluid slots."""
+    """Mark fluid particles that left the cup over the rim, then remove those that left the
+    grid's box any other way (``_lost``); ``st`` holds the fluid slots."""
     x = st.x
     dim = x.shape[1]
     if dim == 2:
-        return st
+        return _lost(sys, st, t)
     rxy = jnp.sqrt(jnp.sum(jnp.square(x[:, :2]), axis=1))
     zc = jnp.clip(x[:, 2], 0.0, sys.h_cup)
     r_in = sys.r_bottom + (sys.r_top - sys.r_bottom) * zc / sys.h_cup
     out = st.active & (rxy > r_in + 0.5 * dx) & (x[:, 2] >= sys.h_cup - 0.5 * dx)
     pos_w = fs.pos[None, :] + x @ fs.rot.T
     vel_w = fs.vel[None, :] + (jnp.cross(jnp.broadcast_to(fs.omega[None, :], x.shape), x) + st.v) @ fs.rot.T
-    return SPHState(
+    st = SPHState(
         st.x, st.v, st.rho, st.active & ~out,
         jnp.where(out, t, st.spill_time),
         jnp.where(out[:, None], pos_w, st.spill_pos),
         jnp.where(out[:, None], vel_w, st.spill_vel),
+        st.lost_time,
     )
+    return _lost(sys, st, t)
 
 
 def _fluid_part(sys: System, st: SPHState) -> SPHState:
@@ -386,11 +419,11 @@ def _full(sys: System, st: SPHState) -> SPHState:
     cat = lambda a, b: jnp.concatenate([a, b])
     return SPHState(cat(st.x, xw), cat(st.v, z), cat(st.rho, sys.rho_init[nf:]),
                     cat(st.active, jnp.ones(xw.shape[0], bool)), cat(st.spill_time, inf),
-                    cat(st.spill_pos, z), cat(st.spill_vel, z))
+                    cat(st.spill_pos, z), cat(st.spill_vel, z), cat(st.lost_time, inf))
 
 
 def _block_records(params: SPHParams, sys: System, st: SPHState, t):
-    """Records of one block from the fluid slots' state (all but overflow and rebuilds)."""
+    """Records of one block from the fluid slots' state (all but overflow, rebuilds and peak)."""
     dim = st.x.shape[1]
     fluid = st.active
     wsum = jnp.maximum(jnp.sum(fluid), 1)
@@ -408,7 +441,7 @@ def _block_records(params: SPHParams, sys: System, st: SPHState, t):
     nsp = jnp.sum(jnp.isfinite(st.spill_time))
     vmax = jnp.max(jnp.where(fluid, jnp.sqrt(jnp.sum(st.v * st.v, axis=1)), 0.0))
     xf = jnp.max(jnp.where(fluid, st.x[:, 0], -jnp.inf))
-    return t, com, zmax, zwall, nsp, vmax, xf
+    return t, com, zmax, zwall, nsp, vmax, xf, jnp.sum(jnp.isfinite(st.lost_time))
 
 
 def simulate(params: SPHParams, sys: System, motion: ContainerMotion, n_blocks: int, record_every: int = 10,
@@ -448,7 +481,7 @@ def simulate(params: SPHParams, sys: System, motion: ContainerMotion, n_blocks: 
         acc, drho, _ = rates(params, sy, st, lists, fs, gravity)
         v = st.v + dt * acc
         x = st.x + dt * jnp.where(st.active[:, None], v, 0.0)
-        st = SPHState(x, v, st.rho + dt * drho, st.active, st.spill_time, st.spill_pos, st.spill_vel)
+        st = st._replace(x=x, v=v, rho=st.rho + dt * drho)
         return _spill(sy, st, t1, fs1, params.dx)
 
     advance_b = bmap(advance, (0, 0, 0, None, None, None))
@@ -456,37 +489,42 @@ def simulate(params: SPHParams, sys: System, motion: ContainerMotion, n_blocks: 
                   (0, 0))
     records_b = bmap(lambda sy, st, t: _block_records(params, sy, st, t), (0, 0, None))
 
+    # overflow and peak sizes are kept per member of a stack (shapes [] / [4], or [nb] / [nb, 4])
     def step(c, xs):
-        st, lists, k, n_reb, over, d2max = c
+        st, lists, k, n_reb, over, peak, d2max = c
         fs, fs1, t1 = xs
         d2 = jnp.max(disp_b(st, lists))
         need = d2 > half_skin * half_skin if rebuild is None else (k > 0) & (k % rebuild == 0)
         lists = jax.lax.cond(need, lambda: build(sys, st), lambda: lists)
         d2 = jnp.where(need, 0.0, d2)
-        over = over | jnp.any(lists.overflow)
+        over = over | lists.overflow
+        peak = jnp.maximum(peak, lists.peak)
         st = advance_b(sys, st, lists, fs, fs1, t1)
-        return (st, lists, k + 1, n_reb + need.astype(jnp.int32), over, jnp.maximum(d2max, d2)), None
+        return (st, lists, k + 1, n_reb + need.astype(jnp.int32), over, peak, jnp.maximum(d2max, d2)), None
 
     def block(c, xs):
-        st, lists, k, n_reb, _over, d2max = c
-        c, _ = jax.lax.scan(step, (st, lists, k, n_reb, jnp.zeros((), bool), d2max), xs)
+        st, lists, k, n_reb, _over, _peak, d2max = c
+        # the block's flags start from the lists in use at its start
+        c, _ = jax.lax.scan(step, (st, lists, k, n_reb, lists.overflow, lists.peak, d2max), xs)
         rec = records_b(sys, c[0], xs[2][-1])
-        return c, rec + (c[4], c[3] - n_reb)
+        return c, rec + (c[4], c[3] - n_reb, c[5])
 
     st0 = bmap(lambda sy: _fluid_part(sy, initial_state(sy)), (0,))(sys)
     lists0 = build(sys, st0)
-    c0 = (st0, lists0, jnp.zeros((), jnp.int32), jnp.ones((), jnp.int32), jnp.any(lists0.overflow), jnp.zeros((), dtype))
+    c0 = (st0, lists0, jnp.zeros((), jnp.int32), jnp.ones((), jnp.int32), lists0.overflow, lists0.peak,
+          jnp.zeros((), dtype))
     c, rec = jax.lax.scan(block, c0, (now, nxt, tb))
-    st, _lists, _k, n_reb, _over, d2max = c
-    t, com, zmax, zwall, nsp, vmax, xf, overflow, reb = rec
+    st, _lists, _k, n_reb, _over, _peak, d2max = c
+    t, com, zmax, zwall, nsp, vmax, xf, n_lost, overflow, reb, peak = rec
     skin_ok = d2max <= half_skin * half_skin
     if batched:
         nb = sys.x0.shape[0]
         bc = lambda a: jnp.broadcast_to(a, (nb,) + a.shape)
         sw = lambda a: jnp.swapaxes(a, 0, 1)  # [B, nb, ...] -> [nb, B, ...]
-        records = Records(bc(t), sw(com), sw(zmax), sw(zwall), sw(nsp), sw(vmax), bc(overflow), sw(xf), bc(reb))
+        records = Records(bc(t), sw(com), sw(zmax), sw(zwall), sw(nsp), sw(vmax), sw(overflow), sw(xf), bc(reb),
+                          sw(n_lost), sw(peak))
         return SPHResult(jax.vmap(_full)(sys, st), records, bc(dt), bc(skin_ok), bc(n_reb))
-    records = Records(t, com, zmax, zwall, nsp, vmax, overflow, xf, reb)
+    records = Records(t, com, zmax, zwall, nsp, vmax, overflow, xf, reb, n_lost, peak)
     return SPHResult(_full(sys, st), records, dt, skin_ok, n_reb)
 
 

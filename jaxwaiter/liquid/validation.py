@@ -84,20 +84,24 @@ def sloshing_frequency(cup: geometry.ConicalCup, fill: float, dx: float, t_end: 
 
 
 def stack_fillings(cup: geometry.ConicalCup, fills, dx: float, par: sph.SPHParams, upper_z=None, dtype=jnp.float32,
-                   wet_wall_fraction: float | None = None):
+                   wet_wall_fraction: float | None = None, capacity: float = 1.0):
     """Systems for several filling heights padded to one particle count and stacked for vmap
     (walls up to the rim); returns (System with a leading axis, fluid counts).
+    The grid's box reaches 4 dx beyond the outer wall and, by default, 50 mm above the rim
+    (``upper_z``): fluid leaving it is lost (``sph``), so splashes above the rim stay in.
     ``wet_wall_fraction``: the wall pressure is computed for at most this fraction of the
-    wall particles (``make_system``'s ``max_wet_walls``; default all)."""
+    wall particles (``make_system``'s ``max_wet_walls``; default all). ``capacity``: factor on
+    the default list and cell sizes (``make_system``)."""
     fluids = [geometry.cup_fluid(cup, float(h), dx, float(par.rho0)) for h in fills]
     nmax = max(len(f[0]) for f in fluids)
     wall = geometry.cup_walls(cup, dx)
     r = cup.r_top + 4 * dx
-    top = cup.h_cup + 6 * dx if upper_z is None else upper_z
+    top = cup.h_cup + 0.05 if upper_z is None else upper_z
     wet = None if wet_wall_fraction is None else max(1, math.ceil(wet_wall_fraction * len(wall)))
     systems = [
         sph.make_system(geometry.Particles(f, wall, m, dx), par, lower=(-r, -r, -4 * dx), upper=(r, r, top),
-                        fill_height=float(h), cup=cup, n_fluid_max=nmax, max_wet_walls=wet, dtype=dtype)
+                        fill_height=float(h), cup=cup, n_fluid_max=nmax, max_wet_walls=wet,
+                        capacity=capacity, dtype=dtype)
         for (f, m), h in zip(fluids, fills)
     ]
     return sph.stack_systems(systems), [len(f[0]) for f in fluids]
