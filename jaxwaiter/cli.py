@@ -175,8 +175,15 @@ def _cmd_solve(args) -> int:
         _, sol, res = solve_filled(scen, sol, args.fill, args.fill_margin, options=opts)
         print(f"slosh-aware t_e {res.t_e:.6f} s, rim max {res.rim_max * 1e3:.1f} mm, violation {res.max_violation:.1e}, "
               f"kkt {res.kkt:.1e}, {res.message}")
+    compliant = scen.compliance is not None
+    if compliant:  # flexible joints: the compliance-aware optimum (solver/compliant.py)
+        scen, sol = _solve_compliant(args, scen, sol, opts)
     files = write_solution(scen, sol, args.out)
     figs = [] if args.no_plots else paper_figures(scen, sol, args.out)
+    if compliant and not args.no_plots:
+        from .plots import deflection_figure
+
+        figs.append(deflection_figure(sol, args.out))
     act = ", ".join(f"{k} {v:.0%}" for k, v in sol.active_fractions().items() if v > 0)
     print(
         f"\nstatus      {sol.message}\n"
@@ -191,6 +198,21 @@ def _cmd_solve(args) -> int:
         f"wrote       {files['json']}, {files['csv']}" + (f", {len(figs)} figures" if figs else "")
     )
     return 0 if int(sol.status) in (0, 4) else 1
+
+
+def _solve_compliant(args, scen, rigid, opts):
+    """(motor scenario, Solution) of the compliance-aware solve of a scenario with a
+    [compliance] table, after writing the rigid optimum ``rigid`` to OUT/rigid."""
+    from .io import write_solution
+    from .solver.compliant import solve_compliant
+
+    write_solution(scen, rigid, os.path.join(args.out, "rigid"))
+    print(f"rigid optimum t_e {float(rigid.t_e):.6f} s (written to {os.path.join(args.out, 'rigid')}); the scenario has a "
+          "[compliance] table: solving the compliance-aware problem (flexible joints, cup rows on the link-side tray) ...", flush=True)
+    res = solve_compliant(scen, options=opts)
+    print(f"compliance-aware optimum t_e {res.t_e:.6f} s ({res.dynamics.params.compliance.substeps} RK4 substeps): the motor "
+          "motion below, with the cups as a rigid payload in its torques; joint deflections in extra_states", flush=True)
+    return res.motor, res.solution
 
 
 def _min_friction_line(scen, sol) -> str:

@@ -82,6 +82,8 @@ def solution_to_dict(scenario, sol, out_dir: str | None = None) -> dict:
     for f in _ARRAYS:
         d[f] = _clean(getattr(sol, f))
     d["multipliers"] = {k: _clean(v) for k, v in sol.multipliers._asdict().items()}
+    if getattr(sol, "extra_states", None) is not None:  # stage dynamics' states after t_e (e.g. joint deflections)
+        d["extra_states"] = _clean(sol.extra_states)
     return d
 
 

@@ -185,6 +185,26 @@ def _cup_limit() -> dict:
     return {"ls": "--", "lw": 0.9}
 
 
+def deflection_figure(solution, out_dir: str) -> str:
+    """Write fig9_deflection.png: each joint's deflection q_motor - q_link (flexible joints,
+    ``solution.extra_states``) less its static value at the start, over time; returns the path."""
+    plt = _plt()
+    t = np.asarray(solution.time, dtype=float)
+    n = np.asarray(solution.q).shape[1]
+    delta = np.asarray(solution.extra_states, dtype=float)[:, :n]
+    fig, ax = plt.subplots(figsize=(8, 4.2), layout="constrained")
+    for j, nm in enumerate(solution.joint_names):
+        ax.plot(t, 1e3 * (delta[:, j] - delta[0, j]), marker=".", label=nm)
+    ax.set(xlabel="time t (s)", ylabel="deflection change (mrad)", title="Joint deflection q_motor - q_link (less the start's static sag)")
+    ax.grid(alpha=0.3)
+    _legend_right(ax)
+    os.makedirs(out_dir, exist_ok=True)
+    path = os.path.join(out_dir, "fig9_deflection.png")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def paper_figures(scenario, solution, out_dir: str) -> list[str]:
     """Write the PNG files of ``figures`` (fig3_joints.png ... fig7_tip_twist.png) into
     ``out_dir``; returns the paths."""

@@ -5,11 +5,11 @@ rigid replay. Prints a table and writes JSON plus a markdown table.
 
     python scripts/compliance_check.py [--N 40] [--scenario paper_compliant] [--out benchmarks/compliance_cpu_DATE]
 
-The compliance-aware solve starts from the rigid optimum, slowed down until every link-side
-row holds (``solver.compliant.feasible_start``). Measured on paper_compliant at N = 30 (CPU): no
-slowed rigid optimum is strictly feasible on the compliant dynamics (the link-side rows of the
-soft, lightly damped wrist stay violated), so the solve stops at its start with a RuntimeError
-that names the largest row; the table is written only where both solves ran.
+The compliance-aware solve (``solver.compliant.solve_compliant``, through ``jaxwaiter.solve``)
+starts from the default initial guess of the motor problem, slowed down until every link-side
+row holds strictly (a slowed rigid optimum is no start: it tilts the tray, and slowed down its
+cups slip on the tilted tray). The residual vibration is measured twice: the row's modal bound
+(undamped) and MuJoCo's largest linear acceleration of the tray origin after the stop.
 """
 
 from __future__ import annotations
@@ -39,23 +39,23 @@ def main() -> None:
 
     import jaxwaiter as jw
     from jaxwaiter.dynamics import compliance as C
+    from jaxwaiter.dynamics.kinematics import tray_pose
     from jaxwaiter.scenario.scenario import load_scenario
     from jaxwaiter.solver.compliant import link_rows, motor_trajectory, solve_compliant
     from jaxwaiter.verification.compliant import verify_compliant
 
     scen = load_scenario(args.scenario).replace(N=args.N)
     comp = scen.compliance
-    n = scen.robot.n_joints
     rigid_scen = scen.replace(compliance=None)
     t0 = time.perf_counter()
     rigid = jw.solve(rigid_scen)
     t_rigid_solve = time.perf_counter() - t0
-    start = (jnp.asarray(np.asarray(rigid.s)), jnp.asarray(np.asarray(rigid.v))) if hasattr(rigid, "s") else None
     t0 = time.perf_counter()
-    res = solve_compliant(scen, start=start)
+    res = solve_compliant(scen)
     t_flex_solve = time.perf_counter() - t0
-    rows = np.asarray(link_rows(res, n))
-    flex_traj = SimpleNamespace(**motor_trajectory(res, n))
+    sol = res.solution
+    rows = np.asarray(link_rows(res))
+    flex_traj = SimpleNamespace(**motor_trajectory(res))
 
     rep_rigid = verify_compliant(scen, rigid, comp)
     rep_flex = verify_compliant(scen, flex_traj, comp)
@@ -69,6 +69,14 @@ def main() -> None:
     rows_rigid = np.asarray(jax.vmap(lambda x: C.node_rows(x, dyn.params))(ss))
     k = scen.n_cups
 
+    def residual(rep):
+        """The tray's largest linear acceleration after the stop in the MuJoCo replay (m/s^2)."""
+        t = rep["time"]
+        dt = t[1] - t[0]
+        pos = np.asarray(jax.jit(jax.vmap(lambda q: tray_pose(scen.robot, q).pos))(jnp.asarray(rep["q_link"])))
+        acc = (pos[2:] - 2 * pos[1:-1] + pos[:-2]) / dt**2
+        return float(np.max(np.linalg.norm(acc[t[1:-1] > rep["t_e"] + dt], axis=1)))
+
     out = {
         "scenario": args.scenario, "N": args.N, "machine": platform.processor() or platform.machine(),
         "commit": subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip(),
@@ -81,14 +89,15 @@ def main() -> None:
                   "tilt_deg_compliant_replay": rep_rigid["tilt_deg"].tolist(),
                   "link_slip_row_max": float(np.max(rows_rigid[:, k : 2 * k])),
                   "residual_acc_bound": float((rows_rigid[-1, -1] + 1.0) * float(comp.residual_acc_max)),
-                  "max_deflection_rad": rep_rigid["max_deflection"]},
-        "compliant": {"t_e": res.t_e, "status": res.status.name, "violation": res.violation, "solve_s": t_flex_solve,
-                      "start_t_e": res.start_t_e, "outer": int(res.state.outer),
+                  "residual_acc_mujoco": residual(rep_rigid), "max_deflection_rad": rep_rigid["max_deflection"]},
+        "compliant": {"t_e": res.t_e, "status": str(sol.status), "message": sol.message, "violation": float(sol.max_violation),
+                      "kkt": float(sol.kkt), "solve_s": t_flex_solve, "substeps": int(dyn.params.compliance.substeps),
+                      "iterations": int(sol.outer_iterations), "reason": sol.reason,
                       "slip_mm_compliant_replay": rep_flex["slip_mm"].tolist(),
                       "tilt_deg_compliant_replay": rep_flex["tilt_deg"].tolist(),
                       "link_slip_row_max": float(np.max(rows[:, k : 2 * k])),
                       "residual_acc_bound": float((rows[-1, -1] + 1.0) * float(comp.residual_acc_max)),
-                      "max_deflection_rad": rep_flex["max_deflection"]},
+                      "residual_acc_mujoco": residual(rep_flex), "max_deflection_rad": rep_flex["max_deflection"]},
     }
     out["price_s"] = out["compliant"]["t_e"] - out["rigid"]["t_e"]
     with open(args.out + ".json", "w") as f:
@@ -101,12 +110,15 @@ def main() -> None:
         f"Stiffness {out['stiffness']} N m/rad, damping {out['damping']} N m s/rad, natural frequencies at q0 "
         f"{fmt(out['natural_frequencies_hz_q0'])} Hz; residual limit {out['residual_acc_max']} m/s^2.",
         "",
-        "| plan | t_e (s) | status | slip, rigid replay (mm) | slip, compliant replay (mm) | link slip row max | residual acc bound (m/s^2) |",
-        "|---|---|---|---|---|---|---|",
+        "| plan | t_e (s) | status | slip, rigid replay (mm) | slip, compliant replay (mm) | link slip row max | residual acc bound (m/s^2) | residual acc, MuJoCo (m/s^2) |",
+        "|---|---|---|---|---|---|---|---|",
         f"| rigid optimum | {r['t_e']:.4f} | {r['status']} | {fmt(r['slip_mm_rigid_replay'])} | {fmt(r['slip_mm_compliant_replay'])} | "
-        f"{r['link_slip_row_max']:+.3f} | {r['residual_acc_bound']:.3f} |",
+        f"{r['link_slip_row_max']:+.3f} | {r['residual_acc_bound']:.3f} | {r['residual_acc_mujoco']:.3f} |",
         f"| compliance-aware optimum | {c['t_e']:.4f} | {c['status']} | | {fmt(c['slip_mm_compliant_replay'])} | "
-        f"{c['link_slip_row_max']:+.3f} | {c['residual_acc_bound']:.3f} |",
+        f"{c['link_slip_row_max']:+.3f} | {c['residual_acc_bound']:.3f} | {c['residual_acc_mujoco']:.3f} |",
+        "",
+        f"Compliance-aware solve: {c['message']} ({c['iterations']} iterations, {c['substeps']} RK4 substeps, "
+        f"violation {c['violation']:.1e}, KKT {c['kkt']:.1e}, {c['solve_s']:.0f} s with compiles).",
         "",
         f"Price of compliance awareness: {out['price_s']:+.4f} s ({100 * out['price_s'] / r['t_e']:+.1f} %).",
     ]

@@ -89,21 +89,44 @@ def test_paper_table_frequencies_in_the_stated_band():
 
 
 SPIN_N, SPIN_K, SPIN_D, SPIN_A = 16, 40.0, 0.2, 0.6
+SPIN_TOML = """name = "flex_spinner"
+[robot]
+file = "spinner.urdf"
+ee_link = "plate"
+limits = {{ qddd_max = [60.0] }}
+[tray]
+extent = [-0.1, 0.1, -0.1, 0.1]
+[[cups]]
+position = [0.0, 0.0]
+mass = 0.2
+footprint_radius = 0.03
+mu0 = 0.5
+height = 0.05
+[start]
+q = [0.0]
+[goal]
+q = [1.5]
+[ocp]
+N = {N}
+k = 0.0
+[compliance]
+stiffness = {K}
+damping = {D}
+residual_acc_max = {A}
+"""
 
 
 @pytest.fixture(scope="module")
 def spinner_solve(tmp_path_factory):
     """One joint (inertia 0.011 kg m^2 + the cup on a 0.3 m lever), a soft joint (about 5 Hz
-    with the cup), a cup at mu0 = 0.5 and a residual acceleration limit of 0.6 m/s^2."""
+    with the cup), a cup at mu0 = 0.5 and a residual acceleration limit of 0.6 m/s^2; the
+    scenario file's path and the solve."""
     tmp = tmp_path_factory.mktemp("flex")
     (tmp / "spinner.urdf").write_text(SPINNER.format(vel=3.0, radius=0.3))
-    cup = {"position": [0.0, 0.0], "mass": 0.2, "footprint_radius": 0.03, "mu0": 0.5, "height": 0.05}
-    scen = scenario_from_dict({"robot": {"file": str(tmp / "spinner.urdf"), "ee_link": "plate", "limits": {"qddd_max": [60.0]}},
-                               "tray": {"extent": [-0.1, 0.1, -0.1, 0.1]}, "cups": [cup], "start": {"q": [0.0]},
-                               "goal": {"q": [1.5]}, "ocp": {"N": SPIN_N, "k": 0.0},
-                               "compliance": {"stiffness": SPIN_K, "damping": SPIN_D, "residual_acc_max": SPIN_A}},
-                              base_dir=str(tmp))
-    return scen, solve_compliant(scen, SolverOptions())
+    path = tmp / "flex_spinner.toml"
+    path.write_text(SPIN_TOML.format(N=SPIN_N, K=SPIN_K, D=SPIN_D, A=SPIN_A))
+    scen = load_scenario(str(path))
+    return scen, solve_compliant(scen, SolverOptions()), path
 
 
 def test_compliance_aware_solve_holds_its_rows_in_a_mujoco_replay(spinner_solve):
@@ -112,13 +135,14 @@ def test_compliance_aware_solve_holds_its_rows_in_a_mujoco_replay(spinner_solve)
     motion the cup's friction demand (tangential over normal contact force of the rigidly
     carried cup, the slip row's physics) stays below mu0 within 2 %, and the plate's
     acceleration after the stop below the residual limit (the bound neglects damping)."""
-    scen, res = spinner_solve
-    assert res.status == Status.CONVERGED and res.violation <= 1e-6
-    rows = np.asarray(link_rows(res, 1))
+    scen, res, _ = spinner_solve
+    sol = res.solution
+    assert int(sol.status) == Status.CONVERGED and float(sol.max_violation) <= 1e-6
+    rows = np.asarray(link_rows(res))
     assert np.max(rows) <= 1e-6
-    c = stage_constraints(motor_scenario(scen), res.state.s, res.state.v, res.dynamics)
+    c = stage_constraints(motor_scenario(scen), jnp.asarray(res.states), jnp.asarray(sol.v), res.dynamics)
     assert max(float(jnp.max(c.node)), float(jnp.max(c.interval))) >= -1e-3  # time-optimal: some row is active
-    tr = motor_trajectory(res, 1)
+    tr = motor_trajectory(res)
     traj = R.Trajectory(*(jnp.asarray(tr[k]) for k in ("time", "q", "qd", "qdd", "u")))
     dt, settle = 2e-4, 0.1
     t = np.arange(int((settle + res.t_e + 2.0) / dt)) * dt
@@ -132,3 +156,23 @@ def test_compliance_aware_solve_holds_its_rows_in_a_mujoco_replay(spinner_solve)
     g = 9.81
     demand = a_tray[during] / g  # |f_t| / f_z of a cup rigidly carried on the level plate
     assert np.max(demand) <= 0.5 * 1.02, np.max(demand)
+
+
+def test_cli_solve_runs_the_compliance_aware_problem(spinner_solve, tmp_path, capsys):
+    """``jaxwaiter solve`` on a scenario with a [compliance] table: the rigid optimum in
+    OUT/rigid, the compliance-aware one (the same t_e as ``solve_compliant``, slower than the
+    rigid one) in OUT with its deflection states, and the summary says so."""
+    import json
+
+    from jaxwaiter.cli import main
+
+    _, res, path = spinner_solve
+    out = tmp_path / "out"
+    assert main(["solve", str(path), "--out", str(out), "--quiet", "--no-plots"]) == 0
+    text = capsys.readouterr().out
+    assert "compliance-aware optimum" in text
+    flex = json.loads((out / "solution.json").read_text())
+    rigid = json.loads((out / "rigid" / "solution.json").read_text())
+    assert abs(flex["t_e"] - res.t_e) <= 1e-9 * res.t_e
+    assert flex["t_e"] > rigid["t_e"]
+    assert np.allclose(flex["extra_states"], np.asarray(res.solution.extra_states))

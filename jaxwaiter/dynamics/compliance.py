@@ -15,7 +15,7 @@ c = k / N at node k) that marks the goal node:
   s = (q_m, q_m', q_m'', t_e, delta [n], delta' [n], c)     [5n + 2]
 
 The step: the triple integrator exact (``step_of_integrator``); the deflection by ``substeps``
-RK4 steps per interval of delta'' = q_m'' - t_e^2 M^-1 (K delta + D delta' / t_e - h(q_l, q_l'/t_e)),
+(``Compliance.substeps``, resolved before the step is built) RK4 steps per interval of delta'' = q_m'' - t_e^2 M^-1 (K delta + D delta' / t_e - h(q_l, q_l'/t_e)),
 the motor state at each stage the exact polynomial of the interval, h at every stage, M at the
 link pose at the interval's start (held over the interval: M changes over an interval by
 the arm's motion in 1 / N of t_e; the deflection against C MuJoCo in tests/test_compliance.py).
@@ -39,6 +39,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._pytree import pytree_dataclass, static_field
+from ..errors import field_error
 from ..model.cup import Cup
 from ..model.robot import Robot
 from .contact import contact_margins
@@ -56,8 +57,9 @@ class Compliance:
     """[n] damping D across each joint's spring (N m s/rad, >= 0)."""
     residual_acc_max: Any
     """[] the largest amplitude of the cups' linear acceleration after the stop (m/s^2, > 0)."""
-    substeps: int = static_field(default=6)
-    """RK4 steps per shooting interval for the deflection."""
+    substeps: int | None = static_field(default=None)
+    """RK4 steps per shooting interval for the deflection (None: chosen by the solve from its
+    start's final time, ``solver.compliant.auto_substeps``)."""
 
 
 @pytree_dataclass
@@ -242,8 +244,11 @@ def compliant_dynamics(scenario, compliance: Compliance | None = None):
 
     compliance = compliance if compliance is not None else scenario.compliance
     n = scenario.robot.n_joints
+    if compliance.substeps is None:
+        raise field_error("compliance.substeps", None, "an integer in [1, 64] (solver.compliant.compliant_problem chooses one)")
     return Nonlinear(step=step, params=flex_params(scenario, compliance), n_extra=2 * n + 1,
-                     start_extra=jnp.asarray(start_extra(scenario, compliance)), node_rows=node_rows)
+                     start_extra=jnp.asarray(start_extra(scenario, compliance)), node_rows=node_rows,
+                     row_names=tuple(node_row_names(scenario.cup_names)))
 
 
 def natural_frequencies(scenario, compliance: Compliance, q_l=None) -> np.ndarray:

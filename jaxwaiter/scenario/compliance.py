@@ -4,7 +4,7 @@
     stiffness = [1.5e5, 2.0e5, 5.0e4, 1500, 1000, 500]   # N m/rad per joint (or one number for all)
     damping = [200, 300, 40, 1.5, 1.0, 0.5]              # N m s/rad per joint (or one number)
     residual_acc_max = 0.5                               # m/s^2, the cups' acceleration after the stop
-    substeps = 6                                         # RK4 steps per interval (optional)
+    substeps = 12                                        # RK4 steps per interval (optional; default: chosen by the solve)
 """
 
 from __future__ import annotations
@@ -48,13 +48,16 @@ def parse_compliance(table, n: int) -> Compliance | None:
     a = table["residual_acc_max"]
     if isinstance(a, bool) or not isinstance(a, (int, float)) or not np.isfinite(a) or a <= 0:
         raise field_error("compliance.residual_acc_max", a, "a finite acceleration > 0 (m/s^2)")
-    sub = table.get("substeps", 6)
-    if isinstance(sub, bool) or not isinstance(sub, int) or not 1 <= sub <= 64:
+    sub = table.get("substeps")
+    if sub is not None and (isinstance(sub, bool) or not isinstance(sub, int) or not 1 <= sub <= 64):
         raise field_error("compliance.substeps", sub, "an integer in [1, 64] (RK4 steps per interval)")
     return Compliance(stiffness=jnp.asarray(k), damping=jnp.asarray(d), residual_acc_max=jnp.asarray(float(a)), substeps=sub)
 
 
 def compliance_to_dict(c: Compliance) -> dict:
     """The ``[compliance]`` table of a ``Compliance``."""
-    return {"stiffness": np.asarray(c.stiffness).tolist(), "damping": np.asarray(c.damping).tolist(),
-            "residual_acc_max": float(c.residual_acc_max), "substeps": int(c.substeps)}
+    out = {"stiffness": np.asarray(c.stiffness).tolist(), "damping": np.asarray(c.damping).tolist(),
+           "residual_acc_max": float(c.residual_acc_max)}
+    if c.substeps is not None:
+        out["substeps"] = int(c.substeps)
+    return out

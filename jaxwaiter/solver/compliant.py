@@ -1,34 +1,37 @@
 """The time-optimal waiter motion of an arm with flexible joints (``dynamics.compliance``).
 
-The interior point (``ip.interior_point``) runs on the stage dynamics of the compliant joints,
-with the problem's own rows of the motor motion (joint, speed, acceleration, jerk and torque
-limits; the torque rows with the cups as a rigid payload on the tray, the rigid-arm torques of
-the motor motion) and the cup conditions evaluated on the link-side tray motion instead of the
-motor's, plus the residual vibration row at the goal (``compliance.node_rows``).
+The problem is the motor motion's (``motor_scenario``: joint, speed, acceleration, jerk and
+torque limits, the torque rows with the cups as a rigid payload on the tray) on the stage
+dynamics of the compliant joints, whose node rows are the cup conditions of the link-side tray
+motion and the residual vibration at the goal (``compliance.node_rows``). It is solved by the
+main front end, ``jaxwaiter.solve(..., dynamics=...)`` (``staged.py``): its start (the warm
+start or the default initial guess rolled out through the compliant step, slowed down until
+strictly inside every row), interior point, post-processing and status.
 
-It starts from a given motion (say the rigid optimum) or the default initial guess, slowed
-down (t_e scaled up) until every row is strictly satisfied on the compliant dynamics.
+What is specific here: the RK4 substeps of the deflection, where the ``[compliance]`` table
+leaves them open, are chosen from the start's final time (``auto_substeps``), so that the
+slowest motion the start may try is still a stable roll-out of the stiffest mode.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any, NamedTuple
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from .._pytree import replace
-from .._xla import jit as xla_jit
 from ..dynamics import compliance as _compliance
 from ..errors import field_error
 from ..model.payload import lump_cups
-from . import dynamics as stage_dynamics
-from .al import Multipliers, violation
-from .init import initial_guess
-from .ip import interior_point, stage_constraints
 from .options import SolverOptions
-from .status import Status
+
+STABLE_STEP = 2.5
+"""The largest omega_max h of an RK4 substep allowed at the slowest start (RK4 is stable on an
+undamped oscillator up to 2 sqrt(2) = 2.83)."""
+START_SLOWDOWN = 2.0
+"""The most the front end slows a start down (``ip.interior_start_constraints``)."""
 
 
 def motor_scenario(scenario):
@@ -37,91 +40,70 @@ def motor_scenario(scenario):
     return replace(lump_cups(scenario, range(scenario.n_cups)), compliance=None)
 
 
+def auto_substeps(omega_max: float, t_e: float, N: int) -> int:
+    """The least RK4 substeps per interval with omega_max h <= ``STABLE_STEP`` at the final
+    time ``START_SLOWDOWN`` t_e (h = t_e / (N substeps)), at least 4, at most 64."""
+    return int(min(64, max(4, math.ceil(START_SLOWDOWN * t_e * omega_max / (STABLE_STEP * N)))))
+
+
 class CompliantResult(NamedTuple):
-    """A compliance-aware solve."""
+    """A compliance-aware solve: the front end's ``Solution`` and the dynamics it ran on."""
 
-    state: Any
-    """The interior point's ``SolverState`` (s [N+1, 5n+2] with the deflection states)."""
+    solution: Any
+    """``jaxwaiter.Solution`` of the motor motion (``extra_states``: deflection, rate, clock)."""
     dynamics: Any
-    """The ``dynamics.Nonlinear`` of the flexible joints."""
-    status: Status
-    """The solver's status."""
-    t_e: float
-    """Final time (s)."""
-    violation: float
-    """Largest constraint violation of the final iterate (normalised)."""
-    start_t_e: float
-    """Final time of the (slowed) start."""
+    """The ``dynamics.Nonlinear`` of the flexible joints (its substeps resolved)."""
+    motor: Any
+    """The motor scenario the solution belongs to (``motor_scenario``)."""
+
+    @property
+    def t_e(self) -> float:
+        """Final time (s)."""
+        return float(self.solution.t_e)
+
+    @property
+    def states(self):
+        """[N+1, 5n+2] the node states with the deflection states."""
+        return np.concatenate([np.asarray(self.solution.s), np.asarray(self.solution.extra_states)], axis=1)
 
 
-_ip = xla_jit(lambda scen, dyn, s0, v0, lam0, opts: interior_point(scen, s0, v0, lam0, 1.0, opts, dyn=dyn), static_argnums=5)
-
-
-@xla_jit
-def _start_rows(scen, dyn, s, v):
-    s = stage_dynamics.rollout(dyn, s[0], v)
-    c = stage_constraints(scen, s, v, dyn)
-    return s, jnp.maximum(jnp.max(c.node), jnp.max(c.interval))
-
-
-def feasible_start(scenario, dyn, s, v, factor: float = 1.1, tries: int = 40):
-    """(s [N+1, 5n+2], v) the motion (s, v) [N+1, 3n+1], [N, n] slowed by factor^i (the least
-    i) until every inequality row holds strictly on the compliant dynamics. Slowing stops where
-    an RK4 substep would exceed 2 / omega_max (the highest natural frequency at the goal): beyond
-    it the deflection's roll-out is no longer accurate."""
-    n = scenario.robot.n_joints
-    motor = motor_scenario(scenario)
-    x0 = stage_dynamics.start_extra(dyn)
-    p = dyn.params
-    te_max = 2.0 / float(jnp.max(p.omega)) * scenario.N * p.compliance.substeps
-    s = jnp.asarray(s)
-    worst = None
-    for _ in range(tries):
-        te = float(s[0, 3 * n])
-        if te > te_max:
-            break
-        full = jnp.concatenate([s, jnp.broadcast_to(x0, (s.shape[0], x0.shape[0]))], axis=1)
-        rolled, worst = _start_rows(motor, dyn, full, v)
-        if float(worst) < 0.0:
-            return rolled, v
-        s = s.at[:, 3 * n].multiply(factor)
-    raise field_error("start", None, f"a motion that slowing down to at most t_e = {te_max:.3g} s (RK4 step 2 / omega_max at "
-                      f"{p.compliance.substeps} substeps and N = {scenario.N}) makes strictly feasible on the compliant "
-                      f"dynamics; the largest row stayed {float(worst) if worst is not None else float('nan'):.3g} "
-                      "(raise compliance.substeps or N, or relax residual_acc_max)", cls=RuntimeError)
-
-
-def solve_compliant(scenario, options: SolverOptions | None = None, *, compliance=None, start=None) -> CompliantResult:
-    """Solve the waiter problem of ``scenario`` with flexible joints (its ``compliance``
-    unless given). ``start``: (s [N+1, 3n+1], v [N, n]) of a motion to start from (slowed down
-    as needed), e.g. the rigid optimum's state; default: the default initial guess."""
+def compliant_problem(scenario, compliance=None, t_e: float | None = None):
+    """(motor scenario, dynamics) of the compliance-aware problem; the substeps (where the
+    ``Compliance`` leaves them None) for a start of final time ``t_e`` (s)."""
     comp = compliance if compliance is not None else scenario.compliance
     if comp is None:
         raise field_error("compliance", None, "a [compliance] table in the scenario or a Compliance")
+    if comp.substeps is None:
+        if t_e is None:
+            raise field_error("t_e", None, "the start's final time (s), to choose compliance.substeps")
+        omega = float(np.max(_compliance.natural_frequencies(scenario, comp, scenario.qe))) * 2 * np.pi
+        comp = replace(comp, substeps=auto_substeps(omega, t_e, scenario.N))
+    return motor_scenario(scenario), _compliance.compliant_dynamics(scenario, comp)
+
+
+def solve_compliant(scenario, options: SolverOptions | None = None, *, compliance=None, init=None) -> CompliantResult:
+    """Solve the waiter problem of ``scenario`` with flexible joints (its ``compliance``
+    unless given) by ``jaxwaiter.solve`` on the compliant stage dynamics. ``init``: a
+    ``Solution`` of the motor scenario (same N) to start from; default: its default guess."""
+    from .solve import _default_start, solve
+
     opts = options or SolverOptions()
-    dyn = _compliance.compliant_dynamics(scenario, comp)
-    if start is None:
-        g = xla_jit(initial_guess)(scenario)
-        start = (g.s, g.v)
-    s0, v0 = feasible_start(scenario, dyn, *start)
-    motor = motor_scenario(scenario)
-    c0 = stage_constraints(motor, s0, v0, dyn)
-    lam0 = Multipliers(*(jnp.zeros_like(c) for c in c0))
-    st = _ip(motor, dyn, s0, v0, lam0, opts)
     n = scenario.robot.n_joints
-    viol = float(violation(stage_constraints(motor, st.s, st.v, dyn)))
-    return CompliantResult(st, dyn, Status(int(st.status)), float(st.s[0, 3 * n]), viol, float(s0[0, 3 * n]))
+    motor = motor_scenario(scenario)
+    te = float(_default_start(motor, opts)[0][0, 3 * n])
+    if init is not None:
+        te = max(te, float(np.asarray(init.s)[0, 3 * n]))
+    motor, dyn = compliant_problem(scenario, compliance, te)
+    return CompliantResult(solve(motor, options=opts, init=init, dynamics=dyn), dyn, motor)
 
 
-def link_rows(result: CompliantResult, n: int):
+def link_rows(result: CompliantResult):
     """[N+1, 4k+1] the link-side cup rows and the residual row at every node (re-evaluated)."""
     p = result.dynamics.params
-    return jax.vmap(lambda x: _compliance.node_rows(x, p))(result.state.s)
+    return jax.vmap(lambda x: _compliance.node_rows(x, p))(jax.numpy.asarray(result.states))
 
 
-def motor_trajectory(result: CompliantResult, n: int) -> dict:
+def motor_trajectory(result: CompliantResult) -> dict:
     """The planned motor trajectory: time, q, qd, qdd at the nodes, u per interval (physical)."""
-    s, v = np.asarray(result.state.s), np.asarray(result.state.v)
-    te = s[0, 3 * n]
-    N = v.shape[0]
-    return dict(time=np.linspace(0.0, te, N + 1), q=s[:, :n], qd=s[:, n : 2 * n] / te, qdd=s[:, 2 * n : 3 * n] / te**2, u=v / te**3)
+    sol = result.solution
+    return dict(time=np.asarray(sol.time), q=np.asarray(sol.q), qd=np.asarray(sol.qd), qdd=np.asarray(sol.qdd), u=np.asarray(sol.u))
