@@ -160,8 +160,9 @@ def test_compliance_aware_solve_holds_its_rows_in_a_mujoco_replay(spinner_solve)
 
 def test_cli_solve_runs_the_compliance_aware_problem(spinner_solve, tmp_path, capsys):
     """``jaxwaiter solve`` on a scenario with a [compliance] table: the rigid optimum in
-    OUT/rigid, the compliance-aware one (the same t_e as ``solve_compliant``, slower than the
-    rigid one) in OUT with its deflection states, and the summary says so."""
+    OUT/rigid, the compliance-aware one (the same t_e as ``solve_compliant``, no faster than the
+    rigid one: on this arm a motor-side limit binds both, so they agree to round-off) in OUT with
+    its deflection states, and the summary says so."""
     import json
 
     from jaxwaiter.cli import main
@@ -174,5 +175,5 @@ def test_cli_solve_runs_the_compliance_aware_problem(spinner_solve, tmp_path, ca
     flex = json.loads((out / "solution.json").read_text())
     rigid = json.loads((out / "rigid" / "solution.json").read_text())
     assert abs(flex["t_e"] - res.t_e) <= 1e-9 * res.t_e
-    assert flex["t_e"] > rigid["t_e"]
+    assert flex["t_e"] >= rigid["t_e"] * (1.0 - 1e-6)
     assert np.allclose(flex["extra_states"], np.asarray(res.solution.extra_states))
