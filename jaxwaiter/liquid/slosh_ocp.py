@@ -1,20 +1,24 @@
 """Slosh-aware time-optimal control: the filled cup's first-mode slosh states (``slosh_model``)
 as shooting states of the main solver's optimal control problem.
 
-Formulation. The node state s = (q, q', q'', t_e) [3n+1] of ``jaxwaiter.problem`` gets five
-extra states after t_e (``solver.dynamics.Nonlinear``), e = (x1 / L, y1 / L, x1' / (omega L),
-y1' / (omega L), tau) [5]: the slosh mass's displacement xs = (x1, y1) (m) and velocity (m/s) in
+Formulation. The liquid is M first-mode models (``SloshOptions``: by default the
+linear theory's frequency omega times 0.90, 0.95 and 1.0, the rim gain G the SPH-calibrated one),
+and every slosh row must hold for each of them: robust to the frequency the liquid really has.
+The node state s = (q, q', q'', t_e) [3n+1] of ``jaxwaiter.problem`` gets 4 M + 4 extra states
+after t_e (``solver.dynamics.Nonlinear``): per model j, e_j = (x1 / L, y1 / L, x1' / (omega_j L),
+y1' / (omega_j L)) [4], the slosh mass's displacement xs = (x1, y1) (m) and velocity (m/s) in
 the cup frame C, scaled by L = (h_cup - h) / G, the displacement at which the free surface at
-the wall reaches the rim (G the rim gain, h the filling height), and omega L, and the normalised
-time tau (the node's place in [0, 1]). One interval's step f(s_k, v_k):
+the wall reaches the rim (h the filling height), and omega_j L; then the specific force s / g
+[3] at the node (carried, so that each interval evaluates the tray's kinematics once: at its
+end) and the normalised time tau (the node's place in [0, 1]). One interval's step f(s_k, v_k):
   - the arm's normalised triple integrator, exact (``dynamics.step_of_integrator``);
-  - the slosh states by ``substeps`` classical RK4 steps of the mechanical model
+  - every model's slosh states by ``substeps`` classical RK4 steps of the mechanical model
     xs'' + 2 zeta omega xs' + omega^2 (s_z / g) xs = -s_xy over the interval's t_e / N seconds,
     the specific force s = R^T (a_P - g) at the slosh mass's rest point P (``trajectory.
     specific_force``) going linearly from node k to node k+1 (``slosh_model.rk4_interval``,
     the integration of ``slosh_model.simulate``);
-  - tau + 1 / N.
-The extra states start at rest (zeros). Rows, normalised, <= 0 where they hold:
+  - the specific force at node k+1, and tau + 1 / N.
+The slosh states start at rest (zeros), the specific force at the start pose's. Rows, normalised, <= 0 where they hold (the last three kinds once per model):
   - every rigid row of ``problem.node_constraints`` of the solver's scenario: the filled cup
     (cup and liquid as one rigid body at its rest centre of mass, ``filled_scenario``) is
     lumped into the EE link (``model.payload.mount_on_ee``), so the torques carry it exactly
@@ -31,7 +35,8 @@ adds the costate-weighted curvature of f to its Newton steps; ``jaxwaiter.solve(
 dynamics=...)`` (``solver/staged.py``) runs it from the rigid optimum's controls and final time
 rolled out through f (slowed down until every row holds strictly).
 
-Shapes: n joints, k cups, N intervals; extra states [N+1, 5]; slosh states z = (xs, xs') [N+1, 4].
+Shapes: n joints, k cups, N intervals, M models; extra states [N+1, 4 M + 4]; slosh states
+z = (xs, xs') [M, N+1, 4].
 """
 
 from __future__ import annotations
@@ -52,12 +57,38 @@ from ..problem import CUP_GROUPS, physical
 from ..solver.dynamics import Nonlinear, step_of_integrator
 from .geometry import PAPER_CUP, ConicalCup
 from .slosh_model import SloshModel, cup_model, rim_height, rk4_interval, slosh_wrench
+from .slosh_options import SloshOptions
 from .trajectory import specific_force
 
-N_EXTRA = 5
-"""Extra states per filled cup: xs / L [2], xs' / (omega L) [2], tau."""
-ROW_NAMES = tuple(f"{g}:slosh" for g in CUP_GROUPS) + ("rim:slosh", "rim_after_stop:slosh")
-"""Names of the slosh node rows."""
+ROW_KINDS = tuple(f"{g}:slosh" for g in CUP_GROUPS) + ("rim:slosh", "rim_after_stop:slosh")
+"""The slosh node rows of one model (``row_names`` adds the model's frequency scale)."""
+
+
+def n_extra(n_models: int) -> int:
+    """Extra states for ``n_models`` models: (xs / L [2], xs' / (omega L) [2]) per model, the
+    specific force / g [3] at the node, tau."""
+    return 4 * n_models + 4
+
+
+def row_names(omega_scales) -> tuple:
+    """Names of the slosh node rows: ``ROW_KINDS`` of each model, e.g. 'rim:slosh@0.95'."""
+    return tuple(f"{r}@{w:.3g}" for w in omega_scales for r in ROW_KINDS)
+
+
+def band_models(cup: ConicalCup, fill: float, options: SloshOptions) -> SloshModel:
+    """The models of ``options`` for ``cup`` filled to ``fill`` (m), stacked (every field [M]):
+    the theory's (``cup_model``) with omega x each scale, the rim gain x ``options.gain_at(fill)``
+    and, where given, the damping ``options.zeta``."""
+    base = cup_model(cup, fill)
+    g = options.gain_at(fill)
+    zeta = base.zeta if options.zeta is None else float(options.zeta)
+    ms = [replace(base, omega=base.omega * w, rim_gain=base.rim_gain * g, zeta=zeta) for w in options.omega_scales]
+    return jax.tree_util.tree_map(lambda *a: jnp.asarray(a, jnp.float64), *ms)
+
+
+def model_at(models: SloshModel, j: int) -> SloshModel:
+    """Model j of the stacked models."""
+    return jax.tree_util.tree_map(lambda a: a[j], models)
 
 
 def filled_scenario(scen, cup_index: int, model: SloshModel):
@@ -92,8 +123,8 @@ class SloshParams:
     """The arm (its kinematics move the tray)."""
     cup: Cup
     """The filled cup as a rigid body (stack of one)."""
-    model: SloshModel
-    """The first-mode mechanical model of the filling."""
+    models: SloshModel
+    """The first-mode mechanical models of the filling, stacked (every field [M])."""
     r_slosh: Any
     """[3] rest point P of the slosh mass in the tray frame E (m)."""
     length: Any
@@ -107,14 +138,28 @@ class SloshParams:
 
 
 def slosh_states(e, p: SloshParams):
-    """Physical slosh states z = (xs, xs') [..., 4] (m, m/s) of the scaled extra states e [..., >= 4]."""
-    w = p.model.omega
-    return jnp.concatenate([e[..., :2] * p.length, e[..., 2:4] * (w * p.length)], axis=-1)
+    """Physical slosh states z = (xs, xs') [..., M, 4] (m, m/s) of the scaled extra states e
+    [..., >= 4 M] (the first 4 M)."""
+    M = p.models.omega.shape[0]
+    ez = e[..., : 4 * M].reshape(e.shape[:-1] + (M, 4))
+    w = p.models.omega.reshape((1,) * (ez.ndim - 2) + (M, 1))
+    return jnp.concatenate([ez[..., :2] * p.length, ez[..., 2:4] * (w * p.length)], axis=-1)
+
+
+def _scaled(z, p: SloshParams):
+    """The scaled extra states [4 M] of the physical slosh states z [M, 4] (``slosh_states``'s inverse)."""
+    w = p.models.omega[:, None]
+    return jnp.concatenate([z[:, :2] / p.length, z[:, 2:] / (w * p.length)], axis=-1).reshape(-1)
 
 
 def _drive(s, n: int, p: SloshParams):
     ph = physical(s, n)
     return specific_force(p.robot, ph.q, ph.qd, ph.qdd, p.r_slosh)
+
+
+def _drive_state(s, n: int, M: int, p: SloshParams):
+    """[3] the specific force (m/s^2) at the node, carried as extra states (scaled by 1 / g)."""
+    return s[3 * n + 1 + 4 * M : 3 * n + 4 + 4 * M] * p.models.g[0]
 
 
 @functools.lru_cache(maxsize=None)
@@ -124,12 +169,14 @@ def slosh_step(N: int, substeps: int):
 
     def step(s, v, p: SloshParams):
         n = v.shape[-1]
+        M = p.models.omega.shape[0]
         nxt = step_of_integrator(s, v, N)
-        z = slosh_states(s[3 * n + 1 : 3 * n + 5], p)
-        z1 = rk4_interval(p.model, z, _drive(s, n, p), _drive(nxt, n, p), s[3 * n] / N, substeps)
-        w = p.model.omega
-        e1 = jnp.concatenate([z1[:2] / p.length, z1[2:] / (w * p.length), s[3 * n + 5 : 3 * n + 6] + 1.0 / N])
-        return jnp.concatenate([nxt[: 3 * n + 1], e1])
+        z = slosh_states(s[3 * n + 1 : 3 * n + 1 + 4 * M], p)
+        # the drive at node k is carried from the step before (one kinematic pass per interval)
+        s_a, s_b, dt = _drive_state(s, n, M, p), _drive(nxt, n, p), s[3 * n] / N
+        z1 = jax.vmap(lambda md, zz: rk4_interval(md, zz, s_a, s_b, dt, substeps))(p.models, z)
+        tau = s[3 * n + 4 + 4 * M : 3 * n + 5 + 4 * M] + 1.0 / N
+        return jnp.concatenate([nxt[: 3 * n + 1], _scaled(z1, p), s_b / p.models.g[0], tau])
 
     return step
 
@@ -141,68 +188,84 @@ def residual_amplitude_rim(model: SloshModel, z_end):
     return model.fill + model.rim_gain * amp
 
 
-def slosh_rows_at(p: SloshParams, q, qd, qdd, z, last):
-    """[6] the slosh rows (``ROW_NAMES``) at one node from the joint motion, the slosh state z [4]
-    (physical) and whether it is the last node."""
+def slosh_rows_at(p: SloshParams, q, qd, qdd, z, last, drive=None):
+    """[6 M] the slosh rows (``row_names``) at one node from the joint motion, the slosh states
+    z [M, 4] (physical), whether it is the last node and the specific force ``drive`` [3] at the
+    slosh mass (None: from the joint motion)."""
     _, wrench = rnea_with_cups(p.robot, p.cup, q, qd, qdd)
-    drive = specific_force(p.robot, q, qd, qdd, p.r_slosh)
-    m = contact_margins(wrench + slosh_wrench(p.model, z, drive)[None], p.cup, slip_twist_coupling=p.slip_twist_coupling)
-    md = p.model
-    span = md.h_cup - md.fill
-    rim = (rim_height(md, z) + p.margin - md.h_cup) / span
-    after = (residual_amplitude_rim(md, z) + p.margin - md.h_cup) / span
-    return jnp.concatenate([m.lift, m.slip, m.tip, m.twist, rim[None], jnp.where(last, after, -1.0)[None]])
+    drive = specific_force(p.robot, q, qd, qdd, p.r_slosh) if drive is None else drive
+
+    def one(md, zj):
+        m = contact_margins(wrench + slosh_wrench(md, zj, drive)[None], p.cup, slip_twist_coupling=p.slip_twist_coupling)
+        span = md.h_cup - md.fill
+        rim = (rim_height(md, zj) + p.margin - md.h_cup) / span
+        after = (residual_amplitude_rim(md, zj) + p.margin - md.h_cup) / span
+        return jnp.concatenate([m.lift, m.slip, m.tip, m.twist, rim[None], jnp.where(last, after, -1.0)[None]])
+
+    return jax.vmap(one)(p.models, z).reshape(-1)
 
 
 def slosh_node_rows(s, p: SloshParams):
-    """The ``Nonlinear`` node rows g(s, params) [6] of the filled cup (module doc)."""
-    n = (s.shape[0] - 1 - N_EXTRA) // 3
+    """The ``Nonlinear`` node rows g(s, params) [6 M] of the filled cup (module doc)."""
+    M = p.models.omega.shape[0]
+    n = (s.shape[0] - 1 - n_extra(M)) // 3
     ph = physical(s, n)
-    last = s[3 * n + 5] > 1.0 - 0.5 / p.n_intervals
-    return slosh_rows_at(p, ph.q, ph.qd, ph.qdd, slosh_states(s[3 * n + 1 : 3 * n + 5], p), last)
+    last = s[3 * n + 4 + 4 * M] > 1.0 - 0.5 / p.n_intervals
+    return slosh_rows_at(p, ph.q, ph.qd, ph.qdd, slosh_states(s[3 * n + 1 : 3 * n + 1 + 4 * M], p), last,
+                         _drive_state(s, n, M, p))
 
 
 class SloshProblem(NamedTuple):
     """The slosh-aware problem of one filling: the filled scenario ``filled`` (every cup, for
     reports), the solver's scenario ``lumped`` (``lumped_scenario``), the stage dynamics
-    ``dynamics``, the ``model``, the filled cup's index ``cup_index``."""
+    ``dynamics``, the theory's ``model``, the stacked ``models`` of the rows (``band_models``),
+    the filled cup's index ``cup_index`` and the ``options``."""
 
     filled: Any
     lumped: Any
     dynamics: Nonlinear
     model: SloshModel
     cup_index: int
+    models: SloshModel = None
+    options: SloshOptions = None
 
 
 def slosh_problem(scen, fill: float, *, cup_index: int | None = None, cup: ConicalCup = PAPER_CUP, margin: float = 0.005,
-                  substeps: int = 4) -> SloshProblem:
+                  substeps: int = 4, slosh: SloshOptions | None = None) -> SloshProblem:
     """The slosh-aware problem for cup ``cup_index`` (default: the last cup, the paper's cup 2)
-    filled to ``fill`` (m), the surface kept ``margin`` (m) below the rim."""
+    filled to ``fill`` (m), the surface kept ``margin`` (m) below the rim by every model of
+    ``slosh`` (default ``SloshOptions()``: the calibrated band)."""
     if scen.path_following:
         raise ValueError("path_following = True is invalid for the slosh-aware problem: point to point only")
     if not isinstance(substeps, int) or substeps < 1:
         raise ValueError(f"substeps = {substeps!r} is invalid: an integer >= 1")
+    opts = SloshOptions() if slosh is None else slosh
     ci = scen.n_cups - 1 if cup_index is None else int(cup_index)
     model = cup_model(cup, fill)
     if not 0.0 <= margin < model.h_cup - model.fill:
         raise ValueError(f"margin = {margin} is invalid: 0 <= margin < h_cup - fill = {model.h_cup - model.fill:.4f} m")
+    models = band_models(cup, fill, opts)
     fs = filled_scenario(scen, ci, model)
     ls = lumped_scenario(fs, ci)
     xy = fs.cups.position[ci]
     r_p = jnp.concatenate([xy, jnp.reshape(jnp.asarray(model.h_slosh, xy.dtype), (1,))])
     f64 = lambda x: jnp.asarray(x, jnp.float64)  # noqa: E731
-    params = SloshParams(ls.robot, _one_cup(fs.cups, ci), jax.tree_util.tree_map(f64, model), r_p,
-                         f64((model.h_cup - model.fill) / model.rim_gain), f64(margin), f64(float(scen.N)),
+    length = (model.h_cup - model.fill) / (model.rim_gain * opts.gain_at(fill))
+    params = SloshParams(ls.robot, _one_cup(fs.cups, ci), models, r_p, f64(length), f64(margin), f64(float(scen.N)),
                          f64(fs.slip_twist_coupling))
-    dyn = Nonlinear(step=slosh_step(int(scen.N), substeps), params=params, n_extra=N_EXTRA, node_rows=slosh_node_rows,
-                    row_names=ROW_NAMES)
-    return SloshProblem(fs, ls, dyn, model, ci)
+    M = len(opts.omega_scales)
+    zero = jnp.zeros(ls.robot.n_joints, jnp.float64)
+    drive0 = specific_force(ls.robot, jnp.asarray(scen.q0, jnp.float64), zero, zero, r_p) / model.g
+    start = jnp.concatenate([jnp.zeros(4 * M), drive0, jnp.zeros(1)])
+    dyn = Nonlinear(step=slosh_step(int(scen.N), substeps), params=params, n_extra=n_extra(M), start_extra=start,
+                    node_rows=slosh_node_rows, row_names=row_names(opts.omega_scales))
+    return SloshProblem(fs, ls, dyn, model, ci, models, opts)
 
 
 class SloshAwareResult(NamedTuple):
     """Result of ``solve_slosh_aware``: node states ``s`` [N+1, 3n+1], controls ``v``, ``t_e``
-    (s), slosh states ``z`` [N+1, 4] (m, m/s), the highest rim level ``rim_max`` (m, incl. after
-    the stop), the largest violation ``max_violation`` (normalised, every row), ``success``
+    (s), slosh states ``z`` [M, N+1, 4] (m, m/s) of every model, the highest rim level
+    ``rim_max`` (m, incl. after the stop, the highest over the models), the largest violation ``max_violation`` (normalised, every row), ``success``
     (converged), ``message``, interior-point iterations ``nit``, ``solve_time`` (s), the KKT
     residual ``kkt`` and the main solver's ``Solution`` of the lumped scenario ``solution``."""
 
@@ -220,28 +283,38 @@ class SloshAwareResult(NamedTuple):
     solution: Any = None
 
 
+def band_rim_max(models: SloshModel, z) -> float:
+    """Highest rim level (m) over the models' slosh states z [M, T, 4], the free oscillation
+    after the last sample included."""
+    during = jax.vmap(rim_height)(models, z)
+    after = jax.vmap(residual_amplitude_rim)(models, z[:, -1])
+    return max(float(jnp.max(during)), float(jnp.max(after)))
+
+
 def solve_slosh_aware(scen, fill: float, init=None, *, cup_index: int | None = None, cup: ConicalCup = PAPER_CUP,
-                      margin: float = 0.005, substeps: int = 4, options=None) -> SloshAwareResult:
+                      margin: float = 0.005, substeps: int = 4, options=None,
+                      slosh: SloshOptions | None = None) -> SloshAwareResult:
     """Slosh-aware time-optimal motion for cup ``cup_index`` filled to ``fill`` (m) by the main
-    solver (``jaxwaiter.solve`` with the slosh dynamics), from ``init`` (a rigid ``Solution`` at
-    the same N: its controls and final time; None: the default initial guess)."""
+    solver (``jaxwaiter.solve`` with the slosh dynamics of every model of ``slosh``), from
+    ``init`` (a rigid ``Solution`` at the same N: its controls and final time, slowed down where
+    the slosh rows need it; None: the default initial guess); ``options``: the ``SolverOptions``."""
     from ..solver.options import SolverOptions
     from ..solver.solve import solve
 
-    prob = slosh_problem(scen, fill, cup_index=cup_index, cup=cup, margin=margin, substeps=substeps)
+    prob = slosh_problem(scen, fill, cup_index=cup_index, cup=cup, margin=margin, substeps=substeps, slosh=slosh)
     opts = options or SolverOptions()
     sol = solve(prob.lumped, options=opts, init=init, dynamics=prob.dynamics)
-    z = slosh_states(jnp.asarray(sol.extra_states), prob.dynamics.params)
-    rim = max(float(jnp.max(rim_height(prob.model, z))), float(residual_amplitude_rim(prob.model, z[-1])))
+    z = jnp.moveaxis(slosh_states(jnp.asarray(sol.extra_states), prob.dynamics.params), 1, 0)
+    rim = band_rim_max(prob.models, z)
     return SloshAwareResult(sol.s, sol.v, float(sol.t_e), z, rim, float(sol.max_violation), bool(sol.success), sol.message,
                             int(sol.inner_iterations), float(sol.solve_time), float(sol.kkt), sol)
 
 
 def as_solution(scen, fill: float, res: SloshAwareResult, cup_index: int | None = None, cup: ConicalCup = PAPER_CUP,
-                margin: float = 0.005):
+                margin: float = 0.005, slosh: SloshOptions | None = None):
     """(filled scenario, ``jaxwaiter.Solution`` of it) for the slosh-aware trajectory, for
     ``write_solution`` and ``jaxwaiter slosh``: every cup's rows, the filled cup's contact
-    margins with the slosh reaction (from ``res.z``), status, KKT residual, iterations and
+    margins with the slosh reaction (from ``res.z``, the tightest over the models of ``slosh``), status, KKT residual, iterations and
     times of the solve (``res.solution``; without one, status 0 only where ``res.success`` and
     the violation <= 1e-6)."""
     from ..problem import constraint_names
@@ -265,16 +338,18 @@ def as_solution(scen, fill: float, res: SloshAwareResult, cup_index: int | None 
     if res.z is not None:
         # the filled cup's contact rows with the slosh reaction replace its rigid ones
         n, k = fs.robot.n_joints, fs.n_cups
-        prob = slosh_problem(scen, fill, cup_index=ci, cup=cup, margin=margin)
+        prob = slosh_problem(scen, fill, cup_index=ci, cup=cup, margin=margin, slosh=slosh)
         p = prob.dynamics.params
         N = fs.N
         last = jnp.arange(N + 1) == N
+        z_nodes = jnp.moveaxis(jnp.asarray(res.z), 0, 1)  # [N+1, M, 4]
         rows = jax.jit(jax.vmap(lambda q, qd, qdd, z, l: slosh_rows_at(p, q, qd, qdd, z, l)))(
-            post["q"], post["qd"], post["qdd"], jnp.asarray(res.z), last)
+            post["q"], post["qd"], post["qdd"], z_nodes, last)
+        contact = jnp.max(rows.reshape(N + 1, -1, len(ROW_KINDS))[:, :, :4], axis=1)
         cols = jnp.asarray([8 * n + g * k + ci for g in range(4)])
-        node = post["node_margins"].at[:, cols].set(rows[:, :4])
+        node = post["node_margins"].at[:, cols].set(contact)
         post.update(node_margins=node)
-        extra = jnp.asarray(res.z)
+        extra = z_nodes.reshape(N + 1, -1)
     sol = res.solution
     ok = int(sol.status) if sol is not None else (0 if res.success and res.max_violation <= 1e-6 else 1)
     post.update(max_violation=jnp.asarray(res.max_violation),

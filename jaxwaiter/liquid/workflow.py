@@ -114,13 +114,14 @@ def plot_rim_levels(t, fills, rims, t_e: float, path: str) -> str:
     return path
 
 
-def solve_filled(scen, sol_rigid, fill: float, margin: float, cup_index=None, options=None):
+def solve_filled(scen, sol_rigid, fill: float, margin: float, cup_index=None, options=None, slosh=None):
     """The slosh-aware optimum for the cup ``cup_index`` (default: the last) filled to ``fill``
-    (m) with the surface at least ``margin`` (m) below the rim, by the main solver with the
-    slosh states as shooting states (``slosh_ocp``), warm-started from the rigid optimum
-    ``sol_rigid``; returns (filled scenario, Solution, SloshAwareResult)."""
+    (m) with the surface at least ``margin`` (m) below the rim for every model of ``slosh``
+    (``SloshOptions``; None: the calibrated band), by the main solver with the slosh states as
+    shooting states (``slosh_ocp``), warm-started from the rigid optimum ``sol_rigid``; returns
+    (filled scenario, Solution, SloshAwareResult)."""
     from .slosh_ocp import as_solution, solve_slosh_aware
 
-    res = solve_slosh_aware(scen, fill, sol_rigid, cup_index=cup_index, margin=margin, options=options)
-    fs, sol = as_solution(scen, fill, res, cup_index, margin=margin)
+    res = solve_slosh_aware(scen, fill, sol_rigid, cup_index=cup_index, margin=margin, options=options, slosh=slosh)
+    fs, sol = as_solution(scen, fill, res, cup_index, margin=margin, slosh=slosh)
     return fs, sol, res
