@@ -1,13 +1,15 @@
 """Cup-frame motions of the rigid optimum and of slosh-aware optima for the SPH
 (``scripts/liquid_study.py`` reads them): the paper scenario (or another) at N intervals, the
 last cup filled to each height, the slosh rows holding for every model of ``SloshOptions``
-(by default the SPH-calibrated frequency band). Writes OUT/rigid.npz, OUT/aware<mm>.npz (the
+(by default the SPH-calibrated frequency band). Unless ``--no-chain``, the fillings are
+solved in ascending order, each from the previous filling's slosh-aware optimum (the first
+from the rigid optimum). Writes OUT/rigid.npz, OUT/aware<mm>.npz (the
 motion of ``trajectory.cup_frame_motion`` plus t_e), OUT/motions.json and OUT/README.txt (t_e,
 status, KKT, the model's highest surface at the wall for each file).
 
     python scripts/slosh_motions.py [--scenario paper] [--N 50] [--fill 0.040,0.050,0.055]
         [--margin 0.005] [--omega-scales 0.90,0.95,1.0] [--gain-scale G] [--max-iterations 200]
-        [--out DIR]
+        [--no-chain] [--out DIR]
 """
 
 from __future__ import annotations
@@ -69,9 +71,10 @@ def main(argv=None) -> int:
     ap.add_argument("--max-iterations", type=int, default=200)
     ap.add_argument("--t-after", type=float, default=0.3)
     ap.add_argument("--verbose", type=int, default=0)
+    ap.add_argument("--no-chain", action="store_true", help="start every filling from the rigid optimum")
     ap.add_argument("--out", default="slosh_motions")
     a = ap.parse_args(argv)
-    fills = [float(x) for x in a.fill.split(",")]
+    fills = sorted(float(x) for x in a.fill.split(","))
     kw = {} if a.omega_scales is None else {"omega_scales": tuple(float(x) for x in a.omega_scales.split(","))}
     slosh = SloshOptions(gain_scale=a.gain_scale, **kw)
     os.makedirs(a.out, exist_ok=True)
@@ -88,9 +91,10 @@ def main(argv=None) -> int:
              "wall_s": time.perf_counter() - t0}]
     print(json.dumps(rows[-1]), flush=True)
     write_summary(a, scen, ci, slosh, rows)
+    start, start_name = rigid, "rigid optimum"
     for h in fills:
         t0 = time.perf_counter()
-        fs, sol, res = solve_filled(scen, rigid, h, a.margin, options=opts, slosh=slosh)
+        fs, sol, res = solve_filled(scen, start, h, a.margin, options=opts, slosh=slosh)
         name = f"aware{round(h * 1e3):d}.npz"
         write_motion(os.path.join(a.out, name), fs, sol, ci, a.t_after)
         _, r_theory = model_rim_levels(fs, sol, [h], ci, t_after=a.t_after)
@@ -100,9 +104,11 @@ def main(argv=None) -> int:
                      "max_violation": res.max_violation, "iterations": res.nit,
                      "band_rim_max_m": res.rim_max, "theory_rim_max_dense_m": float(r_theory.max()),
                      "solve_s": res.solve_time, "compile_s": float(res.solution.compile_time),
-                     "wall_s": time.perf_counter() - t0})
+                     "started_from": start_name, "wall_s": time.perf_counter() - t0})
         print(json.dumps(rows[-1]), flush=True)
         write_summary(a, scen, ci, slosh, rows)
+        if not a.no_chain:
+            start, start_name = res.solution, f"slosh-aware optimum for {h * 1e3:.1f} mm"
     return 0
 
 
