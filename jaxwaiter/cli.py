@@ -172,7 +172,15 @@ def _cmd_solve(args) -> int:
             return 2
         write_solution(scen, sol, os.path.join(args.out, "rigid"))
         print(f"rigid optimum t_e {float(sol.t_e):.6f} s (written to {os.path.join(args.out, 'rigid')}); slosh-aware, fill {args.fill} m ...", flush=True)
-        _, sol, res = solve_filled(scen, sol, args.fill, args.fill_margin, options=opts)
+        from .liquid.slosh_options import SloshOptions
+
+        try:
+            scales = {} if args.fill_omega_scales is None else {"omega_scales": tuple(float(w) for w in args.fill_omega_scales.split(","))}
+            slosh = SloshOptions(gain_scale=args.fill_gain_scale, **scales)
+        except ValueError as e:
+            print(f"jaxwaiter: error: --fill-omega-scales / --fill-gain-scale: {e}", file=sys.stderr)
+            return 2
+        _, sol, res = solve_filled(scen, sol, args.fill, args.fill_margin, options=opts, slosh=slosh)
         print(f"slosh-aware t_e {res.t_e:.6f} s, rim max {res.rim_max * 1e3:.1f} mm, violation {res.max_violation:.1e}, "
               f"kkt {res.kkt:.1e}, {res.message}")
     files = write_solution(scen, sol, args.out)
@@ -507,6 +515,9 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     v.add_argument("--fill", type=float, default=None, help="filling height (m) of the last cup: slosh-aware optimum (jaxwaiter.liquid)")
     v.add_argument("--fill-margin", type=float, default=0.005, help="free surface at least this far below the rim (m)")
+    v.add_argument("--fill-omega-scales", default=None,
+                   help="first-mode frequencies / linear theory the slosh rows must all hold for (default 0.90,0.95,1.0)")
+    v.add_argument("--fill-gain-scale", type=float, default=None, help="rim gain / linear theory (default: the SPH-calibrated one)")
     v.set_defaults(func=_cmd_solve)
     w = sub.add_parser("sweep", help="one optimum per case of a parameter grid (vmap, chunked, resumable)")
     w.add_argument("scenario", help=_scenario_help())

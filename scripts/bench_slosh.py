@@ -7,7 +7,7 @@ against the rim. Prints a table and writes JSON (date, commit, hardware, per-N r
 
     python scripts/bench_slosh.py [--N 150,50] [--fill 0.05] [--margin 0.005] [--warm 3]
                                   [--omega-scales 0.90,0.95,1.0] [--gain-scale G]
-                                  [--max-iterations 200] [--out benchmarks/bench_slosh_<date>.json]
+                                  [--max-iterations 600] [--out benchmarks/bench_slosh_<date>.json]
 """
 
 from __future__ import annotations
@@ -93,12 +93,12 @@ def main(argv=None) -> int:
     ap.add_argument("--substeps", type=int, default=4)
     ap.add_argument("--omega-scales", default=None, help="frequency / theory of each model (default: SloshOptions')")
     ap.add_argument("--gain-scale", type=float, default=None, help="rim gain / theory (default: the calibrated one)")
-    ap.add_argument("--max-iterations", type=int, default=200)
+    ap.add_argument("--max-iterations", type=int, default=600, help="interior-point iteration cap of the slosh-aware solve")
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
     kw = {} if args.omega_scales is None else {"omega_scales": tuple(float(x) for x in args.omega_scales.split(","))}
-    slosh = SloshOptions(gain_scale=args.gain_scale, **kw)
-    opts = jw.SolverOptions(ip_max_iterations=args.max_iterations)
+    slosh = SloshOptions(gain_scale=args.gain_scale, max_iterations=args.max_iterations, **kw)
+    opts = jw.SolverOptions()
     rows = []
     for n in (int(x) for x in args.N.split(",")):
         r = bench(n, args.fill, args.margin, args.warm, args.substeps, slosh, opts)

@@ -8,7 +8,7 @@ motion of ``trajectory.cup_frame_motion`` plus t_e), OUT/motions.json and OUT/RE
 status, KKT, the model's highest surface at the wall for each file).
 
     python scripts/slosh_motions.py [--scenario paper] [--N 50] [--fill 0.040,0.050,0.055]
-        [--margin 0.005] [--omega-scales 0.90,0.95,1.0] [--gain-scale G] [--max-iterations 200]
+        [--margin 0.005] [--omega-scales 0.90,0.95,1.0] [--gain-scale G] [--max-iterations 600]
         [--no-chain] [--out DIR]
 """
 
@@ -68,7 +68,7 @@ def main(argv=None) -> int:
     ap.add_argument("--margin", type=float, default=0.005)
     ap.add_argument("--omega-scales", default=None, help="frequency / theory of each model, e.g. 0.90,0.95,1.0")
     ap.add_argument("--gain-scale", type=float, default=None, help="rim gain / theory (default: the calibrated one)")
-    ap.add_argument("--max-iterations", type=int, default=200)
+    ap.add_argument("--max-iterations", type=int, default=600, help="interior-point iteration cap of the slosh-aware solves")
     ap.add_argument("--t-after", type=float, default=0.3)
     ap.add_argument("--verbose", type=int, default=0)
     ap.add_argument("--no-chain", action="store_true", help="start every filling from the rigid optimum")
@@ -76,11 +76,11 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     fills = sorted(float(x) for x in a.fill.split(","))
     kw = {} if a.omega_scales is None else {"omega_scales": tuple(float(x) for x in a.omega_scales.split(","))}
-    slosh = SloshOptions(gain_scale=a.gain_scale, **kw)
+    slosh = SloshOptions(gain_scale=a.gain_scale, max_iterations=a.max_iterations, **kw)
     os.makedirs(a.out, exist_ok=True)
     scen = jw.load_scenario(a.scenario).replace(N=a.N)
     ci = scen.n_cups - 1
-    opts = jw.SolverOptions(ip_max_iterations=a.max_iterations, verbose=a.verbose)
+    opts = jw.SolverOptions(verbose=a.verbose)
     t0 = time.perf_counter()
     rigid = jw.solve(scen)
     _, rims = model_rim_levels(scen, rigid, fills, ci, t_after=a.t_after)

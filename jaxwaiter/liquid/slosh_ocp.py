@@ -297,12 +297,13 @@ def solve_slosh_aware(scen, fill: float, init=None, *, cup_index: int | None = N
     """Slosh-aware time-optimal motion for cup ``cup_index`` filled to ``fill`` (m) by the main
     solver (``jaxwaiter.solve`` with the slosh dynamics of every model of ``slosh``), from
     ``init`` (a rigid ``Solution`` at the same N: its controls and final time, slowed down where
-    the slosh rows need it; None: the default initial guess); ``options``: the ``SolverOptions``."""
+    the slosh rows need it; None: the default initial guess); ``options``: the ``SolverOptions``
+    (its iteration cap replaced by ``slosh.max_iterations``)."""
     from ..solver.options import SolverOptions
     from ..solver.solve import solve
 
     prob = slosh_problem(scen, fill, cup_index=cup_index, cup=cup, margin=margin, substeps=substeps, slosh=slosh)
-    opts = options or SolverOptions()
+    opts = replace(options or SolverOptions(), ip_max_iterations=prob.options.max_iterations)
     sol = solve(prob.lumped, options=opts, init=init, dynamics=prob.dynamics)
     z = jnp.moveaxis(slosh_states(jnp.asarray(sol.extra_states), prob.dynamics.params), 1, 0)
     rim = band_rim_max(prob.models, z)

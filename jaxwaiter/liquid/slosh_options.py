@@ -46,6 +46,9 @@ class SloshOptions:
     theory's; None: the SPH-calibrated gain at the filling where above 1 (``calibrated_gain_scale``)."""
     zeta: float | None = None
     """Damping ratio of every model; None: the theory's (viscous boundary layer)."""
+    max_iterations: int = 600
+    """Interior-point iteration cap of the slosh-aware solve (``SolverOptions.ip_max_iterations``
+    is replaced by it): from the default initial guess the paper scenario needs about 300."""
 
     def __post_init__(self):
         sc = tuple(self.omega_scales) if isinstance(self.omega_scales, (tuple, list)) else None
@@ -58,6 +61,8 @@ class SloshOptions:
                               ValueError)
         if self.zeta is not None and not (isinstance(self.zeta, (int, float)) and 0.0 <= self.zeta < 1.0):
             raise field_error("SloshOptions.zeta", self.zeta, "None or a damping ratio in [0, 1)", ValueError)
+        if not isinstance(self.max_iterations, int) or self.max_iterations < 1:
+            raise field_error("SloshOptions.max_iterations", self.max_iterations, "an integer >= 1", ValueError)
 
     def gain_at(self, fill: float) -> float:
         """The rim gain / theory used at ``fill`` (m)."""
