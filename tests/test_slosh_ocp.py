@@ -1,9 +1,9 @@
 """The slosh-aware problem in the main solver (``liquid/slosh_ocp.py``): a one-joint turntable
 carrying a filled paper cup off its axis. Checked against an evaluation written here: the
 cup's specific force in closed form (rigid rotation), the slosh states from
-``slosh_model.simulate`` along the solution's node trajectory, the rows recomputed from them
-(the filled cup standing on the tray, not lumped into the arm), and the KKT conditions of a
-plain-jnp Lagrangian through the roll-out."""
+``slosh_model.simulate`` of every model of the frequency band along the solution's node
+trajectory, the rows recomputed from them (the filled cup standing on the tray, not lumped into
+the arm), and the KKT conditions of a plain-jnp Lagrangian through the roll-out."""
 
 import jax
 import jax.numpy as jnp
@@ -12,11 +12,18 @@ import pytest
 from test_solver import SPINNER
 
 import jaxwaiter as jw
+from jaxwaiter._pytree import replace
 from jaxwaiter.dynamics.contact import contact_margins
 from jaxwaiter.errors import JaxwaiterError
 from jaxwaiter.liquid import slosh_ocp as so
-from jaxwaiter.liquid.slosh_model import rim_height, simulate, slosh_wrench
-from jaxwaiter.problem import integrator_matrices, node_constraints, torques_and_wrenches
+from jaxwaiter.liquid.geometry import PAPER_CUP
+from jaxwaiter.liquid.slosh_model import cup_model, rim_height, simulate, slosh_wrench
+from jaxwaiter.liquid.slosh_options import CALIBRATION, SloshOptions
+from jaxwaiter.problem import (
+    integrator_matrices,
+    node_constraints,
+    torques_and_wrenches,
+)
 from jaxwaiter.scenario.scenario import scenario_from_dict
 from jaxwaiter.solver.options import SolverOptions
 from jaxwaiter.solver.status import Status
@@ -76,73 +83,119 @@ def _specific_force(q, qd, qdd, model):
     return jnp.stack([-qd**2 * RADIUS, qdd * RADIUS, 9.81 * one], axis=-1)
 
 
-def _plain_rows(scen_filled, model, s, v):
-    """(node [N+1, 14], interval [N, 2], terminal [3], slosh states [N+1, 4]) written out."""
+def _band():
+    """The models of the default band written out: the theory's cup model with omega x each of
+    the default frequency scales and the rim gain x the calibration's at the fill (clamped at
+    its last filling, FILL being above it)."""
+    theory = cup_model(PAPER_CUP, FILL)
+    gain = max(1.0, CALIBRATION[-1][2])
+    return [replace(theory, omega=theory.omega * w, rim_gain=theory.rim_gain * gain) for w in SloshOptions().omega_scales]
+
+
+def _plain_rows(scen_filled, models, s, v):
+    """(node [N+1, 8 + 6 M], interval [N, 2], terminal [3], slosh states [M, N+1, 4]) written out."""
     q, qp, qpp, te = s[:, 0], s[:, 1], s[:, 2], s[0, 3]
     qd, qdd, u = qp / te, qpp / te**2, v[:, 0] / te**3
-    drive = _specific_force(q, qd, qdd, model)
-    z = simulate(model, drive, te / N, substeps=SUB)
-    tau, wrench = jax.vmap(lambda a, b, c: torques_and_wrenches(scen_filled, a[None], b[None], c[None]))(q, qd, qdd)
+    drive = _specific_force(q, qd, qdd, None)
+    tau, wrench_rigid = jax.vmap(lambda a, b, c: torques_and_wrenches(scen_filled, a[None], b[None], c[None]))(q, qd, qdd)
     tau = tau[:, 0]
-    wrench = wrench[:, 0] + jax.vmap(lambda zz, dd: slosh_wrench(model, zz, dd))(z, drive)
-    m = jax.vmap(lambda w: contact_margins(w[None], scen_filled.cups, slip_twist_coupling=scen_filled.slip_twist_coupling))(wrench)
-    span = model.h_cup - model.fill
-    rim = (rim_height(model, z) + MARGIN - model.h_cup) / span
-    w = model.omega
-    amp = jnp.sqrt(jnp.sum(z[-1, :2] ** 2) + jnp.sum(z[-1, 2:] ** 2) / w**2 + 1e-12)
-    after = jnp.full(N + 1, -1.0).at[-1].set((model.fill + model.rim_gain * amp + MARGIN - model.h_cup) / span)
     one = jnp.ones_like(q)
-    node = jnp.stack([(q - 6.0) / 12.0, (-6.0 - q) / 12.0, qd / V_MAX - 1.0, -qd / V_MAX - 1.0, -one, -one,
-                      tau / 1000.0 - 1.0, -tau / 1000.0 - 1.0, m.lift[:, 0], m.slip[:, 0], m.tip[:, 0], m.twist[:, 0], rim, after],
-                     axis=1)
+    cols = [(q - 6.0) / 12.0, (-6.0 - q) / 12.0, qd / V_MAX - 1.0, -qd / V_MAX - 1.0, -one, -one, tau / 1000.0 - 1.0,
+            -tau / 1000.0 - 1.0]
+    zs = []
+    for model in models:
+        z = simulate(model, drive, te / N, substeps=SUB)
+        wrench = wrench_rigid[:, 0] + jax.vmap(lambda zz, dd, md=model: slosh_wrench(md, zz, dd))(z, drive)
+        m = jax.vmap(lambda w: contact_margins(w[None], scen_filled.cups, slip_twist_coupling=scen_filled.slip_twist_coupling))(wrench)
+        span = model.h_cup - model.fill
+        rim = (rim_height(model, z) + MARGIN - model.h_cup) / span
+        w = model.omega
+        amp = jnp.sqrt(jnp.sum(z[-1, :2] ** 2) + jnp.sum(z[-1, 2:] ** 2) / w**2 + 1e-12)
+        after = jnp.full(N + 1, -1.0).at[-1].set((model.fill + model.rim_gain * amp + MARGIN - model.h_cup) / span)
+        cols += [m.lift[:, 0], m.slip[:, 0], m.tip[:, 0], m.twist[:, 0], rim, after]
+        zs.append(z)
+    node = jnp.stack(cols, axis=1)
     interval = jnp.stack([u / J_MAX - 1.0, -u / J_MAX - 1.0], axis=1)
     terminal = jnp.stack([s[-1, 0] - Q_GOAL, s[-1, 1] / (te * V_MAX), s[-1, 2] / (te**2 * 100.0)])
-    return node, interval, terminal, z
+    return node, interval, terminal, jnp.stack(zs)
 
 
 def test_extra_states_are_the_slosh_model_along_the_solution(solved):
-    prob, _, res = solved
+    _, _, res = solved
     sol = res.solution
     s = jnp.asarray(sol.s)
     te = s[0, 3]
-    z_ref = simulate(prob.model, _specific_force(s[:, 0], s[:, 1] / te, s[:, 2] / te**2, prob.model), te / N, substeps=SUB)
-    assert float(jnp.max(jnp.abs(z_ref))) > 1e-3  # it sloshes (mm of displacement)
-    np.testing.assert_allclose(res.z, z_ref, rtol=0, atol=1e-8 * float(jnp.max(jnp.abs(z_ref))) + 1e-12)
-    np.testing.assert_allclose(sol.extra_states[:, 4], jnp.arange(N + 1) / N, rtol=0, atol=1e-12)
+    drive = _specific_force(s[:, 0], s[:, 1] / te, s[:, 2] / te**2, None)
+    M = len(SloshOptions().omega_scales)
+    assert np.shape(res.z) == (M, N + 1, 4) and np.shape(sol.extra_states) == (N + 1, so.n_extra(M))
+    for j, model in enumerate(_band()):
+        z_ref = simulate(model, drive, te / N, substeps=SUB)
+        assert float(jnp.max(jnp.abs(z_ref))) > 1e-3  # it sloshes (mm of displacement)
+        np.testing.assert_allclose(res.z[j], z_ref, rtol=0, atol=1e-8 * float(jnp.max(jnp.abs(z_ref))) + 1e-12)
+    # the carried specific force at every node is the closed form's, tau the node's place
+    np.testing.assert_allclose(sol.extra_states[:, 4 * M : 4 * M + 3] * 9.81, drive, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(sol.extra_states[:, -1], jnp.arange(N + 1) / N, rtol=0, atol=1e-12)
+
+
+def test_band_rows_hold_for_every_model(solved):
+    """The band's models are the theory's at omega x 0.90 / 0.95 / 1.0 with the calibrated rim
+    gain; each has its own rows, and along the solution each model's surface (simulated here)
+    stays below the rim minus the margin at every node and after the stop, the band's limit
+    binding for at least one of them, while the theory's frequency alone is not the worst."""
+    prob, _, res = solved
+    names = prob.dynamics.row_names
+    for w in SloshOptions().omega_scales:
+        assert all(f"{r}@{w:.3g}" in names for r in so.ROW_KINDS)
+    theory = cup_model(PAPER_CUP, FILL)
+    np.testing.assert_allclose(prob.models.omega, theory.omega * np.asarray(SloshOptions().omega_scales), rtol=1e-14)
+    s = jnp.asarray(res.solution.s)
+    te = s[0, 3]
+    drive = _specific_force(s[:, 0], s[:, 1] / te, s[:, 2] / te**2, None)
+    limit = theory.h_cup - MARGIN
+    tops = []
+    for model in _band():
+        z = simulate(model, drive, te / N, substeps=SUB)
+        top = max(float(jnp.max(rim_height(model, z))), float(so.residual_amplitude_rim(model, z[-1])))
+        assert top <= limit + 1e-6, (float(model.omega), top)
+        tops.append(top)
+    assert max(tops) >= limit - 1e-6 * (theory.h_cup - FILL)
+    assert abs(res.rim_max - max(tops)) <= 1e-9
 
 
 def test_slosh_rows_bind_where_the_rigid_optimum_spills(solved):
     """The rigid optimum of the filled cup (closed form) lifts the surface above the rim minus
     the margin; the slosh-aware one is converged, longer and holds the surface limit with it
     active."""
-    prob, (s, v), res = solved
+    prob, (s, _), res = solved
     te = s[0, 3]
     assert abs(float(s[-1, 0]) - Q_GOAL) <= 1e-12 and float(jnp.max(jnp.abs(s[-1, 1:3]))) <= 1e-12
     rigid_rows = jax.jit(jax.vmap(lambda x: node_constraints(prob.filled, x)))(s)
     assert float(jnp.max(rigid_rows)) < -0.05  # the jerk limit alone binds: the closed form is the rigid optimum
-    z_rigid = simulate(prob.model, _specific_force(s[:, 0], s[:, 1] / te, s[:, 2] / te**2, prob.model), te / N, substeps=SUB)
-    limit = prob.model.h_cup - MARGIN
-    assert float(jnp.max(rim_height(prob.model, z_rigid))) > limit + 1e-3
+    theory = cup_model(PAPER_CUP, FILL)
+    z_rigid = simulate(theory, _specific_force(s[:, 0], s[:, 1] / te, s[:, 2] / te**2, None), te / N, substeps=SUB)
+    limit = theory.h_cup - MARGIN
+    assert float(jnp.max(rim_height(theory, z_rigid))) > limit + 1e-3
     assert Status(int(res.solution.status)) == Status.CONVERGED, res.message
     assert res.t_e > float(te) * 1.02
-    assert limit - 1e-6 * (prob.model.h_cup - prob.model.fill) <= res.rim_max <= limit + 1e-6
+    assert limit - 1e-6 * (theory.h_cup - theory.fill) <= res.rim_max <= limit + 1e-6
 
 
 def test_kkt_of_a_plain_lagrangian_at_the_slosh_aware_optimum(solved):
     """Rows recomputed here equal the solver's; stationarity of t_e + z^T c + lam^T r in
-    (v, t_e) through the roll-out and the slosh model's simulation, and complementarity."""
+    (v, t_e) through the roll-out and every model's simulation, and complementarity."""
     prob, _, res = solved
     sol = res.solution
     z = sol.multipliers
     fs = prob.filled
+    models = _band()
 
     def lagrangian(v, te):
-        node, interval, terminal, _ = _plain_rows(fs, prob.model, _roll(v, te), v)
+        node, interval, terminal, _ = _plain_rows(fs, models, _roll(v, te), v)
         return te + jnp.sum(z.node * node) + jnp.sum(z.interval * interval) + jnp.sum(z.terminal * terminal)
 
     s, v = jnp.asarray(sol.s), jnp.asarray(sol.v)
     te = s[0, 3]
-    node, interval, terminal, _ = _plain_rows(fs, prob.model, s, v)
+    node, interval, terminal, _ = _plain_rows(fs, models, s, v)
     np.testing.assert_allclose(node, sol.node_margins, rtol=0, atol=1e-9)
     np.testing.assert_allclose(interval, sol.jerk_margins, rtol=0, atol=1e-12)
     assert max(float(jnp.max(node)), float(jnp.max(interval)), float(jnp.max(jnp.abs(terminal)))) <= 1e-6
@@ -150,7 +203,8 @@ def test_kkt_of_a_plain_lagrangian_at_the_slosh_aware_optimum(solved):
     stat = max(float(jnp.max(jnp.abs(g_v))) * float(te) ** 3 * J_MAX, abs(float(g_te)) * float(te)) / max(1.0, float(te))
     assert stat <= 1e-6, stat
     assert float(jnp.max(jnp.abs(z.node * node))) <= 1e-6 and float(jnp.max(jnp.abs(z.interval * interval))) <= 1e-6
-    assert float(jnp.max(z.node[:, 12:])) > 1e-3  # the surface limit carries a multiplier
+    rim_cols = [8 + 6 * j + k for j in range(len(models)) for k in (4, 5)]
+    assert float(jnp.max(z.node[:, rim_cols])) > 1e-3  # the surface limit carries a multiplier
 
 
 def test_lumped_cup_gives_the_filled_scenarios_torques(solved):
@@ -167,3 +221,30 @@ def test_nonlinear_dynamics_refuse_the_augmented_lagrangian(solved):
     prob, _, res = solved
     with pytest.raises(JaxwaiterError, match="method = 'al' is invalid"):
         jw.solve(prob.lumped, options=SolverOptions(method="al"), init=res.solution, dynamics=prob.dynamics)
+
+
+def test_calibration_table_is_the_recorded_fit_and_options_refuse_bad_input():
+    """``CALIBRATION`` rounds the SPH fit recorded in benchmarks/; the default gain follows it
+    (never below theory's), and bad options name the field."""
+    import json
+    import os
+
+    path = os.path.join(os.path.dirname(__file__), "..", "benchmarks", "slosh_calibration_h200_2026-12-17.json")
+    with open(path) as fh:
+        fitted = json.load(fh)["fitted"]
+    assert len(fitted) == len(CALIBRATION)
+    for h, w, g in CALIBRATION:
+        f = fitted[f"{h:.4f}"]
+        assert abs(f["omega_scale"] - w) < 5e-4 and abs(f["gain_scale"] - g) < 5e-4
+    # the band covers every calibrated frequency (0.906-0.959 x theory) and theory's own
+    sc = SloshOptions().omega_scales
+    assert min(sc) <= min(w for _, w, _ in CALIBRATION) and max(sc) >= 1.0
+    assert SloshOptions().gain_at(0.05) == pytest.approx(1.159)
+    assert SloshOptions().gain_at(0.03) == 1.0  # the fit's 0.998 is below theory's
+    assert SloshOptions().gain_at(0.045) == pytest.approx((1.248 + 1.159) / 2)
+    assert SloshOptions().gain_at(0.07) == pytest.approx(1.197)
+    assert SloshOptions(gain_scale=1.3).gain_at(0.05) == 1.3
+    for kw, field in (({"omega_scales": ()}, "omega_scales"), ({"omega_scales": (0.9, 0.9)}, "omega_scales"),
+                      ({"gain_scale": -1.0}, "gain_scale"), ({"zeta": 1.5}, "zeta"), ({"max_iterations": 0}, "max_iterations")):
+        with pytest.raises(ValueError, match=f"SloshOptions.{field} = .* is invalid"):
+            SloshOptions(**kw)
