@@ -4,11 +4,23 @@ program, and the chunked solve is the single-program solve."""
 import io
 
 import numpy as np
+import pytest
 
 import jaxwaiter as jw
 from jaxwaiter import progress
 from jaxwaiter.solver import driver
 from test_solver import _spinner
+
+
+
+@pytest.fixture(autouse=True)
+def _progress_not_quiet():
+    """Every test here starts with progress shown: a ``jaxwaiter ... --quiet`` run earlier in
+    the same process (another test file's CLI call) leaves the module quiet."""
+    progress.configure(quiet=False)
+    yield
+    progress.configure(quiet=False)
+
 
 CUP = {"position": [0.0, 0.0], "mass": 0.2, "footprint_radius": 0.03, "mu0": 0.4, "height": 0.05}
 
