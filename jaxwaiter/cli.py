@@ -583,9 +583,11 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script: exit 2 with a one-line message for bad input; a
     closed stdout (``jaxwaiter show paper --json | head -1``) ends quietly with 141 (SIGPIPE)."""
+    from . import progress
     from .errors import JaxwaiterError
 
     args = build_parser().parse_args(argv)
+    quiet_before = progress.is_quiet()  # a command's --quiet holds for that command only
     try:
         rc = args.func(args)
         sys.stdout.flush()  # a closed pipe shows here, inside the handler, not at interpreter exit
@@ -600,6 +602,8 @@ def main(argv: list[str] | None = None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 141
+    finally:
+        progress.configure(quiet=quiet_before)
 
 
 def _add_slosh_parser(sub) -> None:

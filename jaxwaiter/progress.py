@@ -57,6 +57,11 @@ def configure(*, quiet: bool | None = None, stream=None) -> None:
         _STREAM = stream
 
 
+def is_quiet() -> bool:
+    """Whether ``configure(quiet=True)`` is in force."""
+    return _QUIET
+
+
 def _out():
     return _STREAM if _STREAM is not None else sys.stdout
 

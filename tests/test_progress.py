@@ -98,3 +98,31 @@ def test_counter_counts_resumed_and_new_items_and_is_silent_off_a_terminal(monke
     lines = out.getvalue().splitlines()
     assert [ln.split(",")[0] for ln in lines] == ["sweep: 7/10 cases", "sweep: 10/10 cases"], lines
     assert lines[-1].endswith("eta 0 s") and c.done == c.total
+
+
+def test_a_quiet_command_leaves_progress_as_it_found_it(monkeypatch):
+    """`jaxwaiter ... --quiet` called from Python (``cli.main``) silences that command only."""
+    import argparse
+
+    from jaxwaiter import cli
+
+    seen = []
+
+    def command(args):
+        progress.configure(quiet=args.quiet)
+        seen.append(progress.enabled())
+        return 0
+
+    def parser():
+        p = argparse.ArgumentParser()
+        p.add_argument("--quiet", action="store_true")
+        p.set_defaults(func=command)
+        return p
+
+    monkeypatch.setattr(cli, "build_parser", parser)
+    monkeypatch.setenv("JAXWAITER_PROGRESS", "on")
+    assert cli.main(["--quiet"]) == 0
+    assert seen == [False] and not progress.is_quiet() and progress.enabled()
+    progress.configure(quiet=True)
+    assert cli.main([]) == 0 and progress.is_quiet()  # restores what it found, quiet included
+    progress.configure(quiet=False)
