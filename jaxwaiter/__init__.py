@@ -4,6 +4,7 @@ Importing switches JAX to float64 (see ``jaxwaiter._config``); nothing is comput
 """
 
 from ._config import enable_x64 as _enable_x64
+from ._version import __version__  # noqa: F401
 
 _enable_x64()
 
@@ -37,7 +38,6 @@ from .studies.params import with_params  # noqa: E402
 from .studies.sweep import sweep  # noqa: E402
 from .verification.api import Verification, verify  # noqa: E402  (physics verification in MuJoCo)
 
-__version__ = "0.1.0"
 
 __all__ = [
     "ContactMargins",

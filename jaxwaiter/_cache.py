@@ -9,7 +9,7 @@ are held here, ahead-of-time compiled and keyed by problem structure, with the m
 one added (lines of ``/proc/self/maps`` before and after its compile). Before a compile the
 cache drops its least recently used programs until the process's mappings plus the largest
 program seen so far fit under the budget; a dropped executable is freed (its mappings go
-away), and the persistent compilation cache (``solve.enable_persistent_cache``) makes
+away), and the persistent compilation cache (``solver.programs.enable_persistent_cache``) makes
 loading it again cheap.
 
 The budget is ``MAP_FRACTION`` of the limit, read from ``$JAXWAITER_MAP_LIMIT`` or else

@@ -163,7 +163,7 @@ def _solution_from_dict(d: dict, path: str):
     import jax.numpy as jnp
 
     from ._pytree import replace
-    from .solver.al import Multipliers
+    from .solver.types import Multipliers
     from .solver.solution import Solution
 
     src = d["scenario_source"]

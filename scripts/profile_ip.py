@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import jaxwaiter as jw
 from jaxwaiter._xla import jit as xla_jit
 from jaxwaiter.problem import integrator_matrices, n_dof, node_constraints
-from jaxwaiter.solver import al, ip
+from jaxwaiter.solver import ip, kkt
 from jaxwaiter.solver.init import initial_guess
 from jaxwaiter.solver.riccati import solve_step
 
@@ -47,13 +47,13 @@ def main() -> None:
     n = n_dof(scen)
     g = xla_jit(initial_guess)(scen)
     s, v = g.s, g.v
-    c = al.constraints(scen, s, v)
+    c = kkt.constraints(scen, s, v)
     z_node, z_int = jnp.full(c.node.shape, 0.01), jnp.full(c.interval.shape, 0.01)
     lam_t = jnp.zeros(c.terminal.shape)
     d = xla_jit(lambda sc, s_, v_: ip._derivatives(sc, s_, v_, z_node, z_int, True))(scen, s, v)
     model = ip._model(scen, s, d, z_node, z_int, lam_t, 1e6, 1e-4)
     a, b = integrator_matrices(n, scen.N)
-    dfc = al.defects(scen, s, v)
+    dfc = kkt.defects(scen, s, v)
     stages = {
         "node derivatives, exact Hessian (ip.node_derivatives)": (lambda sc, s_, v_: ip._derivatives(sc, s_, v_, z_node, z_int, True), scen, s, v),
         "node derivatives, Newton-Euler curvature at half the nodes (default)": (

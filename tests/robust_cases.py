@@ -13,7 +13,7 @@ import numpy as np
 
 from jaxwaiter.problem import start_state, torques_and_wrenches
 from jaxwaiter.scenario.scenario import scenario_valid
-from jaxwaiter.solver.init import quintic_controls, rollout
+from jaxwaiter.solver.integrator import quintic_controls, rollout
 from jaxwaiter.studies.params import with_params
 
 

@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxwaiter.problem import torques_and_wrenches
-from jaxwaiter.solver.al import Multipliers
+from jaxwaiter.solver.types import Multipliers
 from jaxwaiter.solver.solution import Solution
 
 

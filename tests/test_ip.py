@@ -7,9 +7,10 @@ import numpy as np
 
 import jaxwaiter as jw
 from jaxwaiter.problem import node_constraints
-from jaxwaiter.solver.al import constraints
+from jaxwaiter.solver.kkt import constraints
 from jaxwaiter.solver.init import initial_guess
-from jaxwaiter.solver.al import Multipliers, kkt_residual
+from jaxwaiter.solver.types import Multipliers
+from jaxwaiter.solver.kkt import kkt_residual
 from jaxwaiter.solver.ip import _derivatives, _value_jac_whess, interior_start, node_derivatives, stationarity
 
 
@@ -82,7 +83,7 @@ def test_interior_start_moves_a_boundary_point_inside_by_slowing_it_down():
     g = initial_guess(scen)
     n = scen.robot.n_joints
     # speed the guess up until some constraint is violated, as an optimum sits on its boundary
-    from jaxwaiter.solver.init import rollout
+    from jaxwaiter.solver.integrator import rollout
     from jaxwaiter.problem import start_state
 
     fast = rollout(start_state(scen), g.s[0, 3 * n] * 0.6, g.v, scen.N)
@@ -97,7 +98,7 @@ def test_interior_start_moves_a_boundary_point_inside_by_slowing_it_down():
 
 def test_adjoint_stationarity_equals_autodiff_through_the_rollout():
     """The interior point's stationarity (per-stage gradients + adjoint of the roll-out) is the
-    quantity al.kkt_residual gets by reverse mode through the whole Lagrangian."""
+    quantity kkt.kkt_residual gets by reverse mode through the whole Lagrangian."""
     scen = jw.load_scenario("paper").replace(N=8)
     g = initial_guess(scen)
     rng = np.random.default_rng(11)

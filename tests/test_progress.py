@@ -47,10 +47,10 @@ def test_chunked_solve_with_progress_equals_the_quiet_and_the_single_program_sol
     np.testing.assert_array_equal(np.asarray(loud.v), np.asarray(quiet.v))
     assert float(loud.kkt) == float(quiet.kkt)
     # and the whole loop compiled as one program (``driver.run``, as ``solve_jax`` runs it)
-    from jaxwaiter.solver.solve import _default_start
+    from jaxwaiter.solver.start import default_start
 
     opts = jw.SolverOptions()
-    s0, v0, lam0, rho0, _, _, _, _ = _default_start(scen, opts)
+    s0, v0, lam0, rho0, _, _, _, _ = default_start(scen, opts)
     st = jw.jit(lambda *a: driver.run(*a, opts))(scen, s0, v0, lam0, rho0)
     assert int(st.status) == int(quiet.status) and int(st.outer) == int(quiet.outer_iterations)
     np.testing.assert_allclose(float(st.s[0, -1]), float(quiet.t_e), rtol=1e-12)

@@ -8,8 +8,10 @@ import pytest
 
 import jaxwaiter as jw
 from jaxwaiter.scenario.scenario import scenario_from_dict
-from jaxwaiter.solver.al import Multipliers, constraints, lagrangian
-from jaxwaiter.solver.init import initial_guess, rollout
+from jaxwaiter.solver.types import Multipliers
+from jaxwaiter.solver.kkt import constraints, lagrangian
+from jaxwaiter.solver.init import initial_guess
+from jaxwaiter.solver.integrator import rollout
 from jaxwaiter.problem import start_state
 
 G = 9.81

@@ -16,7 +16,8 @@ import jaxwaiter as jw
 from jaxwaiter.problem import integrator_matrices
 from jaxwaiter.scenario.scenario import scenario_from_dict
 from jaxwaiter.solver import dynamics as dy
-from jaxwaiter.solver.al import Multipliers, zero_multipliers
+from jaxwaiter.solver.types import Multipliers
+from jaxwaiter.solver.kkt import zero_multipliers
 from jaxwaiter.solver.init import initial_guess
 from jaxwaiter.solver.ip import interior_point, stage_constraints
 from jaxwaiter.solver.options import SolverOptions

@@ -195,7 +195,7 @@ def test_reverse_mode_gradient_equals_forward_mode(scen):
     # (k / N) sum |v|^2 / t_e^5, which is 2.3 % of J* here and has its own slope: d J* / d mu0
     # = -0.679 while d t_e* / d mu0 = -0.632 (measured), so the envelope is compared with J*.
     from jaxwaiter.problem import objective
-    from jaxwaiter.solver.al import lagrangian
+    from jaxwaiter.solver.kkt import lagrangian
 
     def lag(mu):
         sc = with_params(scen, {"mu0": mu})

@@ -319,10 +319,10 @@ def as_solution(scen, fill: float, res: SloshAwareResult, cup_index: int | None 
     times of the solve (``res.solution``; without one, status 0 only where ``res.success`` and
     the violation <= 1e-6)."""
     from ..problem import constraint_names
-    from ..solver.al import Multipliers, SolverState
-    from ..solver.al import constraints as rigid_constraints
+    from ..solver.types import Multipliers, SolverState
+    from ..solver.kkt import constraints as rigid_constraints
     from ..solver.solution import Solution
-    from ..solver.solve import postprocess
+    from ..solver.postprocess import postprocess
     from .._xla import jit as xla_jit
 
     ci = scen.n_cups - 1 if cup_index is None else int(cup_index)

@@ -12,16 +12,14 @@ Shapes as in ``jaxwaiter.problem``: S [N+1, ns] (ns = 3n+1), V [N, n].
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple
-
 import jax
 import jax.numpy as jnp
 
 from ..problem import (
     control_scale,
-    n_dof,
     integrator_matrices,
     interval_constraints,
+    n_dof,
     node_constraints,
     objective,
     smoothing_residual,
@@ -29,79 +27,18 @@ from ..problem import (
     terminal_residual,
 )
 from ..scenario.scenario import Scenario
-from .init import rollout
+from .integrator import rollout
+from .kkt import constraints, defects, kkt_residual, violation
 from .options import SolverOptions
+from .polish import polish
 from .riccati import QuadraticModel
 from .riccati_parallel import riccati_functions
 from .status import Status
-
-
-class Multipliers(NamedTuple):
-    """Lagrange multipliers: ``node`` [N+1, m] (>= 0), ``interval`` [N, 2n] (>= 0),
-    ``terminal`` [3n] (free sign)."""
-
-    node: Any
-    interval: Any
-    terminal: Any
-
-
-class Constraints(NamedTuple):
-    """Constraint values (<= 0 inequalities, == 0 terminal) at an iterate."""
-
-    node: Any
-    interval: Any
-    terminal: Any
-
-
-class SolverState(NamedTuple):
-    """The iterate and bookkeeping of the outer loop."""
-
-    s: Any
-    v: Any
-    lam: Multipliers
-    rho: Any
-    reg: Any
-    outer: Any
-    inner_total: Any
-    violation: Any
-    kkt: Any
-    status: Any
-    done: Any
-    stall: Any
-    still: Any
+from .types import Multipliers, SolverState
 
 
 def _ineq_psi(c, lam, rho):
     return (jnp.square(jnp.maximum(0.0, lam + rho * c)) - lam * lam) / (2.0 * rho)
-
-
-def constraints(scen: Scenario, s, v, newton_euler: str = "components") -> Constraints:
-    """All constraint values of the iterate (S, V) (``newton_euler``: ``problem.NEWTON_EULER_FORMS``)."""
-    cn = jax.vmap(lambda x: node_constraints(scen, x, newton_euler))(s)
-    ci = jax.vmap(lambda x, u: interval_constraints(scen, x, u))(s[:-1], v)
-    return Constraints(cn, ci, terminal_residual(scen, s[-1]))
-
-
-def zero_multipliers(scen: Scenario, s, v) -> Multipliers:
-    """Zero multipliers shaped like the constraints of (S, V), from their shapes alone (no
-    evaluation compiled)."""
-    shape = jax.eval_shape(lambda: constraints(scen, s, v))
-    return Multipliers(*(jnp.zeros(a.shape, a.dtype) for a in shape))
-
-
-def violation(c: Constraints):
-    """Largest normalised violation: max(inequality, 0) and |equality|."""
-    return jnp.maximum(
-        jnp.maximum(jnp.max(jnp.maximum(c.node, 0.0)), jnp.max(jnp.maximum(c.interval, 0.0))),
-        jnp.max(jnp.abs(c.terminal)),
-    )
-
-
-def defects(scen: Scenario, s, v):
-    """[N, ns] shooting defects A s_k + B v_k - s_{k+1}."""
-    n = n_dof(scen)
-    a, b = integrator_matrices(n, scen.N, dtype=s.dtype)
-    return s[:-1] @ a.T + v @ b.T - s[1:]
 
 
 def merit(scen: Scenario, s, v, lam: Multipliers, rho):
@@ -111,17 +48,6 @@ def merit(scen: Scenario, s, v, lam: Multipliers, rho):
     val = val + jnp.sum(_ineq_psi(c.node, lam.node, rho)) + jnp.sum(_ineq_psi(c.interval, lam.interval, rho))
     val = val + jnp.sum(lam.terminal * c.terminal) + 0.5 * rho * jnp.sum(c.terminal * c.terminal)
     return val
-
-
-def lagrangian(scen: Scenario, s, v, lam: Multipliers, newton_euler: str = "components"):
-    """Lagrangian J + lam^T c (dynamics eliminated by the caller)."""
-    c = constraints(scen, s, v, newton_euler)
-    return (
-        objective(scen, s, v)
-        + jnp.sum(lam.node * c.node)
-        + jnp.sum(lam.interval * c.interval)
-        + jnp.sum(lam.terminal * c.terminal)
-    )
 
 
 def _grad_hess(f):
@@ -196,34 +122,6 @@ def quadratic_model(scen: Scenario, s, v, lam: Multipliers, rho, hessian: str = 
     return QuadraticModel(h_ss, h_int[:, :ns, ns:], h_int[:, ns:, ns:], g_s, g_int[:, ns:])
 
 
-def scaled_stationarity(scen: Scenario, grad_v, grad_te, te):
-    """Largest gradient component of the reduced Lagrangian times its variable's typical size
-    (jerk: t_e^3 x the jerk scale; t_e: t_e), over max(1, t_e): the stationarity measure of
-    both solvers."""
-    v_scale = te**3 * control_scale(scen)
-    return jnp.maximum(jnp.max(jnp.abs(grad_v * v_scale[None, :])), jnp.abs(grad_te * te)) / jnp.maximum(1.0, te)
-
-
-def kkt_residual(scen: Scenario, s, v, lam: Multipliers, c: Constraints | None = None):
-    """Scaled stationarity of the Lagrangian with the dynamics eliminated (autodiff through
-    the exact roll-out), and complementarity max |lam_i c_i| (``c``: the constraints of (S, V)
-    where already evaluated). Returns (stationarity, comp)."""
-    n, N = n_dof(scen), scen.N
-    y0 = start_state(scen)
-    te = s[0, 3 * n]
-
-    def lag(z):
-        vv, t = z
-        ss = rollout(y0, t, vv, N)
-        return lagrangian(scen, ss, vv, lam)
-
-    gv, gt = jax.grad(lag)((v, te))
-    stat = scaled_stationarity(scen, gv, gt, te)
-    c = constraints(scen, s, v) if c is None else c
-    comp = jnp.maximum(jnp.max(jnp.abs(lam.node * c.node)), jnp.max(jnp.abs(lam.interval * c.interval)))
-    return stat, comp
-
-
 def _inner(scen: Scenario, s, v, lam, rho, reg, tol, opts: SolverOptions):
     """Newton iterations on the merit at fixed multipliers and penalty."""
     n = n_dof(scen)
@@ -286,7 +184,6 @@ def _maybe_polish(scen: Scenario, st: SolverState, opts: SolverOptions) -> Solve
     the polished iterate is never worse than the one it started from."""
     if opts.polish_steps <= 0:
         return st
-    from .polish import polish
 
     last = st.done | (st.outer >= opts.max_outer)
     broken = (st.status == int(Status.NAN)) | (st.status == int(Status.INFEASIBLE))

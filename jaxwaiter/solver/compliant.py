@@ -26,6 +26,8 @@ from ..dynamics import compliance as _compliance
 from ..errors import field_error
 from ..model.payload import lump_cups
 from .options import SolverOptions
+from .solve import solve
+from .start import default_start
 
 STABLE_STEP = 2.5
 """The largest omega_max h of an RK4 substep allowed at the slowest start (RK4 is stable on an
@@ -85,12 +87,10 @@ def solve_compliant(scenario, options: SolverOptions | None = None, *, complianc
     """Solve the waiter problem of ``scenario`` with flexible joints (its ``compliance``
     unless given) by ``jaxwaiter.solve`` on the compliant stage dynamics. ``init``: a
     ``Solution`` of the motor scenario (same N) to start from; default: its default guess."""
-    from .solve import _default_start, solve
-
     opts = options or SolverOptions()
     n = scenario.robot.n_joints
     motor = motor_scenario(scenario)
-    te = float(_default_start(motor, opts)[0][0, 3 * n])
+    te = float(default_start(motor, opts)[0][0, 3 * n])
     if init is not None:
         te = max(te, float(np.asarray(init.s)[0, 3 * n]))
     motor, dyn = compliant_problem(scenario, compliance, te)

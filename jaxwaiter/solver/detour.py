@@ -24,6 +24,7 @@ import numpy as np
 from ..dynamics.clearance import node_clearance_rows
 from ..problem import start_state
 from ..scenario.scenario import Scenario
+from .integrator import project_to_goal, rollout
 
 DETOUR_STEPS = (0.25, 0.5, 0.75, 1.0, 1.25)
 """Sizes of the detour candidates' joint offsets at mid-time (rad, or m for a slide joint)."""
@@ -66,7 +67,6 @@ def path_score(scenario: Scenario, s):
 
 def detour_controls(scenario: Scenario, v_line, margin):
     """Controls [N, n] of the chosen detour (module doc) of the line's controls ``v_line`` [N, n]."""
-    from .init import project_to_goal, rollout
 
     n, N = scenario.robot.n_joints, scenario.N
     deltas = jnp.asarray(detour_offsets(n), dtype=v_line.dtype)

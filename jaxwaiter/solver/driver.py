@@ -1,5 +1,5 @@
 """The solver loop of the chosen method: ``opts.method`` = 'ip' (interior point, ``ip.py``) or
-'al' (augmented Lagrangian, ``al.py``). Both return the shared ``al.SolverState``, so the
+'al' (augmented Lagrangian, ``al.py``). Both return the shared ``types.SolverState``, so the
 post-processing, the polish, the warm start and the sensitivities do not depend on the method.
 
 ``run`` is the whole loop in one program. ``start``, ``iterations`` and ``result`` are the same
@@ -15,9 +15,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..scenario.scenario import Scenario
-from .al import Multipliers, SolverState
 from .al import al_iterations, al_start
+from .ip import interior_start_constraints, ip_iterations, ip_result, ip_start
 from .options import SolverOptions
+from .types import Multipliers, SolverState
 
 METHODS = ("ip", "al")
 
@@ -39,8 +40,6 @@ def start(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOptions) 
     _check_method(opts)
     if opts.method == "al":
         return al_start(scen, s0, v0, lam0, rho0, opts)
-    from .ip import interior_start_constraints, ip_start
-
     s0, v0, c0 = interior_start_constraints(scen, s0, v0)
     return ip_start(scen, s0, v0, lam0, rho0, opts, c0)
 
@@ -50,8 +49,6 @@ def iterations(scen: Scenario, carry: Any, stop_at, opts: SolverOptions) -> Any:
     iterations ([] int, traced)."""
     if opts.method == "al":
         return al_iterations(scen, carry, stop_at, opts)
-    from .ip import ip_iterations
-
     return ip_iterations(scen, carry, stop_at, opts)
 
 
@@ -65,8 +62,6 @@ def result(carry: Any, opts: SolverOptions, xp=jnp) -> SolverState:
     ``numpy`` on the host)."""
     if opts.method == "al":
         return carry
-    from .ip import ip_result
-
     return ip_result(carry, xp)
 
 

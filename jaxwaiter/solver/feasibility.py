@@ -21,7 +21,7 @@ from typing import Any, NamedTuple
 
 import jax.numpy as jnp
 
-from ..problem import time_scaled_node_constraints, TimeScaling
+from ..problem import TimeScaling, time_scaled_node_constraints
 from ..scenario.scenario import Scenario
 from .status import Status
 

@@ -27,12 +27,16 @@ import jax.numpy as jnp
 
 from ..problem import constraint_names, n_dof, start_state
 from ..scenario.scenario import Scenario
-from .al import Multipliers, SolverState, zero_multipliers
-from .init import initial_guess, rollout
+from .init import initial_guess
+from .integrator import rollout
+from .ip import interior_start_constraints, strictly_inside
+from .kkt import zero_multipliers
 from .options import SolverOptions
+from .postprocess import postprocess
 from .sensitivity import optimum
 from .solution import Solution
 from .status import Status
+from .types import Multipliers, SolverState
 
 
 class WarmStart(NamedTuple):
@@ -63,8 +67,6 @@ def warm_start_usable(scen: Scenario, warm: WarmStart, opts: SolverOptions):
     solvers then start from the default guess instead of reporting INFEASIBLE."""
     if opts.method != "ip":
         return jnp.asarray(True)
-    from .ip import interior_start_constraints, strictly_inside
-
     return strictly_inside(interior_start_constraints(scen, warm.s, warm.v)[2])
 
 
@@ -89,8 +91,6 @@ def solve_jax(scen: Scenario, options: SolverOptions | None = None, init: Soluti
     Returns a ``Solution`` whose ``t_e``, ``q``, ``qd``, ... are differentiable with respect to
     the scenario's numbers through the optimality conditions (``sensitivity.optimum``).
     """
-    from .solve import postprocess  # the same post-processing as the host path
-
     opts = options or SolverOptions()
     if init is None:
         warm, feasible, no_start = default_start(scen, opts)

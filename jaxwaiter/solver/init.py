@@ -12,11 +12,17 @@ import jax
 import jax.numpy as jnp
 
 from ..problem import (
-    goal_state, integrator_matrices, interval_constraints, n_dof, node_constraints, start_state, time_scaled_node_constraints,
+    interval_constraints,
+    n_dof,
+    node_constraints,
+    start_state,
+    time_scaled_node_constraints,
     time_scaling,
 )
 from ..scenario.scenario import Scenario
+from .detour import detour_controls
 from .feasibility import RestFeasibility, StartCheck, rest_feasibility
+from .integrator import quintic_controls, rollout
 
 
 class InitialGuess(NamedTuple):
@@ -36,46 +42,6 @@ class InitialGuess(NamedTuple):
     def check(self) -> StartCheck:
         """Whether a start was found, and why not (``feasibility.StartCheck``)."""
         return StartCheck(self.feasible, self.max_constraint, self.worst_row, self.rest.verdict)
-
-
-def rollout(y0, t_e, v, N: int):
-    """Node states [N+1, 3n+1] from the start y0 [3n], final time t_e and controls v [N, n]."""
-    n = v.shape[1]
-    a, b = integrator_matrices(n, N, dtype=v.dtype)
-    s0 = jnp.concatenate([y0, jnp.reshape(t_e, (1,))])
-
-    def step(s, vk):
-        s1 = a @ s + b @ vk
-        return s1, s1
-
-    _, ss = jax.lax.scan(step, s0, v)
-    return jnp.concatenate([s0[None], ss], axis=0)
-
-
-def quintic_controls(scenario: Scenario):
-    """Controls v [N, n] of the discrete profile closest to the quintic that reaches the goal
-    exactly (rest to rest)."""
-    n, N = n_dof(scenario), scenario.N
-    tau = (jnp.arange(N) + 0.5) / N
-    p3 = 60.0 - 360.0 * tau + 360.0 * tau**2
-    dq = (goal_state(scenario) - start_state(scenario))[:n]
-    return project_to_goal(scenario, p3[:, None] * dq[None, :])
-
-
-def project_to_goal(scenario: Scenario, v):
-    """The controls v [N, n] corrected by the least change that makes the rest-to-rest roll-out
-    from the start end exactly at the goal at rest."""
-    n, N = n_dof(scenario), scenario.N
-    y0, yg = start_state(scenario), goal_state(scenario)
-
-    def end(vv):
-        return rollout(y0, jnp.ones(()), vv, N)[-1, : 3 * n]
-
-    # per joint, the end state is linear in that joint's controls: project onto G v = r
-    g_map = jax.jacfwd(lambda w: rollout(jnp.zeros(3), jnp.ones(()), w[:, None], N)[-1, :3])(jnp.zeros(N))
-    resid = (yg - end(v)).reshape(3, n)  # rows: q, q', q''
-    corr = g_map.T @ jnp.linalg.solve(g_map @ g_map.T, resid)  # [N, n]
-    return v + corr
 
 
 def max_constraint(scenario: Scenario, s, v, margin=0.0):
@@ -107,8 +73,6 @@ def initial_guess(scenario: Scenario, margin: float = 0.1, n_grid: int = 48, mar
     (``problem.time_scaling``): every trial final time costs only the constraint rows."""
     v1 = quintic_controls(scenario)
     if scenario.obstacles is not None and not scenario.path_following:
-        from .detour import detour_controls
-
         v1 = detour_controls(scenario, v1, margin)
     y0 = start_state(scenario)
     # the roll-out's normalised states do not depend on t_e (its own, constant, column)

@@ -57,12 +57,13 @@ from ..problem import (
 )
 from ..scenario.scenario import Scenario
 from . import dynamics as stage_dynamics
-from .al import Constraints, Multipliers, SolverState, constraints, defects, scaled_stationarity, violation
-from .init import rollout
+from .integrator import rollout
+from .kkt import constraints, defects, scaled_stationarity, violation
 from .options import SolverOptions
 from .riccati import QuadraticModel
 from .riccati_parallel import riccati_functions
 from .status import Status
+from .types import Constraints, Multipliers, SolverState
 
 FRACTION_TO_BOUNDARY = 0.99
 """A step keeps every slack -c and every dual z above 1 - this of its value."""
@@ -221,7 +222,7 @@ def _n_extra_node_rows(dyn, s) -> int:
 
 
 def stage_constraints(scen: Scenario, s, v, dyn=None) -> Constraints:
-    """All constraint values of the iterate: the problem's (``al.constraints``), with the node
+    """All constraint values of the iterate: the problem's (``kkt.constraints``), with the node
     rows and terminal conditions of the extra states of ``dyn`` appended."""
     c = constraints(scen, s, v)
     if stage_dynamics.is_linear(dyn):
@@ -368,7 +369,7 @@ def _print_step(alpha, alpha_first, tries, reg, jn, rn, ji, ri, wj, zj, m):
 def stationarity(scen: Scenario, s, d: _Derivs, z_node, z_int, lam_terminal):
     """Scaled stationarity of the Lagrangian J + z^T c + lam^T r with the dynamics eliminated,
     from the per-stage gradients and the adjoint of the (linear) roll-out: the quantity of
-    ``al.kkt_residual`` without a second reverse pass through the dynamics."""
+    ``kkt.kkt_residual`` without a second reverse pass through the dynamics."""
     n = n_dof(scen)
     ns = 3 * n + 1
     a, b = integrator_matrices(n, scen.N, dtype=s.dtype)

@@ -24,9 +24,19 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..problem import n_dof, objective
-from .al import Multipliers, SolverState, constraints, kkt_residual, violation
+from .kkt import (
+    constraint_jacobian,
+    constraints,
+    decision_vector,
+    flat_constraints,
+    kkt_residual,
+    reduced_hessian,
+    trajectory,
+    violation,
+)
 from .options import SolverOptions
-from .sensitivity import _all_constraints, _traj, _z_of, constraint_jacobian, reduced_hessian
+from .status import Status
+from .types import Multipliers, SolverState
 
 
 def _unflatten(lam: Multipliers, flat):
@@ -43,7 +53,7 @@ def newton_step(scen, z, lam: Multipliers, kappa):
     active set {lam_i + kappa c_i > 0} (the complementarity function min(lam, -kappa c)):
     (z_new, lam_new)."""
     nz = z.shape[0]
-    c_all = _all_constraints(scen, z)
+    c_all = flat_constraints(scen, z)
     n_ineq = lam.node.size + lam.interval.size
     lam_flat = jnp.concatenate([lam.node.ravel(), lam.interval.ravel()])
     score = jnp.concatenate([lam_flat + kappa * c_all[:n_ineq], jnp.full((lam.terminal.size,), jnp.inf, z.dtype)])
@@ -52,7 +62,7 @@ def newton_step(scen, z, lam: Multipliers, kappa):
     maskf = mask.astype(z.dtype)
     hess = reduced_hessian(scen, z, lam)
     jac = constraint_jacobian(scen, z)[idx] * maskf[:, None]
-    grad_j = jax.grad(lambda zz: objective(scen, *_traj(scen, zz)))(z)
+    grad_j = jax.grad(lambda zz: objective(scen, *trajectory(scen, zz)))(z)
     c_sel = c_all[idx] * maskf
     kkt = jnp.block([[hess, jac.T], [jac, jnp.diag(1.0 - maskf)]])
     sol = jnp.linalg.solve(kkt, -jnp.concatenate([grad_j, c_sel]))
@@ -65,7 +75,6 @@ def newton_step(scen, z, lam: Multipliers, kappa):
 def polish(scen, st: SolverState, opts: SolverOptions) -> SolverState:
     """Up to ``opts.polish_steps`` active-set Newton steps from the state ``st`` (module doc);
     the state's status is re-decided (CONVERGED where feasible and KKT <= tol_kkt)."""
-    from ..solver.status import Status
 
     n = n_dof(scen)
     if opts.polish_steps <= 0:
@@ -77,12 +86,12 @@ def polish(scen, st: SolverState, opts: SolverOptions) -> SolverState:
         return viol, jnp.maximum(stat, comp)
 
     viol0, kkt0 = measure(st.s, st.v, st.lam)
-    z0 = _z_of(scen, st.s, st.v)
+    z0 = decision_vector(scen, st.s, st.v)
 
     def body(carry):
         i, z, lam, best = carry
         z_new, lam_new = newton_step(scen, z, lam, opts.polish_kappa)
-        s_new, v_new = _traj(scen, z_new)
+        s_new, v_new = trajectory(scen, z_new)
         viol, kkt = measure(s_new, v_new, lam_new)
         ok = (
             jnp.all(jnp.isfinite(z_new)) & jnp.isfinite(kkt) & jnp.isfinite(viol)
@@ -100,7 +109,7 @@ def polish(scen, st: SolverState, opts: SolverOptions) -> SolverState:
         return (i < opts.polish_steps) & ~((best[3] <= 1e-3 * opts.tol_kkt) & (best[2] <= 1e-3 * opts.tol_feas))
 
     _, _, _, (z, lam, viol, kkt) = jax.lax.while_loop(cond, body, (jnp.zeros((), jnp.int32), z0, st.lam, (z0, st.lam, viol0, kkt0)))
-    s, v = _traj(scen, z)
+    s, v = trajectory(scen, z)
     converged = (viol <= opts.tol_feas) & (kkt <= opts.tol_kkt)
     status = jnp.where(converged, int(Status.CONVERGED), st.status).astype(st.status.dtype)
     new = st._replace(s=s, v=v, lam=lam, violation=viol, kkt=kkt, status=status)

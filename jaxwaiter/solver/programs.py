@@ -17,6 +17,7 @@ never stores them in its persistent cache.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import os
 import pickle
@@ -27,8 +28,10 @@ import jax
 import numpy as np
 
 from .. import _cache, progress
+from .._version import __version__
 from .._xla import compiler_options
 from .._xla import jit as xla_jit
+from .options import SolverOptions
 
 _SOURCE_DIGEST: list[str] = []
 _CACHE_EVENTS = {"hits": 0, "misses": 0}
@@ -76,10 +79,8 @@ def _avals(leaves) -> tuple:
 
 def disk_key(name: str, tree, avals: tuple, static: tuple) -> str:
     """Hex digest naming a program's file on disk (structure, shapes, options, versions)."""
-    import jaxwaiter
-
     parts = (
-        FORMAT, name, str(tree), avals, repr(static), jaxwaiter.__version__, source_digest(), jax.__version__,
+        FORMAT, name, str(tree), avals, repr(static), __version__, source_digest(), jax.__version__,
         jax.default_backend(), bool(jax.config.jax_enable_x64), sorted(compiler_options().items()),
     )
     return hashlib.sha256(repr(parts).encode()).hexdigest()[:32]
@@ -174,6 +175,40 @@ def compiled(name: str, fn: Callable, static: tuple, *args, cache_dir: str | Non
         ph.note = "from the cache" if hit else "compiled"
     total += ph.seconds
     return prog, total
+
+_CACHE_SET = False
+
+
+def enable_persistent_cache(path: str | None = None) -> str:
+    """Point JAX's persistent compilation cache at ``path`` (default: $JAXWAITER_CACHE_DIR or
+    ~/.cache/jaxwaiter/jax). Returns the directory."""
+    global _CACHE_SET
+    path = path or os.environ.get("JAXWAITER_CACHE_DIR") or os.path.join(os.path.expanduser("~"), ".cache", "jaxwaiter", "jax")
+    if path == "off":  # JAXWAITER_CACHE_DIR=off: no persistent cache
+        return path
+    if not _CACHE_SET:
+        os.makedirs(path, exist_ok=True)
+        jax.config.update("jax_compilation_cache_dir", path)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+        _CACHE_SET = True
+    return path
+
+
+LABELS = {"init": "initial guess", "start": "solver start", "steps": "solver", "post": "post-processing"}
+"""Progress labels of the solver's programs."""
+
+
+def program_options(opts: SolverOptions) -> SolverOptions:
+    """The options the programs are compiled with: progress (verbose 1) is printed by the host
+    loop, so it shares the programs of a quiet solve; verbose 2 puts host callbacks inside."""
+    return dataclasses.replace(opts, verbose=0) if opts.verbose < 2 else opts
+
+
+def cached(name: str, fn, static: tuple, *args, show: bool = False, cacheable: bool = True):
+    """``compiled`` with the persistent cache's directory (``enable_persistent_cache``) and the
+    progress label of the solver's programs; returns (program, compile seconds)."""
+    return compiled(name, fn, static, *args, cache_dir=enable_persistent_cache(), label=LABELS.get(name, name),
+                    show=show, cacheable=cacheable)
 
 
 __all__ = ["FORMAT", "Program", "compiled", "disk_key", "source_digest"]

@@ -6,7 +6,7 @@ warm start or the default guess, its controls and final time rolled out through 
 extra states start consistent; slowed down where that is not strictly inside every row, as
 ``ip.interior_start_constraints``), the iterations as compiled programs (cached in memory: the
 step function is part of the program), the post-processing (the rigid trajectory, torques and
-margins of ``solve.postprocess`` plus the extra rows, the violation of every row and the KKT
+margins of ``postprocess.postprocess`` plus the extra rows, the violation of every row and the KKT
 residual of the problem with the stage dynamics, ``ip.stage_costates``) and an honest status:
 CONVERGED only with the KKT residual <= ``tol_kkt`` and every row, the extra states' included,
 <= ``tol_feas``.
@@ -29,11 +29,25 @@ from ..errors import JaxwaiterError
 from ..problem import constraint_names, n_dof, start_state
 from ..scenario.scenario import Scenario
 from . import dynamics as stage_dynamics
-from .al import Multipliers, SolverState, violation
+from .driver import progress_line
+from .ip import (
+    _derivatives,
+    interior_start_constraints,
+    ip_iterations,
+    ip_result,
+    ip_start,
+    stage_constraints,
+    stage_costates,
+)
+from .kkt import constraints, violation
 from .options import SolverOptions
+from .postprocess import postprocess
+from .programs import cached, program_options
 from .reason import final_status
 from .solution import Solution
+from .start import default_start
 from .status import Status
+from .types import Multipliers, SolverState
 
 
 def check_supported(opts: SolverOptions, dyn) -> None:
@@ -44,15 +58,11 @@ def check_supported(opts: SolverOptions, dyn) -> None:
 
 
 def _start_program(scen: Scenario, dyn, s0, v0, lam0, rho0, opts: SolverOptions):
-    from .ip import interior_start_constraints, ip_start
-
     s0, v0, c0 = interior_start_constraints(scen, s0, v0, dyn=dyn)
     return ip_start(scen, s0, v0, lam0, rho0, opts, c0, dyn)
 
 
 def _steps_program(scen: Scenario, dyn, carry, stop_at, opts: SolverOptions):
-    from .ip import ip_iterations
-
     return ip_iterations(scen, carry, stop_at, opts, dyn)
 
 
@@ -62,13 +72,10 @@ def _rollout_program(scen: Scenario, dyn, te, v):
 
 
 def postprocess_staged(scen: Scenario, dyn, st: SolverState, fine_factor: int) -> dict:
-    """``solve.postprocess`` of the joint part of ``st`` (trajectory, torques, wrenches, rigid
+    """``postprocess.postprocess`` of the joint part of ``st`` (trajectory, torques, wrenches, rigid
     margins), with the extra states' rows appended to the node margins and terminal residual,
     the violation of every row (and of the dynamics' defects), and the stationarity and
     complementarity of the problem with the stage dynamics (pure JAX)."""
-    from .ip import _derivatives, stage_constraints, stage_costates
-    from .solve import postprocess
-
     n = n_dof(scen)
     ns0 = 3 * n + 1
     m0 = jax.eval_shape(lambda: postprocess_rows(scen, st)).shape[1]
@@ -89,37 +96,31 @@ def postprocess_staged(scen: Scenario, dyn, st: SolverState, fine_factor: int) -
 
 def postprocess_rows(scen: Scenario, st: SolverState):
     """The rigid node rows' shape of ``scen`` (for splitting the multipliers)."""
-    from .al import constraints
-
     n = n_dof(scen)
     return constraints(scen, st.s[:, : 3 * n + 1], st.v).node
 
 
 def solve_staged(scen: Scenario, opts: SolverOptions, init: Solution | None, dyn) -> Solution:
     """``jaxwaiter.solve`` with the stage dynamics ``dyn`` (a ``dynamics.Nonlinear``)."""
-    from .solve import _compiled, _default_start, _program_options
-
     check_supported(opts, dyn)
     n, N = n_dof(scen), scen.N
     compile_time, reason = 0.0, ""
     if init is not None and np.shape(init.v) != (N, n):
         raise ValueError(f"init has controls of shape {np.shape(init.v)}; this scenario (N = {N}) needs {(N, n)}")
-    popts = _program_options(opts)
+    popts = program_options(opts)
     show = opts.verbose >= 1
 
     def start_from(te0, v0, held):
         """The loop state from the controls v0 and final time te0, rolled out through f."""
         nonlocal compile_time
-        roll, ct = _compiled("rollout-staged", _rollout_program, (), scen, dyn, te0, v0, cacheable=False)
+        roll, ct = cached("rollout-staged", _rollout_program, (), scen, dyn, te0, v0, cacheable=False)
         s0 = roll(scen, dyn, te0, v0)
-        from .ip import stage_constraints
-
         shape = jax.eval_shape(lambda: stage_constraints(scen, s0, v0, dyn))
         zeros = Multipliers(*(jnp.zeros(a.shape, a.dtype) for a in shape))
         same = held is not None and all(np.shape(a) == np.shape(b) for a, b in zip(held, zeros))
         lam0 = jax.tree_util.tree_map(jnp.asarray, held) if same else zeros
         rho0 = jnp.asarray(opts.rho_init)
-        exe, ct2 = _compiled("start-staged", _start_program, (popts,), scen, dyn, s0, v0, lam0, rho0, show=show, cacheable=False)
+        exe, ct2 = cached("start-staged", _start_program, (popts,), scen, dyn, s0, v0, lam0, rho0, show=show, cacheable=False)
         compile_time += ct + ct2
         return exe(scen, dyn, s0, v0, lam0, rho0)
 
@@ -136,7 +137,7 @@ def solve_staged(scen: Scenario, opts: SolverOptions, init: Solution | None, dyn
             reason = "the warm start is not strictly feasible with the stage dynamics (not even slowed down): solved from the default initial guess"
             carry = None
     if carry is None:
-        s_g, v_g, _, _, feasible, _, why, ct = _default_start(scen, opts)
+        s_g, v_g, _, _, feasible, _, why, ct = default_start(scen, opts)
         compile_time += ct
         if not feasible:
             raise JaxwaiterError(f"no start for {scen.name}: {why}")
@@ -144,11 +145,9 @@ def solve_staged(scen: Scenario, opts: SolverOptions, init: Solution | None, dyn
     solve_time = time.perf_counter() - t0 - (compile_time - ct0)
     cap = opts.ip_max_iterations
     stop = np.asarray(cap, np.int32)
-    steps_exe, ct = _compiled("steps-staged", _steps_program, (popts,), scen, dyn, carry, stop, show=show, cacheable=False)
+    steps_exe, ct = cached("steps-staged", _steps_program, (popts,), scen, dyn, carry, stop, show=show, cacheable=False)
     compile_time += ct
     chunked = show and progress.enabled()
-    from .driver import progress_line
-
     t0 = time.perf_counter()
     while not bool(carry.st.done) and int(carry.st.outer) < cap:
         if chunked:
@@ -159,13 +158,11 @@ def solve_staged(scen: Scenario, opts: SolverOptions, init: Solution | None, dyn
             carry = steps_exe(scen, dyn, carry, stop)
     carry = jax.block_until_ready(carry)
     solve_time += time.perf_counter() - t0
-    from .ip import ip_result
-
     st = jax.tree_util.tree_map(jnp.asarray, ip_result(jax.tree_util.tree_map(np.asarray, carry), np))
     started = not (int(st.status) == int(Status.INFEASIBLE) and int(st.outer) == 0)
     if not started:
         reason = "no strictly feasible start: the initial guess (slowed down up to 2x) violates a row of the stage dynamics"
-    post_exe, ct = _compiled("post-staged", postprocess_staged, (opts.fine_factor,), scen, dyn, st, show=show, cacheable=False)
+    post_exe, ct = cached("post-staged", postprocess_staged, (opts.fine_factor,), scen, dyn, st, show=show, cacheable=False)
     compile_time += ct
     post = post_exe(scen, dyn, st)
     names = tuple(constraint_names(scen)) + stage_dynamics.extra_row_names(dyn, st.s)

@@ -131,7 +131,7 @@ class SweepWorker:
     """One worker (a Ray actor): the sweep's compiled programs on its devices, solving chunks."""
 
     def __init__(self, scenario, names: tuple, opts, chunk: int, batching: str | None, fail_once: str | None):
-        from ..solver.solve import enable_persistent_cache
+        from ..solver.programs import enable_persistent_cache
         from .sweep import ChunkSolver
 
         enable_persistent_cache()

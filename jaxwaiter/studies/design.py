@@ -29,7 +29,7 @@ from .._pytree import replace
 from ..errors import field_error
 from ..scenario.scenario import Scenario
 from ..solver.options import SolverOptions
-from ..solver.solve import enable_persistent_cache
+from ..solver.programs import enable_persistent_cache
 from ..solver.status import Status
 from .sensitivities import optimal_time_gradient
 

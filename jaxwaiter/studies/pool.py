@@ -38,7 +38,8 @@ from ..errors import field_error
 from ..problem import constraint_names
 from ..scenario.scenario import Scenario
 from ..solver import driver
-from ..solver.al import SolverState, zero_multipliers
+from ..solver.types import SolverState
+from ..solver.kkt import zero_multipliers
 from ..solver.init import initial_guess
 from ..solver.options import SolverOptions
 from ..solver.reason import final_status, start_failure
@@ -140,7 +141,7 @@ def _refill(lanes: Lanes, fresh: Lanes, source, mask) -> Lanes:
 
 
 def _harvest(lanes: Lanes, idx, opts: SolverOptions) -> dict:
-    from ..solver.solve import postprocess
+    from ..solver.postprocess import postprocess
 
     sub = jax.tree_util.tree_map(lambda x: x[idx], lanes)
 
@@ -198,9 +199,9 @@ class CasePool:
         self._cnames = constraint_names(scenario)
 
     def _program(self, name: str, fn, static: tuple, *args):
-        from ..solver.solve import _compiled
+        from ..solver.programs import cached
 
-        exe, seconds = _compiled(f"pool_{name}", fn, static, *args)
+        exe, seconds = cached(f"pool_{name}", fn, static, *args)
         self.stats.compile_seconds += seconds
         return exe
 

@@ -23,7 +23,7 @@ from ..scenario.scenario import Scenario
 from ..solver.functional import WarmStart, default_start, solve_jax, warm_start_from
 from ..solver.options import SolverOptions
 from ..solver.solution import Solution
-from ..solver.solve import enable_persistent_cache
+from ..solver.programs import enable_persistent_cache
 
 
 def _te_and_solution(sc: Scenario, warm: WarmStart, opts: SolverOptions):

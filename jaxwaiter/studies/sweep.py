@@ -53,7 +53,7 @@ from ..scenario.scenario import Scenario, scenario_valid
 from ..solver.functional import solve_jax
 from ..solver.options import SolverOptions
 from ..solver.reason import iteration_cap_reason
-from ..solver.solve import enable_persistent_cache
+from ..solver.programs import enable_persistent_cache
 from ..solver.status import Status
 from .params import check_names, parameter_shape, with_params
 from .rows import RowStore
