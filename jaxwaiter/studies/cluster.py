@@ -2,7 +2,7 @@
 any number of machines (the ``jaxwaiter[cluster]`` extra installs Ray).
 
 ``sweep(scenario, mu0=..., out=DIR, cluster="auto")``. Each worker is a Ray actor that holds
-the compiled programs of the sweep (``sweep.ChunkSolver``): it compiles once, through its own
+the compiled programs of the sweep (``chunks.ChunkSolver``): it compiles once, through its own
 machine's persistent compilation cache, and then solves chunk after chunk on its devices (one
 GPU per GPU worker, ``num_gpus=1``; a CPU core per CPU worker). The driver, the process that
 called ``sweep``, hands out one chunk per idle worker and writes the rows of every finished
@@ -40,6 +40,8 @@ import jax
 import numpy as np
 
 from ..errors import ClusterError, field_error
+from ..solver.programs import enable_persistent_cache
+from .chunks import ChunkSolver
 
 ADDRESS_FORMS = "'local', 'auto', 'HOST:PORT' or 'ray://HOST:PORT'"
 
@@ -131,8 +133,6 @@ class SweepWorker:
     """One worker (a Ray actor): the sweep's compiled programs on its devices, solving chunks."""
 
     def __init__(self, scenario, names: tuple, opts, chunk: int, batching: str | None, fail_once: str | None):
-        from ..solver.programs import enable_persistent_cache
-        from .sweep import ChunkSolver
 
         enable_persistent_cache()
         self.fail_once = fail_once

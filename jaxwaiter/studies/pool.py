@@ -42,7 +42,10 @@ from ..solver.types import SolverState
 from ..solver.kkt import zero_multipliers
 from ..solver.init import initial_guess
 from ..solver.options import SolverOptions
+from ..solver.postprocess import postprocess
+from ..solver.programs import cached
 from ..solver.reason import final_status, start_failure
+from .chunks import batched_scenarios
 
 SUMMARY = ("t_e", "status", "max_violation", "kkt", "stationarity", "complementarity", "node_margins", "jerk_margins",
            "terminal_residual", "iterations")
@@ -141,8 +144,6 @@ def _refill(lanes: Lanes, fresh: Lanes, source, mask) -> Lanes:
 
 
 def _harvest(lanes: Lanes, idx, opts: SolverOptions) -> dict:
-    from ..solver.postprocess import postprocess
-
     sub = jax.tree_util.tree_map(lambda x: x[idx], lanes)
 
     def one(sc, carry):
@@ -199,8 +200,6 @@ class CasePool:
         self._cnames = constraint_names(scenario)
 
     def _program(self, name: str, fn, static: tuple, *args):
-        from ..solver.programs import cached
-
         exe, seconds = cached(f"pool_{name}", fn, static, *args)
         self.stats.compile_seconds += seconds
         return exe
@@ -208,8 +207,6 @@ class CasePool:
     def _fresh(self, ids: list) -> tuple[Lanes, np.ndarray]:
         """Start states of the cases ``ids`` (at most ``lanes``; padded with the first) and
         their validity."""
-        from .sweep import batched_scenarios
-
         pos = np.minimum(np.arange(self.lanes), len(ids) - 1)
         sel = np.asarray(ids)[pos]
         p = {n: jnp.asarray(self.params[n][sel]) for n in self.names}
