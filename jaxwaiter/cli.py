@@ -156,7 +156,7 @@ def _cmd_solve(args) -> int:
     # progress (phases with elapsed seconds, one line per iteration) on a terminal only; the
     # iterations run as host-side chunks of cacheable programs (``solver/solve.py``)
     progress.configure(quiet=args.quiet)
-    opts = SolverOptions(verbose=0 if args.quiet else 1, method=args.method, max_outer=args.max_outer, ip_max_iterations=args.max_iterations)
+    opts = SolverOptions(verbose=0 if args.quiet else 1, method=args.method).with_ip(max_iterations=args.max_iterations).with_al(max_outer=args.max_outer)
     mode = "path following on the joint-space line q0 -> qe" if scen.path_following else "point to point"
     print(f"solving {scen.name} ({mode}): {scen.robot.n_joints} joints, {scen.n_cups} cups, N = {scen.N}, "
           f"{scen.contact_model} contact model", flush=True)
@@ -259,7 +259,7 @@ def _cmd_sweep(args) -> int:
     print(f"sweep {scen.name}: {n_cases} cases over {', '.join(axes)} (N = {scen.N}, {scen.contact_model} contact model, chunks of {args.chunk_size}); "
           f"rows -> {os.path.join(args.out, 'rows.jsonl')}", flush=True)
     res = sweep(scen, axes, product=not args.zip, out=args.out, chunk_size=args.chunk_size, batching=args.batching,
-                options=SolverOptions(method=args.method, max_outer=args.max_outer, ip_max_iterations=args.max_iterations), progress=not args.quiet,
+                options=SolverOptions(method=args.method).with_ip(max_iterations=args.max_iterations).with_al(max_outer=args.max_outer), progress=not args.quiet,
                 cluster=args.ray)
     table = res.table()
     print(table)

@@ -182,7 +182,7 @@ def main(argv=None) -> int:
     import jaxwaiter as jw
 
     scen = jw.load_scenario("paper").replace(N=args.N)
-    opts = jw.SolverOptions(ip_max_iterations=args.max_iterations)
+    opts = jw.SolverOptions().with_ip(max_iterations=args.max_iterations)
     dev = _device_name(jax)
     cores = os.cpu_count() or 1
     processes = args.processes or cores

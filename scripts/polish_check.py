@@ -22,7 +22,7 @@ def main(argv=None) -> int:
 
     scen = jw.load_scenario("paper").replace(N=args.N)
     for mu in (float(x) for x in args.mu0.split(",")):
-        for label, opts in (("polished", jw.SolverOptions()), ("AL only", jw.SolverOptions(polish_steps=0))):
+        for label, opts in (("polished", jw.SolverOptions(method="al")), ("AL only", jw.SolverOptions(method="al").with_al(polish_steps=0))):
             sol = jw.solve(jw.with_params(scen, {"mu0": mu}), options=opts)
             print(f"N {args.N} mu0 {mu} {label:<9} {jw.Status(int(sol.status)).name.lower():<11} t_e {float(sol.t_e):.8f} s  "
                   f"kkt {float(sol.kkt):.1e}  violation {float(sol.max_violation):.1e}  {int(sol.inner_iterations)} Newton steps  "

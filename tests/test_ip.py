@@ -73,9 +73,9 @@ def test_hessian_nodes_outside_zero_one_is_refused_naming_the_field():
     import pytest
 
     for bad in (0.0, -0.5, 1.5):
-        with pytest.raises(ValueError, match=r"ip_hessian_nodes = .* is invalid.*\(0, 1\]"):
-            jw.SolverOptions(ip_hessian_nodes=bad)
-    assert jw.SolverOptions(ip_hessian_nodes=1.0).ip_hessian_nodes == 1.0
+        with pytest.raises(ValueError, match=r"hessian_nodes = .* is invalid.*\(0, 1\]"):
+            jw.SolverOptions().with_ip(hessian_nodes=bad)
+    assert jw.SolverOptions().with_ip(hessian_nodes=1.0).ip.hessian_nodes == 1.0
 
 
 def test_interior_start_moves_a_boundary_point_inside_by_slowing_it_down():

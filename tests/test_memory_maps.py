@@ -182,7 +182,7 @@ def test_sweep_reports_an_invalid_case_and_solves_the_others(paper):
 
 
 def test_a_stop_at_the_iteration_cap_names_violation_kkt_and_the_largest_constraint(paper):
-    opts = jw.SolverOptions(ip_max_iterations=3)
+    opts = jw.SolverOptions().with_ip(max_iterations=3)
     sol = jw.solve(paper, options=opts)
     assert int(sol.status) == int(jw.Status.MAX_ITERATIONS)
     assert sol.reason and sol.reason in sol.message

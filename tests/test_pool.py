@@ -40,7 +40,7 @@ def capped(spinner):
     free = [jw.solve(jw.with_params(spinner, {"mu0": m}), options=SolverOptions()) for m in MU0 if m > 0.01]
     its = sorted(int(s.inner_iterations) for s in free)
     assert all(int(s.status) == int(jw.Status.CONVERGED) for s in free)
-    opts = SolverOptions(ip_max_iterations=its[-1] - 1)
+    opts = SolverOptions().with_ip(max_iterations=its[-1] - 1)
     refs = {float(m): jw.solve(jw.with_params(spinner, {"mu0": m}), options=opts) for m in MU0 if m > 0.0}
     return opts, refs, its
 
@@ -75,8 +75,8 @@ def test_pool_rows_equal_single_solves(pooled, capped):
     assert len(infeasible) == 1 and infeasible[0]["mu0"] == 1e-8 and infeasible[0]["iterations"] == 0
     assert "certified" in infeasible[0]["reason"] and "slip:cup1" in infeasible[0]["reason"]
     cap_rows = [r for r in res.rows if r["status"] == "max_iterations"]
-    assert cap_rows and all(r["iterations"] == opts.ip_max_iterations for r in cap_rows)
-    assert all(r["reason"].startswith(f"limit {opts.ip_max_iterations} interior-point iterations") for r in cap_rows)
+    assert cap_rows and all(r["iterations"] == opts.ip.max_iterations for r in cap_rows)
+    assert all(r["reason"].startswith(f"limit {opts.ip.max_iterations} interior-point iterations") for r in cap_rows)
     # never converged with a violated constraint
     assert all(r["max_violation"] <= opts.tol_feas for r in res.rows if r["status"] == "converged")
 

@@ -130,7 +130,7 @@ def test_back_substitution_with_a_new_gradient_reuses_the_parallel_factorization
 
 
 def test_riccati_option_is_validated():
-    with pytest.raises(ValueError, match=r"SolverOptions.riccati = 'fast' is invalid: one of \('sequential', 'parallel'\)"):
+    with pytest.raises(ValueError, match=r"SolverOptions.riccati = 'fast' is invalid: one of 'sequential', 'parallel'"):
         SolverOptions(riccati="fast")
 
 

@@ -110,7 +110,7 @@ def test_a_cup_that_slips_at_rest_is_infeasible_with_a_reason(tmp_path):
 @pytest.mark.parametrize("method", ["ip", "al"])
 def test_iteration_cap_reports_max_iterations_not_success(tmp_path, method):
     scen = _spinner(tmp_path, q_goal=2.0, N=48)
-    sol = jw.solve(scen, options=jw.SolverOptions(method=method, max_outer=1, ip_max_iterations=2, polish_steps=0))
+    sol = jw.solve(scen, options=jw.SolverOptions(method=method).with_al(max_outer=1, polish_steps=0).with_ip(max_iterations=2))
     assert int(sol.status) == jw.Status.MAX_ITERATIONS and not sol.success
     assert int(sol.outer_iterations) <= 2
 
@@ -118,13 +118,13 @@ def test_iteration_cap_reports_max_iterations_not_success(tmp_path, method):
 def test_active_set_polish_reaches_the_kkt_point_of_the_augmented_lagrangian_iterate(tmp_path):
     cup = {"position": [0.0, 0.0], "mass": 0.2, "footprint_radius": 0.03, "mu0": 0.4, "height": 0.05}
     scen = _spinner(tmp_path, radius=0.2, vel=50.0, jerk=5000.0, cups=[cup], q_goal=1.5, N=24)
-    raw = jw.solve(scen, options=jw.SolverOptions(method="al", polish_steps=0, max_outer=6))
-    pol = jw.solve(scen, options=jw.SolverOptions(method="al", max_outer=6))
+    raw = jw.solve(scen, options=jw.SolverOptions(method="al").with_al(polish_steps=0, max_outer=6))
+    pol = jw.solve(scen, options=jw.SolverOptions(method="al").with_al(max_outer=6))
     assert int(pol.status) == jw.Status.CONVERGED, pol.message
     assert float(pol.kkt) <= min(1e-9, 0.1 * float(raw.kkt)) and float(pol.max_violation) <= 1e-9
     assert float(pol.t_e) <= float(raw.t_e) * (1 + 1e-6)  # raw may sit 1e-7 outside the constraints
     # and it is the optimum the full augmented-Lagrangian run approaches
-    full = jw.solve(scen, options=jw.SolverOptions(method="al", polish_steps=0, max_outer=80, stall_rtol=1e-12))
+    full = jw.solve(scen, options=jw.SolverOptions(method="al").with_al(polish_steps=0, max_outer=80, stall_rtol=1e-12))
     assert float(pol.t_e) == pytest.approx(float(full.t_e), rel=1e-5)
     # and the interior-point method (the default) finds the same optimum
     ipm = jw.solve(scen)

@@ -166,7 +166,7 @@ def test_kkt_of_a_plain_lagrangian_at_the_pendulum_optimum(swing, spinner):
 def test_pendulum_at_rest_at_the_end_matches_ipopt(spinner):
     """Terminal conditions on the extra states. Through nonlinear dynamics the terminal
     penalty's curvature enters the Hessian by the costates (rho_T r), so a smaller rho_T."""
-    st, ref = _pendulum_solve(spinner, True, SolverOptions(ip_rho_terminal=1e2))
+    st, ref = _pendulum_solve(spinner, True, SolverOptions().with_ip(rho_terminal=1e2))
     assert Status(int(st.status)) == Status.CONVERGED and float(st.violation) <= 1e-6
     assert bool(ref["success"])
     assert float(jnp.max(jnp.abs(st.s[-1, 4:]))) <= 1e-6

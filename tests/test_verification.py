@@ -152,7 +152,7 @@ def paper30():
 
     scen = load_scenario("paper").replace(N=30)
     assert scen.contact_model == "coupled" and float(scen.slip_twist_coupling) == 1.0
-    sol = solve(scen, options=SolverOptions(verbose=0, max_outer=40))
+    sol = solve(scen, options=SolverOptions(verbose=0).with_al(max_outer=40))
     assert int(sol.status) in (0, 4)
     mu0 = float(scen.cups.mu0[0])
     factors = (0.85, 0.9, 0.95, 0.98, 1.0, 1.02, 1.05)

@@ -303,7 +303,7 @@ def solve_slosh_aware(scen, fill: float, init=None, *, cup_index: int | None = N
     from ..solver.solve import solve
 
     prob = slosh_problem(scen, fill, cup_index=cup_index, cup=cup, margin=margin, substeps=substeps, slosh=slosh)
-    opts = replace(options or SolverOptions(), ip_max_iterations=prob.options.max_iterations)
+    opts = (options or SolverOptions()).with_ip(max_iterations=prob.options.max_iterations)
     sol = solve(prob.lumped, options=opts, init=init, dynamics=prob.dynamics)
     z = jnp.moveaxis(slosh_states(jnp.asarray(sol.extra_states), prob.dynamics.params), 1, 0)
     rim = band_rim_max(prob.models, z)

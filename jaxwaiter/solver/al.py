@@ -60,14 +60,6 @@ def _grad_hess(f):
     return jax.jacfwd(g, has_aux=True)
 
 
-def _psd(h, floor: float = 0.0):
-    """Project symmetric matrices [..., m, m] onto the PSD cone (negative eigenvalues -> floor):
-    a convexification per node that keeps the positive curvature of the exact Hessian."""
-    h = 0.5 * (h + jnp.swapaxes(h, -1, -2))
-    w, q = jnp.linalg.eigh(h)
-    return (q * jnp.maximum(w, floor)[..., None, :]) @ jnp.swapaxes(q, -1, -2)
-
-
 def _gauss_newton_ineq(cfun, x, lam, rho):
     """(Hessian, gradient) of sum psi(c(x)) with the constraints' curvature dropped."""
     c = cfun(x)
@@ -95,12 +87,10 @@ def quadratic_model(scen: Scenario, s, v, lam: Multipliers, rho, hessian: str = 
         return jnp.sum(lam.terminal * c) + 0.5 * rho * jnp.sum(c * c)
 
     xu = jnp.concatenate([s[:-1], v], axis=1)
-    if hessian in ("exact_psd", "exact"):
+    if hessian == "exact":
         h_node, g_node = jax.vmap(_grad_hess(node_merit))(s, lam.node)
         h_int, g_int = jax.vmap(_grad_hess(interval_merit))(xu, lam.interval)
         h_term, g_term = _grad_hess(lambda x, _: terminal_merit(x))(s[-1], None)
-        if hessian == "exact_psd":
-            h_node, h_int, h_term = _psd(h_node), _psd(h_int), _psd(h_term)
     else:
         h_node, g_node = jax.vmap(lambda x, l: _gauss_newton_ineq(lambda y: node_constraints(scen, y), x, l, rho))(s, lam.node)
 
@@ -169,7 +159,7 @@ def _inner(scen: Scenario, s, v, lam, rho, reg, tol, opts: SolverOptions):
         return s_new, v_new, reg_new, it + 1, conv, decrement
 
     def cond(carry):
-        return (carry[3] < opts.max_inner) & ~carry[4]
+        return (carry[3] < opts.al.max_inner) & ~carry[4]
 
     init = (s, v, reg, jnp.zeros((), jnp.int32), jnp.zeros((), bool), jnp.asarray(jnp.inf, s.dtype))
     s, v, reg, it, _, _ = jax.lax.while_loop(cond, body, init)
@@ -177,17 +167,15 @@ def _inner(scen: Scenario, s, v, lam, rho, reg, tol, opts: SolverOptions):
 
 
 def _maybe_polish(scen: Scenario, st: SolverState, opts: SolverOptions) -> SolverState:
-    """Hand the iterate to the active-set Newton polish (``polish.py``) once its violation is
-    below ``opts.polish_handoff``, and always when the loop ends here (done or out of outer
-    iterations). A polish that reaches the KKT point ends the solve; one that does not is
-    dropped (the loop goes on from the augmented-Lagrangian iterate), except at the end, where
-    the polished iterate is never worse than the one it started from."""
-    if opts.polish_steps <= 0:
+    """Hand the iterate to the active-set Newton polish (``polish.py``) when the loop ends here
+    (done or out of outer iterations); the polished iterate is never worse than the one it
+    started from."""
+    if opts.al.polish_steps <= 0:
         return st
 
-    last = st.done | (st.outer >= opts.max_outer)
+    last = st.done | (st.outer >= opts.al.max_outer)
     broken = (st.status == int(Status.NAN)) | (st.status == int(Status.INFEASIBLE))
-    attempt = ~broken & (last | (st.violation < opts.polish_handoff))
+    attempt = ~broken & last
 
     def polished(st_):
         p = polish(scen, st_, opts)
@@ -201,8 +189,8 @@ def _maybe_polish(scen: Scenario, st: SolverState, opts: SolverOptions) -> Solve
 
 def run(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOptions) -> SolverState:
     """The outer augmented-Lagrangian loop from the iterate (s0, v0): ``al_start``, then
-    ``al_iterations`` up to ``opts.max_outer`` (a host loop may run it in chunks instead)."""
-    return al_iterations(scen, al_start(scen, s0, v0, lam0, rho0, opts), opts.max_outer, opts)
+    ``al_iterations`` up to ``opts.al.max_outer`` (a host loop may run it in chunks instead)."""
+    return al_iterations(scen, al_start(scen, s0, v0, lam0, rho0, opts), opts.al.max_outer, opts)
 
 
 def al_start(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOptions) -> SolverState:
@@ -213,7 +201,7 @@ def al_start(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOption
         v=v0,
         lam=lam0,
         rho=jnp.asarray(rho0, s0.dtype),
-        reg=jnp.asarray(opts.reg_init, s0.dtype),
+        reg=jnp.asarray(opts.al.reg_init, s0.dtype),
         outer=jnp.zeros((), jnp.int32),
         inner_total=jnp.zeros((), jnp.int32),
         violation=violation(c0),
@@ -226,12 +214,12 @@ def al_start(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOption
 
 
 def al_iterations(scen: Scenario, state: SolverState, stop_at, opts: SolverOptions) -> SolverState:
-    """Outer iterations from ``state`` until it is done, ``opts.max_outer`` is reached, or the
+    """Outer iterations from ``state`` until it is done, ``opts.al.max_outer`` is reached, or the
     outer count reaches ``stop_at`` ([] int, traced: one program serves every chunk length)."""
     n = n_dof(scen)
 
     def body(st: SolverState) -> SolverState:
-        tol_in = jnp.maximum(opts.tol_inner * jnp.minimum(1.0, st.violation), 0.01 * opts.tol_kkt)
+        tol_in = jnp.maximum(opts.al.tol_inner * jnp.minimum(1.0, st.violation), 0.01 * opts.tol_kkt)
         s, v, reg, it = _inner(scen, st.s, st.v, st.lam, st.rho, st.reg, tol_in, opts)
         c = constraints(scen, s, v)
         viol = violation(c)
@@ -245,13 +233,13 @@ def al_iterations(scen: Scenario, state: SolverState, stop_at, opts: SolverOptio
         finite = jnp.all(jnp.isfinite(s)) & jnp.all(jnp.isfinite(v)) & jnp.isfinite(viol) & jnp.isfinite(kkt)
         converged = finite & (viol <= opts.tol_feas) & (kkt <= opts.tol_kkt)
         grow = viol > 0.25 * st.violation
-        rho = jnp.where(grow & (viol > opts.tol_feas), jnp.minimum(st.rho * opts.rho_factor, opts.rho_max), st.rho)
-        at_cap = st.rho >= opts.rho_max
-        stall = jnp.where(at_cap & (viol > 0.5 * st.violation) & (viol > opts.infeasible_violation), st.stall + 1, 0)
+        rho = jnp.where(grow & (viol > opts.tol_feas), jnp.minimum(st.rho * opts.al.rho_factor, opts.al.rho_max), st.rho)
+        at_cap = st.rho >= opts.al.rho_max
+        stall = jnp.where(at_cap & (viol > 0.5 * st.violation) & (viol > opts.al.infeasible_violation), st.stall + 1, 0)
         infeasible = stall >= 3
         te_old, te_new = st.s[0, 3 * n], s[0, 3 * n]
         still = jnp.where(
-            (jnp.abs(te_new - te_old) <= opts.stall_rtol * te_old) & (viol <= opts.tol_feas) & (kkt <= opts.acceptable_kkt),
+            (jnp.abs(te_new - te_old) <= opts.al.stall_rtol * te_old) & (viol <= opts.tol_feas) & (kkt <= opts.al.acceptable_kkt),
             st.still + 1,
             0,
         )
@@ -277,6 +265,6 @@ def al_iterations(scen: Scenario, state: SolverState, stop_at, opts: SolverOptio
         return _maybe_polish(scen, new, opts)
 
     def cond(st):
-        return (st.outer < jnp.minimum(opts.max_outer, stop_at)) & ~st.done
+        return (st.outer < jnp.minimum(opts.al.max_outer, stop_at)) & ~st.done
 
     return jax.lax.while_loop(cond, body, state)

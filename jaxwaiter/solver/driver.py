@@ -31,7 +31,7 @@ def _check_method(opts: SolverOptions) -> None:
 def max_iterations(opts: SolverOptions) -> int:
     """The iteration cap of the chosen method (interior-point iterations or outer AL updates)."""
     _check_method(opts)
-    return opts.ip_max_iterations if opts.method == "ip" else opts.max_outer
+    return opts.ip.max_iterations if opts.method == "ip" else opts.al.max_outer
 
 
 def start(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOptions) -> Any:

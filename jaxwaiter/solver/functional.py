@@ -56,7 +56,7 @@ def default_start(scen: Scenario, opts: SolverOptions) -> tuple[WarmStart, Any, 
     row > 0 at the start or goal; else MAX_ITERATIONS)."""
     g = initial_guess(scen, margin=opts.init_margin, margin_fraction=opts.init_margin_fraction)
     lam = zero_multipliers(scen, g.s, g.v)
-    return WarmStart(g.s, g.v, lam, jnp.asarray(opts.rho_init, g.s.dtype)), g.feasible, g.check.no_start_status()
+    return WarmStart(g.s, g.v, lam, jnp.asarray(opts.al.rho_init, g.s.dtype)), g.feasible, g.check.no_start_status()
 
 
 def warm_start_usable(scen: Scenario, warm: WarmStart, opts: SolverOptions):

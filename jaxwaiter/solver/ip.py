@@ -419,24 +419,24 @@ def interior_point(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: Solver
                    dyn=None) -> SolverState:
     """The interior-point loop from the strictly feasible iterate (s0, v0); ``lam0`` are
     starting duals (raised to mu / w where smaller) and ``rho0`` is ignored (rho_T is
-    ``opts.ip_rho_terminal``); ``c0``: the constraints at (s0, v0) where already known
+    ``opts.ip.rho_terminal``); ``c0``: the constraints at (s0, v0) where already known
     (``interior_start_constraints``); ``dyn``: the stage dynamics (``dynamics.Linear``, the
     default, or ``dynamics.Nonlinear``: then s0 [N+1, ns] holds its extra states, consistent
     with f, and the multipliers its rows, ``stage_constraints``). One program: ``ip_start``,
     ``ip_iterations`` up to the iteration cap, ``ip_result``; a host loop may run
     ``ip_iterations`` in chunks instead (the same iterates)."""
     carry = ip_start(scen, s0, v0, lam0, rho0, opts, c0, dyn)
-    return ip_result(ip_iterations(scen, carry, opts.ip_max_iterations, opts, dyn))
+    return ip_result(ip_iterations(scen, carry, opts.ip.max_iterations, opts, dyn))
 
 
 def ip_start(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOptions, c0: Constraints | None = None,
              dyn=None) -> IPCarry:
     """The loop state before the first interior-point iteration (arguments of ``interior_point``)."""
     dtype = s0.dtype
-    rho_t = jnp.asarray(opts.ip_rho_terminal, dtype)
+    rho_t = jnp.asarray(opts.ip.rho_terminal, dtype)
     # a warm start (multipliers of a previous optimum) begins near the end of the barrier path
     warm = jnp.any(lam0.node > 0.0) | jnp.any(lam0.interval > 0.0)
-    mu0 = jnp.where(warm, opts.ip_mu_warm, opts.ip_mu_init).astype(dtype)
+    mu0 = jnp.where(warm, opts.ip.mu_warm, opts.ip.mu_init).astype(dtype)
 
     c0 = stage_constraints(scen, s0, v0, dyn) if c0 is None else c0
     w0n, w0i = jnp.maximum(-c0.node, 1e-12), jnp.maximum(-c0.interval, 1e-12)
@@ -450,7 +450,7 @@ def ip_start(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOption
     z0 = Multipliers(dual_start(lam0.node, w0n), dual_start(lam0.interval, w0i), lam0.terminal)
     interior = strictly_inside(c0)
     st0 = SolverState(
-        s=s0, v=v0, lam=z0, rho=rho_t, reg=jnp.asarray(opts.ip_reg_init, dtype),
+        s=s0, v=v0, lam=z0, rho=rho_t, reg=jnp.asarray(opts.ip.reg_init, dtype),
         outer=jnp.zeros((), jnp.int32), inner_total=jnp.zeros((), jnp.int32),
         violation=violation(c0), kkt=jnp.asarray(jnp.inf, dtype),
         status=jnp.asarray(int(Status.MAX_ITERATIONS), jnp.int32),
@@ -461,7 +461,7 @@ def ip_start(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOption
 
 
 def ip_iterations(scen: Scenario, carry: IPCarry, stop_at, opts: SolverOptions, dyn=None) -> IPCarry:
-    """Interior-point iterations from ``carry`` until the state is done, ``opts.ip_max_iterations``
+    """Interior-point iterations from ``carry`` until the state is done, ``opts.ip.max_iterations``
     iterations are reached, or the iteration count reaches ``stop_at`` ([] int, traced: one
     compiled program serves every chunk length). ``dyn``: the stage dynamics (``interior_point``).
 
@@ -494,14 +494,14 @@ def ip_iterations(scen: Scenario, carry: IPCarry, stop_at, opts: SolverOptions, 
     exact = opts.hessian != "gauss_newton"
     ric = riccati_functions(opts.riccati)
     factorize, back_substitute = ric.factorize, ric.back_substitute
-    rho_t = jnp.asarray(opts.ip_rho_terminal, dtype)
-    mu_min = jnp.asarray(opts.ip_mu_min, dtype)
+    rho_t = jnp.asarray(opts.ip.rho_terminal, dtype)
+    mu_min = jnp.asarray(opts.ip.mu_min, dtype)
 
     def body(carry: IPCarry) -> IPCarry:
         st, mu = carry.st, carry.mu
         s, v, z = st.s, st.v, st.lam
         te = s[0, 3 * n]
-        d = _derivatives(scen, s, v, z.node, z.interval, exact, opts.ip_hessian_nodes, dyn)
+        d = _derivatives(scen, s, v, z.node, z.interval, exact, opts.ip.hessian_nodes, dyn)
         w_n, w_i = -d.c_node, -d.c_int
         # optimality of the current iterate, from the derivatives just computed
         r_t = stage_terminal(scen, s[-1], dyn)
@@ -527,8 +527,8 @@ def ip_iterations(scen: Scenario, carry: IPCarry, stop_at, opts: SolverOptions, 
         # barrier update (Ipopt's monotone rule) and the terminal multiplier's AL update
         # (the floor: stationarity stops near 1e-8 from round-off, and mu must still fall to
         # close the duality gap)
-        sub_done = jnp.maximum(stat, comp_mu) <= jnp.maximum(opts.ip_kappa_eps * mu, 0.1 * opts.tol_kkt)
-        mu = jnp.where(sub_done, jnp.maximum(mu_min, jnp.minimum(opts.ip_kappa_mu * mu, mu**opts.ip_theta_mu)), mu)
+        sub_done = jnp.maximum(stat, comp_mu) <= jnp.maximum(opts.ip.kappa_eps * mu, 0.1 * opts.tol_kkt)
+        mu = jnp.where(sub_done, jnp.maximum(mu_min, jnp.minimum(opts.ip.kappa_mu * mu, mu**opts.ip.theta_mu)), mu)
         lam_t = jnp.where(sub_done, lam_eff, z.terminal)
 
         def take_step(_):
@@ -543,7 +543,7 @@ def ip_iterations(scen: Scenario, carry: IPCarry, stop_at, opts: SolverOptions, 
                 fac = factorize(model, a_k, b_k, 3 * n, reg / scale_v, jnp.reshape(reg / te**2, (1,)), free_index)
                 stp = back_substitute(fac, model.g_s, model.g_v, a_k, b_k, dfc, ds0_fixed, 3 * n, free_index)
                 r_n, r_i = jnp.zeros_like(w_n), jnp.zeros_like(w_i)
-                if opts.ip_corrector:
+                if opts.ip.corrector:
                     # Mehrotra's second-order correction of the complementarity at the same mu:
                     # w z = mu linearised drops dw dz; where a dual must grow several-fold the
                     # predictor's slack overshoots by the same factor (a ~ 1 / (1 + dz / z))
@@ -564,13 +564,13 @@ def ip_iterations(scen: Scenario, carry: IPCarry, stop_at, opts: SolverOptions, 
                 ds = jnp.where(finite, stp.ds, 0.0)
                 dv = jnp.where(finite, stp.dv, 0.0)
                 a_max = jnp.minimum(1.0, 0.3 * te / jnp.maximum(jnp.abs(ds[0, 3 * n]), 1e-300))
-                if opts.ip_tau_linear > 0.0:
+                if opts.ip.tau_linear > 0.0:
                     # the first trial stops where a linearised slack would fall below
                     # 1 - ip_tau_linear of its value: after a cut of mu the active slacks must
                     # shrink by up to 1000x, and halving from alpha = 1 (rejected by the fraction to
                     # the boundary) shrank them 2x per iteration
                     dc_n, dc_i = _linear_change(d, ds, dv)
-                    a_lin = jnp.minimum(_max_step(w_n, -dc_n, opts.ip_tau_linear), _max_step(w_i, -dc_i, opts.ip_tau_linear))
+                    a_lin = jnp.minimum(_max_step(w_n, -dc_n, opts.ip.tau_linear), _max_step(w_i, -dc_i, opts.ip.tau_linear))
                     a_max = jnp.minimum(a_max, a_lin)
                 descent = finite & (slope < 0.0)
 
@@ -594,16 +594,12 @@ def ip_iterations(scen: Scenario, carry: IPCarry, stop_at, opts: SolverOptions, 
 
             def retry_cond(x):
                 k, acc = x[0], x[2]
-                return ~acc & (k < opts.ip_reg_tries)
+                return ~acc & (k < opts.ip.reg_tries)
 
             def retry_body(x):
                 k, reg = x[0], x[1]
                 reg = jnp.where(k == 0, reg, jnp.maximum(reg * 10.0, 1e-8))
                 acc, al, a_max, ds, dv, c_acc, r_n, r_i = attempt(reg)
-                if opts.ip_short_step > 0.0:
-                    # a step cut below ip_short_step is retried with more damping (the model is
-                    # poor there: far from the optimum, the undamped step overshoots the constraints)
-                    acc = acc & ((al >= opts.ip_short_step) | (k + 1 >= opts.ip_reg_tries))
                 return k + 1, reg, acc, al, a_max, ds, dv, c_acc, r_n, r_i
 
             zeros_s, zeros_v = jnp.zeros_like(s), jnp.zeros_like(v)
@@ -633,7 +629,7 @@ def ip_iterations(scen: Scenario, carry: IPCarry, stop_at, opts: SolverOptions, 
             # the damping is an inertia correction: raised only when no step was found (above),
             # lowered after every accepted one (short steps come from the boundary, not the model)
             reg_new = jnp.where(acc & (k <= 1), reg / 3.0, jnp.where(acc, reg, reg * 10.0))
-            reg_new = jnp.clip(reg_new, opts.ip_reg_min, 1e12)
+            reg_new = jnp.clip(reg_new, opts.ip.reg_min, 1e12)
             finite = jnp.all(jnp.isfinite(s_new)) & jnp.all(jnp.isfinite(v_new)) & jnp.all(jnp.isfinite(zn)) & jnp.all(jnp.isfinite(zi))
             stuck = ~acc & (reg >= 1e11)
             return s_new, v_new, zn, zi, reg_new, finite, stuck
@@ -660,7 +656,7 @@ def ip_iterations(scen: Scenario, carry: IPCarry, stop_at, opts: SolverOptions, 
         return IPCarry(new, mu, best)
 
     def cond(carry: IPCarry):
-        return (carry.st.outer < jnp.minimum(opts.ip_max_iterations, stop_at)) & ~carry.st.done
+        return (carry.st.outer < jnp.minimum(opts.ip.max_iterations, stop_at)) & ~carry.st.done
 
     return jax.lax.while_loop(cond, body, carry)
 

@@ -73,11 +73,11 @@ def newton_step(scen, z, lam: Multipliers, kappa):
 
 
 def polish(scen, st: SolverState, opts: SolverOptions) -> SolverState:
-    """Up to ``opts.polish_steps`` active-set Newton steps from the state ``st`` (module doc);
+    """Up to ``opts.al.polish_steps`` active-set Newton steps from the state ``st`` (module doc);
     the state's status is re-decided (CONVERGED where feasible and KKT <= tol_kkt)."""
 
     n = n_dof(scen)
-    if opts.polish_steps <= 0:
+    if opts.al.polish_steps <= 0:
         return st
 
     def measure(s, v, lam):
@@ -90,7 +90,7 @@ def polish(scen, st: SolverState, opts: SolverOptions) -> SolverState:
 
     def body(carry):
         i, z, lam, best = carry
-        z_new, lam_new = newton_step(scen, z, lam, opts.polish_kappa)
+        z_new, lam_new = newton_step(scen, z, lam, opts.al.polish_kappa)
         s_new, v_new = trajectory(scen, z_new)
         viol, kkt = measure(s_new, v_new, lam_new)
         ok = (
@@ -106,7 +106,7 @@ def polish(scen, st: SolverState, opts: SolverOptions) -> SolverState:
     def cond(carry):
         i, _, _, best = carry
         # stop early once the KKT point is reached to round-off
-        return (i < opts.polish_steps) & ~((best[3] <= 1e-3 * opts.tol_kkt) & (best[2] <= 1e-3 * opts.tol_feas))
+        return (i < opts.al.polish_steps) & ~((best[3] <= 1e-3 * opts.tol_kkt) & (best[2] <= 1e-3 * opts.tol_feas))
 
     _, _, _, (z, lam, viol, kkt) = jax.lax.while_loop(cond, body, (jnp.zeros((), jnp.int32), z0, st.lam, (z0, st.lam, viol0, kkt0)))
     s, v = trajectory(scen, z)

@@ -36,7 +36,7 @@ def largest_constraint(node_margins, jerk_margins, terminal_residual, constraint
 def iteration_cap_reason(post: dict, constraint_names, joint_names, opts: SolverOptions) -> str:
     """The reason of a MAX_ITERATIONS stop, from the post-processed last iterate (``post`` holds
     max_violation, stationarity, complementarity, node_margins, jerk_margins, terminal_residual)."""
-    cap = f"{opts.ip_max_iterations} interior-point iterations" if opts.method == "ip" else f"{opts.max_outer} outer iterations"
+    cap = f"{opts.ip.max_iterations} interior-point iterations" if opts.method == "ip" else f"{opts.al.max_outer} outer iterations"
     viol = float(post["max_violation"])
     kkt = max(float(post["stationarity"]), float(post["complementarity"]))
     value, name = largest_constraint(post["node_margins"], post["jerk_margins"], post["terminal_residual"], constraint_names, joint_names)

@@ -119,7 +119,7 @@ def solve_staged(scen: Scenario, opts: SolverOptions, init: Solution | None, dyn
         zeros = Multipliers(*(jnp.zeros(a.shape, a.dtype) for a in shape))
         same = held is not None and all(np.shape(a) == np.shape(b) for a, b in zip(held, zeros))
         lam0 = jax.tree_util.tree_map(jnp.asarray, held) if same else zeros
-        rho0 = jnp.asarray(opts.rho_init)
+        rho0 = jnp.asarray(opts.al.rho_init)
         exe, ct2 = cached("start-staged", _start_program, (popts,), scen, dyn, s0, v0, lam0, rho0, show=show, cacheable=False)
         compile_time += ct + ct2
         return exe(scen, dyn, s0, v0, lam0, rho0)
@@ -143,7 +143,7 @@ def solve_staged(scen: Scenario, opts: SolverOptions, init: Solution | None, dyn
             raise JaxwaiterError(f"no start for {scen.name}: {why}")
         carry = start_from(s_g[0, 3 * n], v_g, None)
     solve_time = time.perf_counter() - t0 - (compile_time - ct0)
-    cap = opts.ip_max_iterations
+    cap = opts.ip.max_iterations
     stop = np.asarray(cap, np.int32)
     steps_exe, ct = cached("steps-staged", _steps_program, (popts,), scen, dyn, carry, stop, show=show, cacheable=False)
     compile_time += ct

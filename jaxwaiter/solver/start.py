@@ -31,7 +31,7 @@ def default_start(scen: Scenario, opts: SolverOptions):
     status = int(Status.MAX_ITERATIONS)
     if not feasible:
         status, reason = start_failure(constraint_names(scen), guess.check, opts)
-    return guess.s, guess.v, lam0, jnp.asarray(opts.rho_init), feasible, status, reason, ct
+    return guess.s, guess.v, lam0, jnp.asarray(opts.al.rho_init), feasible, status, reason, ct
 
 
 __all__ = ["default_start"]

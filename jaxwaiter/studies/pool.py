@@ -109,11 +109,11 @@ def _start_one(scen: Scenario, opts: SolverOptions):
     status of ``StartCheck.no_start_status`` (the state ``jaxwaiter.solve`` post-processes then)."""
     g = initial_guess(scen, margin=opts.init_margin, margin_fraction=opts.init_margin_fraction)
     lam0 = zero_multipliers(scen, g.s, g.v)
-    rho0 = jnp.asarray(opts.rho_init, g.s.dtype)
+    rho0 = jnp.asarray(opts.al.rho_init, g.s.dtype)
     carry = driver.start(scen, g.s, g.v, lam0, rho0, opts)
     st = driver.state(carry, opts)
     raw = SolverState(
-        s=g.s, v=g.v, lam=lam0, rho=jnp.asarray(opts.rho_init, st.rho.dtype), reg=jnp.zeros_like(st.reg),
+        s=g.s, v=g.v, lam=lam0, rho=jnp.asarray(opts.al.rho_init, st.rho.dtype), reg=jnp.zeros_like(st.reg),
         outer=jnp.zeros_like(st.outer), inner_total=jnp.zeros_like(st.inner_total),
         violation=jnp.full_like(st.violation, jnp.inf), kkt=jnp.full_like(st.kkt, jnp.inf),
         status=g.check.no_start_status().astype(st.status.dtype), done=jnp.ones_like(st.done),

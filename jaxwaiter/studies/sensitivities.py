@@ -24,6 +24,7 @@ from ..solver.functional import WarmStart, default_start, solve_jax, warm_start_
 from ..solver.options import SolverOptions
 from ..solver.solution import Solution
 from ..solver.programs import enable_persistent_cache
+from ..solver.status import stopped_at_start
 
 
 def _te_and_solution(sc: Scenario, warm: WarmStart, opts: SolverOptions):
@@ -55,7 +56,6 @@ def optimal_time_gradient(scen: Scenario, options: SolverOptions | None = None, 
     same structure (the default guess where the interior point cannot start from it). The gradient is meaningful where the solution's status is converged or
     acceptable (check ``solution.status``); where no default start was found the status
     says so (INFEASIBLE only with a certificate, ``solver.feasibility``)."""
-    from ..solver.status import stopped_at_start
     import jax.numpy as jnp
 
     enable_persistent_cache()

@@ -47,7 +47,7 @@ import numpy as np
 from .. import progress as progress_lines
 from ..errors import field_error
 from ..problem import constraint_names
-from ..scenario.scenario import Scenario
+from ..scenario.scenario import Scenario, scenario_to_dict
 from ..solver.options import SolverOptions
 from ..solver.programs import enable_persistent_cache
 from ..solver.status import Status
@@ -133,8 +133,6 @@ def make_cases(axes: Mapping[str, Any], product: bool = True) -> dict[str, np.nd
 
 
 def _fingerprint(scen: Scenario, cases: dict, opts: SolverOptions) -> str:
-    from ..scenario.scenario import scenario_to_dict
-
     blob = json.dumps(
         {"scenario": scenario_to_dict(scen), "N": scen.N, "pf": scen.path_following,
          "cases": {k: np.asarray(v).tolist() for k, v in cases.items()}, "options": repr(opts)},
