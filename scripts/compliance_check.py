@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import datetime
 import json
+import os
 import platform
 import subprocess
 import time
@@ -30,6 +31,7 @@ def main() -> None:
     ap.add_argument("--N", type=int, default=40)
     ap.add_argument("--scenario", default="paper_compliant")
     ap.add_argument("--out", default=f"benchmarks/compliance_cpu_{datetime.date.today().isoformat()}")
+    ap.add_argument("--progress", action="store_true", help="the solver's compile phases and iterations as they run")
     args = ap.parse_args()
 
     import jax
@@ -44,22 +46,43 @@ def main() -> None:
     from jaxwaiter.solver.compliant import link_rows, motor_trajectory, solve_compliant
     from jaxwaiter.verification.compliant import verify_compliant
 
+    from jaxwaiter import progress
+    from jaxwaiter.solver.options import SolverOptions
+
+    if args.progress:  # the solver's compile phases and one line per iteration, also into a pipe
+        os.environ["JAXWAITER_PROGRESS"] = "on"
+    opts = SolverOptions(verbose=1 if args.progress else 0)
+    t_start = time.perf_counter()
+    timings: dict[str, float] = {}
+
+    def phase(name, fn):
+        """fn() timed, with a line before and after (flushed: the phases show while they run)."""
+        print(f"[{time.perf_counter() - t_start:7.1f} s] {name} ...", flush=True)
+        t0 = time.perf_counter()
+        out = fn()
+        timings[name] = time.perf_counter() - t0
+        print(f"[{time.perf_counter() - t_start:7.1f} s] {name}: {timings[name]:.1f} s", flush=True)
+        return out
+
     scen = load_scenario(args.scenario).replace(N=args.N)
     comp = scen.compliance
     rigid_scen = scen.replace(compliance=None)
-    t0 = time.perf_counter()
-    rigid = jw.solve(rigid_scen)
-    t_rigid_solve = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    res = solve_compliant(scen)
-    t_flex_solve = time.perf_counter() - t0
+    rigid = phase("rigid solve", lambda: jw.solve(rigid_scen, options=opts))
+    t_rigid_solve = timings["rigid solve"]
+    print(f"  rigid: {rigid.message}, t_e {float(rigid.t_e):.5f} s, {int(rigid.inner_iterations)} iterations", flush=True)
+    res = phase("compliance-aware solve", lambda: solve_compliant(scen, opts))
+    t_flex_solve = timings["compliance-aware solve"]
     sol = res.solution
+    print(f"  compliance-aware: {sol.message}, t_e {res.t_e:.5f} s, {int(sol.outer_iterations)} iterations, "
+          f"{int(res.dynamics.params.compliance.substeps)} RK4 substeps, compile {float(sol.compile_time):.0f} s, "
+          f"iterations {float(sol.solve_time):.0f} s", flush=True)
+    progress.configure(quiet=True)
     rows = np.asarray(link_rows(res))
     flex_traj = SimpleNamespace(**motor_trajectory(res))
 
-    rep_rigid = verify_compliant(scen, rigid, comp)
-    rep_flex = verify_compliant(scen, flex_traj, comp)
-    rigid_replay = jw.verify(rigid_scen, rigid)
+    rep_rigid = phase("compliant replay of the rigid optimum", lambda: verify_compliant(scen, rigid, comp))
+    rep_flex = phase("compliant replay of the compliance-aware optimum", lambda: verify_compliant(scen, flex_traj, comp))
+    rigid_replay = phase("rigid replay of the rigid optimum", lambda: jw.verify(rigid_scen, rigid))
     # the rigid optimum's link-side rows on the compliant model (rolled out through the step)
     from jaxwaiter.solver import dynamics as dy
 
@@ -68,6 +91,7 @@ def main() -> None:
     ss = dy.rollout(dyn, jnp.concatenate([s_r[0], dyn.start_extra]), jnp.asarray(np.asarray(rigid.v)))
     rows_rigid = np.asarray(jax.vmap(lambda x: C.node_rows(x, dyn.params))(ss))
     k = scen.n_cups
+    mu0 = np.asarray(scen.cups.mu0, dtype=float)
 
     def residual(rep):
         """The tray's largest linear acceleration after the stop in the MuJoCo replay (m/s^2)."""
@@ -87,6 +111,7 @@ def main() -> None:
                   "slip_mm_rigid_replay": np.asarray(rigid_replay.slip_mm)[0].tolist(),
                   "slip_mm_compliant_replay": rep_rigid["slip_mm"].tolist(),
                   "tilt_deg_compliant_replay": rep_rigid["tilt_deg"].tolist(),
+                  "friction_demand_over_mu0_compliant_replay": (rep_rigid["friction_demand"] / mu0).tolist(),
                   "link_slip_row_max": float(np.max(rows_rigid[:, k : 2 * k])),
                   "residual_acc_bound": float((rows_rigid[-1, -1] + 1.0) * float(comp.residual_acc_max)),
                   "residual_acc_mujoco": residual(rep_rigid), "max_deflection_rad": rep_rigid["max_deflection"]},
@@ -95,11 +120,13 @@ def main() -> None:
                       "iterations": int(sol.outer_iterations), "reason": sol.reason,
                       "slip_mm_compliant_replay": rep_flex["slip_mm"].tolist(),
                       "tilt_deg_compliant_replay": rep_flex["tilt_deg"].tolist(),
+                      "friction_demand_over_mu0_compliant_replay": (rep_flex["friction_demand"] / mu0).tolist(),
                       "link_slip_row_max": float(np.max(rows[:, k : 2 * k])),
                       "residual_acc_bound": float((rows[-1, -1] + 1.0) * float(comp.residual_acc_max)),
                       "residual_acc_mujoco": residual(rep_flex), "max_deflection_rad": rep_flex["max_deflection"]},
     }
     out["price_s"] = out["compliant"]["t_e"] - out["rigid"]["t_e"]
+    out["phase_seconds"] = timings
     with open(args.out + ".json", "w") as f:
         json.dump(out, f, indent=2)
     r, c = out["rigid"], out["compliant"]
@@ -110,12 +137,12 @@ def main() -> None:
         f"Stiffness {out['stiffness']} N m/rad, damping {out['damping']} N m s/rad, natural frequencies at q0 "
         f"{fmt(out['natural_frequencies_hz_q0'])} Hz; residual limit {out['residual_acc_max']} m/s^2.",
         "",
-        "| plan | t_e (s) | status | slip, rigid replay (mm) | slip, compliant replay (mm) | link slip row max | residual acc bound (m/s^2) | residual acc, MuJoCo (m/s^2) |",
-        "|---|---|---|---|---|---|---|---|",
+        "| plan | t_e (s) | status | slip, rigid replay (mm) | slip, compliant replay (mm) | friction demand / mu0, compliant replay | link slip row max | residual acc bound (m/s^2) | residual acc, MuJoCo (m/s^2) |",
+        "|---|---|---|---|---|---|---|---|---|",
         f"| rigid optimum | {r['t_e']:.4f} | {r['status']} | {fmt(r['slip_mm_rigid_replay'])} | {fmt(r['slip_mm_compliant_replay'])} | "
-        f"{r['link_slip_row_max']:+.3f} | {r['residual_acc_bound']:.3f} | {r['residual_acc_mujoco']:.3f} |",
-        f"| compliance-aware optimum | {c['t_e']:.4f} | {c['status']} | | {fmt(c['slip_mm_compliant_replay'])} | "
-        f"{c['link_slip_row_max']:+.3f} | {c['residual_acc_bound']:.3f} | {c['residual_acc_mujoco']:.3f} |",
+        f"{fmt(r['friction_demand_over_mu0_compliant_replay'])} | {r['link_slip_row_max']:+.3f} | {r['residual_acc_bound']:.3f} | {r['residual_acc_mujoco']:.3f} |",
+        f"| compliance-aware solve | {c['t_e']:.4f} | {c['status']} | | {fmt(c['slip_mm_compliant_replay'])} | "
+        f"{fmt(c['friction_demand_over_mu0_compliant_replay'])} | {c['link_slip_row_max']:+.3f} | {c['residual_acc_bound']:.3f} | {c['residual_acc_mujoco']:.3f} |",
         "",
         f"Compliance-aware solve: {c['message']} ({c['iterations']} iterations, {c['substeps']} RK4 substeps, "
         f"violation {c['violation']:.1e}, KKT {c['kkt']:.1e}, {c['solve_s']:.0f} s with compiles).",

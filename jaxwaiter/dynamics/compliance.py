@@ -98,6 +98,16 @@ def bias_torques(robot: Robot, cups: Cup | None, q, qd):
     return rnea_with_cups(robot, cups, q, qd, jnp.zeros_like(q))[0]
 
 
+def mass_and_bias(robot: Robot, cups: Cup | None, q, qd):
+    """(M(q) [n, n], h(q, qd) [n]) from one Newton-Euler pass and its derivative in qdd (the
+    inverse dynamics is affine in qdd: its slope is M, its value at qdd = 0 is h)."""
+    def tau(a):
+        t = rnea_with_cups(robot, cups, q, qd, a)[0]
+        return t, t
+
+    return jax.jacfwd(tau, has_aux=True)(jnp.zeros_like(q))
+
+
 def link_acceleration(p: FlexParams, q_l, qd_l, delta, delta_d, mass):
     """[n] physical link acceleration from the spring-damper torques (delta_d: physical rate)."""
     c = p.compliance
@@ -126,6 +136,12 @@ def _rhs(p: FlexParams, motor, te, x, mass):
     return jnp.concatenate([ddelta, qpp - te * te * qdd_l])
 
 
+_RK4_NODES = (0.0, 0.5, 0.5, 1.0)
+"""RK4 stage nodes (fraction of a substep; stage r evaluates at x + node[r] h k_{r-1})."""
+_RK4_WEIGHTS = (1.0, 2.0, 2.0, 1.0)
+"""RK4 stage weights (over 6)."""
+
+
 def step(s, v, p: FlexParams):
     """The compliant stage step s_{k+1} = f(s_k, v_k) (module doc)."""
     from ..solver.dynamics import step_of_integrator
@@ -137,15 +153,19 @@ def step(s, v, p: FlexParams):
     x = s[3 * n + 1 : 5 * n + 1]
     mass = mass_matrix(p.robot, p.cups, s[:n] - x[:n])
     h = 1.0 / sub
+    node = jnp.asarray(_RK4_NODES, x.dtype)
+    weight = jnp.asarray(_RK4_WEIGHTS, x.dtype)
 
     def one(j, x):
-        th = j * h
-        f = lambda t, y: _rhs(p, _motor_at(s, v, t, N), te, y, mass)  # noqa: E731
-        k1 = f(th, x)
-        k2 = f(th + h / 2, x + (h / (2 * N)) * k1)
-        k3 = f(th + h / 2, x + (h / (2 * N)) * k2)
-        k4 = f(th + h, x + (h / N) * k3)
-        return x + (h / (6 * N)) * (k1 + 2 * k2 + 2 * k3 + k4)
+        # the four RK4 stages as a loop over one evaluation of the right-hand side (one copy of
+        # the link dynamics in the program and its derivatives instead of four)
+        def stage(r, carry):
+            acc, k = carry
+            k = _rhs(p, _motor_at(s, v, (j + node[r]) * h, N), te, x + (node[r] * h / N) * k, mass)
+            return acc + weight[r] * k, k
+
+        acc, _ = jax.lax.fori_loop(0, 4, stage, (jnp.zeros_like(x), jnp.zeros_like(x)))
+        return x + (h / (6 * N)) * acc
 
     x = jax.lax.fori_loop(0, sub, one, x)
     head = step_of_integrator(s, v, N)
@@ -157,8 +177,9 @@ def link_state(p: FlexParams, s, n: int):
     """(q_l, qd_l, qdd_l) [n] physical link-side motion at a node state s."""
     q, qp, _, te, delta, ddelta = _split(s, n)
     q_l, qd_l = q - delta, (qp - ddelta) / te
-    mass = mass_matrix(p.robot, p.cups, q_l)
-    return q_l, qd_l, link_acceleration(p, q_l, qd_l, delta, ddelta / te, mass)
+    mass, bias = mass_and_bias(p.robot, p.cups, q_l, qd_l)
+    c = p.compliance
+    return q_l, qd_l, jnp.linalg.solve(mass, c.stiffness * delta + c.damping * ddelta / te - bias)
 
 
 def cup_rows(p: FlexParams, s, n: int):
