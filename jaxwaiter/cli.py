@@ -184,9 +184,10 @@ def _cmd_solve(args) -> int:
         print(f"slosh-aware t_e {res.t_e:.6f} s, rim max {res.rim_max * 1e3:.1f} mm, violation {res.max_violation:.1e}, "
               f"kkt {res.kkt:.1e}, {res.message}")
     compliant = scen.compliance is not None
+    written = scen
     if compliant:  # flexible joints: the compliance-aware optimum (solver/compliant.py)
-        scen, sol = _solve_compliant(args, scen, sol, opts)
-    files = write_solution(scen, sol, args.out)
+        written, scen, sol = _solve_compliant(args, scen, sol, opts)
+    files = write_solution(written, sol, args.out)
     figs = [] if args.no_plots else paper_figures(scen, sol, args.out)
     if compliant and not args.no_plots:
         from .plots import deflection_figure
@@ -209,18 +210,25 @@ def _cmd_solve(args) -> int:
 
 
 def _solve_compliant(args, scen, rigid, opts):
-    """(motor scenario, Solution) of the compliance-aware solve of a scenario with a
-    [compliance] table, after writing the rigid optimum ``rigid`` to OUT/rigid."""
+    """(scenario to write, motor scenario, Solution) of the compliance-aware solve of a scenario
+    with a [compliance] table, after writing the rigid optimum ``rigid`` to OUT/rigid. The
+    written scenario is ``scen`` with its cups and its [compliance] table (substeps resolved),
+    so that ``jaxwaiter verify`` replays the motor plan on the flexible arm."""
+    from ._pytree import replace
     from .io import write_solution
     from .solver.compliant import solve_compliant
+    from .solver.status import Status
 
     write_solution(scen, rigid, os.path.join(args.out, "rigid"))
     print(f"rigid optimum t_e {float(rigid.t_e):.6f} s (written to {os.path.join(args.out, 'rigid')}); the scenario has a "
           "[compliance] table: solving the compliance-aware problem (flexible joints, cup rows on the link-side tray) ...", flush=True)
     res = solve_compliant(scen, options=opts)
-    print(f"compliance-aware optimum t_e {res.t_e:.6f} s ({res.dynamics.params.compliance.substeps} RK4 substeps): the motor "
+    sol = res.solution
+    what = ("compliance-aware optimum" if int(sol.status) == int(Status.CONVERGED) else
+            f"compliance-aware solve did not converge ({sol.message}); its last iterate")
+    print(f"{what}: t_e {res.t_e:.6f} s ({res.dynamics.params.compliance.substeps} RK4 substeps): the motor "
           "motion below, with the cups as a rigid payload in its torques; joint deflections in extra_states", flush=True)
-    return res.motor, res.solution
+    return replace(scen, compliance=res.dynamics.params.compliance), res.motor, sol
 
 
 def _min_friction_line(scen, sol) -> str:
@@ -391,14 +399,28 @@ def _cmd_verify(args) -> int:
     n = 1
     for v in axes.values():
         n *= len(v)
-    print(f"verifying {scen.name} (t_e = {float(sol.t_e):.4f} s, {scen.contact_model} contact model) in MuJoCo, backend {args.backend}, {n} cases", flush=True)
+    flexible = scen.compliance is not None and not args.rigid_arm
+    if flexible and (sweep is not None or args.backend != "cpu" or args.record_every != 1):
+        print("jaxwaiter: error: --sweep, --backend mjx and --record-every are invalid for the replay on the flexible arm "
+              "(the scenario has a [compliance] table; the nominal case in C MuJoCo): pass --rigid-arm to replay on the rigid arm", file=sys.stderr)
+        return 2
+    arm = ("the flexible arm (the scenario's [compliance] table: the links driven through the joint springs by the planned "
+           "motor motion; --rigid-arm for the rigid arm)" if flexible else "the rigid arm")
+    print(f"verifying {scen.name} (t_e = {float(sol.t_e):.4f} s, {scen.contact_model} contact model) in MuJoCo on {arm}, "
+          f"backend {args.backend}, {n} cases", flush=True)
     from . import progress
 
-    with progress.phase(f"replaying {n} case{'s' * (n != 1)} in MuJoCo ({args.backend})"):
-        res = verify(scen, sol, backend=args.backend, sweep=sweep, record_every=args.record_every)
+    with progress.phase(f"replaying {n} case{'s' * (n != 1)} in MuJoCo ({args.backend}, {'flexible' if flexible else 'rigid'} arm)"):
+        if flexible:
+            from .verification.compliant import verification
+
+            res = verification(scen, sol)
+        else:
+            res = verify(scen, sol, backend=args.backend, sweep=sweep, record_every=args.record_every)
     held, line = verdict(res, th)
     d = res.to_dict()
     d["verdict"] = {"holds": held, "line": line, "thresholds": dataclasses.asdict(th)}
+    d["arm"] = "flexible" if flexible else "rigid"
     for b, case in enumerate(d["cases"]):
         case["verdict"] = case_verdict(res, b, th).word
     with open(os.path.join(out, "verify.json"), "w") as fh:
@@ -575,6 +597,8 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--max-tilt", type=float, default=1.0, help="verdict: largest tilt of a held cup (deg)")
     w.add_argument("--max-twist", type=float, default=1.0, help="verdict: largest twist of a held cup (deg)")
     w.add_argument("--check", action="store_true", help="exit with status 1 unless the cups hold in every case")
+    w.add_argument("--rigid-arm", action="store_true",
+                   help="replay on the rigid arm even where the scenario has a [compliance] table (default there: the flexible arm)")
     w.set_defaults(func=_cmd_verify)
     _add_animate_parser(sub)
     return p

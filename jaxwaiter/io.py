@@ -175,7 +175,10 @@ def _solution_from_dict(d: dict, path: str):
     scen = replace(scen, N=int(d["N"]), path_following=bool(d["path_following"]),
                    slip_twist_coupling=jnp.asarray(stored["ocp"]["slip_twist_coupling"]))
     now = scenario_to_dict(scen)
-    for key in ("cups", "start", "goal", "ocp"):
+    # the [compliance] table (flexible joints) too, but for the RK4 substeps the solve resolved
+    now["compliance"], stored["compliance"] = ({k: v for k, v in t.items() if k != "substeps"} if t is not None else None
+                                               for t in (now.get("compliance"), stored.get("compliance")))
+    for key in ("cups", "start", "goal", "ocp", "compliance"):
         if now[key] != stored[key]:
             raise field_error(
                 "scenario_source", src,

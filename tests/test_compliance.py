@@ -177,3 +177,29 @@ def test_cli_solve_runs_the_compliance_aware_problem(spinner_solve, tmp_path, ca
     assert abs(flex["t_e"] - res.t_e) <= 1e-9 * res.t_e
     assert flex["t_e"] >= rigid["t_e"] * (1.0 - 1e-6)
     assert np.allclose(flex["extra_states"], np.asarray(res.solution.extra_states))
+
+
+def test_cli_verify_replays_the_compliance_aware_plan_on_the_flexible_arm(spinner_solve, tmp_path, capsys):
+    """``jaxwaiter verify OUT`` of a compliance-aware solution replays it on the flexible arm
+    (the written scenario keeps its cups and its [compliance] table): it says so, the cup holds
+    (the plan keeps the link-side slip row), and MuJoCo's contact force on the cup matches the
+    model wrench of the simulated link-side motion (an independent check that the cups rode
+    the flexible arm's tray); ``--rigid-arm`` replays the same plan on the rigid arm."""
+    import json
+
+    from jaxwaiter.cli import main
+
+    out = tmp_path / "out"
+    assert main(["solve", str(spinner_solve[2]), "--out", str(out), "--quiet", "--no-plots"]) == 0
+    capsys.readouterr()
+    assert main(["verify", str(out), "--no-plots", "--check"]) == 0
+    text = capsys.readouterr().out
+    assert "on the flexible arm" in text
+    rep = json.loads((out / "verify.json").read_text())
+    assert rep["arm"] == "flexible" and rep["verdict"]["holds"], rep["verdict"]
+    assert max(rep["wrench"]["force_rms_over_mg"]) <= 0.05, rep["wrench"]
+    assert main(["verify", str(out), "--no-plots", "--rigid-arm", "--out", str(tmp_path / "rigid_arm")]) == 0
+    assert "on the rigid arm" in capsys.readouterr().out
+    assert json.loads((tmp_path / "rigid_arm" / "verify.json").read_text())["arm"] == "rigid"
+    assert main(["verify", str(out), "--sweep", "mu=0.3,0.5"]) == 2
+    assert "--rigid-arm" in capsys.readouterr().err

@@ -113,12 +113,9 @@ def _poses(robot, q):
     return p.rot, p.pos
 
 
-def verify_compliant(scenario, solution, compliance, *, params=None, settle: float = 0.5, tail: float = 1.0):
-    """Replay ``solution`` (its joint trajectory is the motor plan) on the compliant arm in C
-    MuJoCo with free cups on the link-side tray. Returns a dict: slip_mm [k], tilt_deg [k],
-    lift_mm [k] (``metrics.summarize``), the link trajectory and the largest link deflection."""
+def _replay_flexible(scenario, solution, compliance, params, settle: float, tail: float) -> dict:
+    """The replay's pieces: the link trajectory, the cup scene and its C MuJoCo roll-out."""
     from . import cpu
-    from . import metrics as _metrics
     from .scene import ContactParams, build_scene
 
     params = params or ContactParams()
@@ -133,6 +130,7 @@ def verify_compliant(scenario, solution, compliance, *, params=None, settle: flo
     # exactly as the rigid replay, and follows the simulated link motion afterwards
     i0 = round(settle / dt)
     q_l[:i0] = q_l[i0]
+    qd_l[:i0] = 0.0
     rot, pos = (np.asarray(x) for x in _poses(scenario.robot, jnp.asarray(q_l)))
     cases = _replay.Cases(mu=np.asarray(scenario.cups.mu0)[None], mass=np.asarray(scenario.cups.mass)[None],
                           position=np.asarray(scenario.cups.position)[None], scale=np.ones(1))
@@ -143,11 +141,56 @@ def verify_compliant(scenario, solution, compliance, *, params=None, settle: flo
     ctrl = _replay.xfrc_controls(scene, w[None])
     fields = _replay.case_model_fields(scene, scenario, cases)
     qpos0 = _replay.initial_qpos(scene, replace(scenario, q0=jnp.asarray(q_l[0])), cases)  # on the sagged tray
-    qpos_all, _ = cpu.rollout(scene.model, fields, qpos0, ctrl, nthread=1)
-    motion = _metrics.cup_motion(scene, scenario, qpos_all, i0)
-    summary = _metrics.summarize(scenario, motion, i0, cases.position)
+    qpos_all, qvel_all = cpu.rollout(scene.model, fields, qpos0, ctrl, nthread=1)
+    return dict(scene=scene, traj=traj, t_e=t_e, T=T, t=t, dt=dt, i0=i0, q_l=q_l, qd_l=qd_l, cases=cases, cups=cups,
+                ctrl=ctrl, fields=fields, qpos=qpos_all, qvel=qvel_all)
+
+
+def verify_compliant(scenario, solution, compliance, *, params=None, settle: float = 0.5, tail: float = 1.0):
+    """Replay ``solution`` (its joint trajectory is the motor plan) on the compliant arm in C
+    MuJoCo with free cups on the link-side tray. Returns a dict: slip_mm [k], tilt_deg [k],
+    lift_mm [k], twist_deg [k], fallen [k] (``metrics.summarize``), friction_demand [k] (the
+    largest |f_t| / f_n of each cup carried rigidly on the simulated link-side tray motion, from
+    the start of the plan to the end of the replay: the friction coefficient it needs), the
+    link trajectory and the largest link deflection."""
+    from . import metrics as _metrics
+
+    r = _replay_flexible(scenario, solution, compliance, params, settle, tail)
+    i0, t, dt = r["i0"], r["t"], r["dt"]
+    motion = _metrics.cup_motion(r["scene"], scenario, r["qpos"], i0)
+    summary = _metrics.summarize(scenario, motion, i0, r["cases"].position)
     out = {key: np.asarray(v)[0] for key, v in summary.items()}
-    qm = np.asarray(jax.vmap(lambda tt: _replay.reference(traj, 1.0, tt, settle)[0])(jnp.asarray(t)))
-    out.update(time=t - settle, q_link=q_l, qd_link=qd_l, q_motor=qm,
-               max_deflection=float(np.max(np.abs((qm - q_l)[i0:] - (qm - q_l)[i0]))), t_e=t_e)
+    q_l, qd_l = r["q_l"], r["qd_l"]
+    wm = _metrics.model_wrench(scenario.robot, r["cups"], q_l[i0:], qd_l[i0:], np.gradient(qd_l, dt, axis=0)[i0:])
+    demand = np.linalg.norm(wm[..., :2], axis=-1) / np.maximum(wm[..., 2], 1e-12)
+    qm = np.asarray(jax.vmap(lambda tt: _replay.reference(r["traj"], 1.0, tt, settle)[0])(jnp.asarray(t)))
+    out.update(time=t - settle, q_link=q_l, qd_link=qd_l, q_motor=qm, friction_demand=np.max(demand, axis=0),
+               max_deflection=float(np.max(np.abs((qm - q_l)[i0:] - (qm - q_l)[i0]))), t_e=r["t_e"],
+               slip_t_mm=1e3 * motion["slip"][0, i0:])
     return out
+
+
+def verification(scenario, solution, compliance=None, *, params=None, settle: float = 0.5, tail: float = 1.0, wrench_every: int = 10):
+    """``verify_compliant`` (the scenario's ``compliance`` unless given) as an
+    ``api.Verification`` of the nominal case, its contact wrenches MuJoCo's against the model's
+    wrench of the simulated link-side motion (what ``jaxwaiter verify`` reports)."""
+    from . import cpu
+    from . import metrics as _metrics
+    from .api import Verification
+
+    comp = compliance if compliance is not None else scenario.compliance
+    r = _replay_flexible(scenario, solution, comp, params, settle, tail)
+    i0, dt, T = r["i0"], r["dt"], r["T"]
+    motion = _metrics.cup_motion(r["scene"], scenario, r["qpos"], i0)
+    summary = _metrics.summarize(scenario, motion, i0, r["cases"].position)
+    idx = np.arange(i0, T, wrench_every)
+    w_sim = cpu.contact_wrench(r["scene"].model, r["fields"], r["scene"], r["qpos"][0][idx], r["qvel"][0][idx], r["ctrl"][0, idx], 0)
+    qdd_l = np.gradient(r["qd_l"], dt, axis=0)
+    w_model = _metrics.model_wrench(scenario.robot, r["cups"], r["q_l"][idx], r["qd_l"][idx], qdd_l[idx])
+    cups = r["cups"]
+    f_rms, m_rms = _metrics.wrench_errors(w_sim, w_model, np.asarray(cups.mass), np.asarray(cups.footprint_radius))
+    return Verification(
+        cases=r["cases"], **summary, time=(np.arange(r["qpos"].shape[1]) * dt - settle)[i0:], slip_t_mm=1e3 * motion["slip"][:, i0:],
+        wrench_time=idx * dt - settle, wrench_sim=w_sim, wrench_model=w_model, force_rms=f_rms, moment_rms=m_rms,
+        wrench_case=0, backend="cpu", cup_names=tuple(scenario.cup_names), axes=(), t_e=r["t_e"],
+    )
