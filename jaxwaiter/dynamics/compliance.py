@@ -38,28 +38,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._pytree import pytree_dataclass, static_field
+from .._pytree import pytree_dataclass
 from ..errors import field_error
 from ..model.cup import Cup
 from ..model.robot import Robot
+from ..scenario.compliance import Compliance
+from ..solver.dynamics import Nonlinear, step_of_integrator
 from .contact import contact_margins
 from .kinematics import tray_pose
 from .newton_euler import rnea_with_cups
-
-
-@pytree_dataclass
-class Compliance:
-    """Per-joint stiffness and damping between motor and link, and the residual vibration limit."""
-
-    stiffness: Any
-    """[n] torsional stiffness K of each joint (gear and shaft) (N m/rad, > 0)."""
-    damping: Any
-    """[n] damping D across each joint's spring (N m s/rad, >= 0)."""
-    residual_acc_max: Any
-    """[] the largest amplitude of the cups' linear acceleration after the stop (m/s^2, > 0)."""
-    substeps: int | None = static_field(default=None)
-    """RK4 steps per shooting interval for the deflection (None: chosen by the solve from its
-    start's final time, ``solver.compliant.auto_substeps``)."""
 
 
 @pytree_dataclass
@@ -144,8 +131,6 @@ _RK4_WEIGHTS = (1.0, 2.0, 2.0, 1.0)
 
 def step(s, v, p: FlexParams):
     """The compliant stage step s_{k+1} = f(s_k, v_k) (module doc)."""
-    from ..solver.dynamics import step_of_integrator
-
     n = v.shape[0]
     N = p.n_intervals
     sub = p.compliance.substeps
@@ -261,8 +246,6 @@ def start_extra(scenario, compliance: Compliance) -> np.ndarray:
 def compliant_dynamics(scenario, compliance: Compliance | None = None):
     """The ``solver.dynamics.Nonlinear`` of the flexible joints of ``scenario`` (its
     ``compliance`` table unless given)."""
-    from ..solver.dynamics import Nonlinear
-
     compliance = compliance if compliance is not None else scenario.compliance
     n = scenario.robot.n_joints
     if compliance.substeps is None:

@@ -1,4 +1,4 @@
-"""The scenario's ``[compliance]`` table: flexible joints (``dynamics.compliance``).
+"""The scenario's ``[compliance]`` table: flexible joints (``Compliance``; the model: ``dynamics.compliance``).
 
     [compliance]
     stiffness = [1.5e5, 2.0e5, 5.0e4, 1500, 1000, 500]   # N m/rad per joint (or one number for all)
@@ -9,11 +9,29 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import jax.numpy as jnp
 import numpy as np
 
-from ..dynamics.compliance import Compliance
+from .._pytree import pytree_dataclass, static_field
 from ..errors import field_error
+
+
+@pytree_dataclass
+class Compliance:
+    """Per-joint stiffness and damping between motor and link, and the residual vibration limit."""
+
+    stiffness: Any
+    """[n] torsional stiffness K of each joint (gear and shaft) (N m/rad, > 0)."""
+    damping: Any
+    """[n] damping D across each joint's spring (N m s/rad, >= 0)."""
+    residual_acc_max: Any
+    """[] the largest amplitude of the cups' linear acceleration after the stop (m/s^2, > 0)."""
+    substeps: int | None = static_field(default=None)
+    """RK4 steps per shooting interval for the deflection (None: chosen by the solve from its
+    start's final time, ``solver.compliant.auto_substeps``)."""
+
 
 COMPLIANCE_KEYS = {"stiffness", "damping", "residual_acc_max", "substeps"}
 

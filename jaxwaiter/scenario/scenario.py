@@ -24,7 +24,7 @@ from ..model.cup import Cup, cylinder_inertia, make_cup, stack_cups
 from ..model.loader import BUILTIN_ROBOTS, load_robot, resolve_robot_path
 from ..model.payload import mount_on_ee
 from ..model.robot import LIMIT_FIELDS, Robot
-from .compliance import compliance_to_dict, parse_compliance
+from .compliance import Compliance, compliance_to_dict, parse_compliance
 from .obstacles import Obstacles, obstacles_to_dict, parse_obstacles
 from .tray import parse_tray
 
@@ -65,7 +65,7 @@ class Scenario:
     """The static obstacles and the clearance they demand (``scenario.obstacles.Obstacles``), or
     None: no clearance rows."""
     compliance: Any = None
-    """Flexible joints between motors and links (``dynamics.compliance.Compliance``, the
+    """Flexible joints between motors and links (``scenario.compliance.Compliance``, the
     ``[compliance]`` table), or None: a rigid arm. Read by ``solver.compliant``."""
     N: int = static_field(default=150)
     """Number of shooting intervals."""
@@ -141,10 +141,8 @@ def _checked_change(scen: Scenario, field: str, value: Any) -> Any:
             raise field_error("obstacles", type(value).__name__, "None or a jaxwaiter Obstacles (jaxwaiter.scenario.obstacles)")
         return value
     if field == "compliance":
-        from ..dynamics.compliance import Compliance
-
         if value is not None and not isinstance(value, Compliance):
-            raise field_error("compliance", type(value).__name__, "None or a jaxwaiter Compliance (jaxwaiter.dynamics.compliance)")
+            raise field_error("compliance", type(value).__name__, "None or a jaxwaiter Compliance (jaxwaiter.scenario.compliance)")
         return value
     if _is_tracer(value):
         return value

@@ -1,0 +1,101 @@
+"""The package's import graph: no import cycles, and the solver and studies packages import
+each other's modules at the top of the file only (no import inside a function to hide a cycle).
+
+Read from the source with ``ast`` (nothing is imported or compiled)."""
+
+import ast
+import os
+
+ROOT = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "jaxwaiter")
+
+
+def _modules() -> dict[str, str]:
+    mods = {}
+    for dirpath, _, files in os.walk(ROOT):
+        for f in files:
+            if f.endswith(".py"):
+                path = os.path.join(dirpath, f)
+                rel = os.path.relpath(path, os.path.dirname(ROOT))[:-3].replace(os.sep, ".")
+                mods[rel[: -len(".__init__")] if rel.endswith(".__init__") else rel] = path
+    return mods
+
+
+def _targets(mods, module, node) -> list[str]:
+    if isinstance(node, ast.ImportFrom):
+        if node.level:
+            parts = module.split(".")
+            pkg = parts if mods[module].endswith("__init__.py") else parts[:-1]
+            pkg = pkg[: len(pkg) - (node.level - 1)]
+            base = ".".join(pkg + ([node.module] if node.module else []))
+        else:
+            base = node.module or ""
+        return [f"{base}.{a.name}" if f"{base}.{a.name}" in mods else base for a in node.names]
+    return [a.name for a in node.names]
+
+
+def _graph():
+    """(module -> modules imported at the top, module -> modules imported inside functions)."""
+    mods = _modules()
+    top, inner = {m: set() for m in mods}, {m: set() for m in mods}
+    for m, path in mods.items():
+        tree = ast.parse(open(path).read())
+        at_top = set()
+        for n in tree.body:
+            for x in ast.walk(n) if isinstance(n, (ast.If, ast.Try, ast.Import, ast.ImportFrom)) else ():
+                if isinstance(x, (ast.Import, ast.ImportFrom)):
+                    at_top.add(x)
+        for node in ast.walk(tree):
+            if isinstance(node, (ast.Import, ast.ImportFrom)):
+                for t in _targets(mods, m, node):
+                    if t in mods and t not in (m, "jaxwaiter"):  # the top package only re-exports
+                        (top if node in at_top else inner)[m].add(t)
+    return top, inner
+
+
+def _cycles(graph) -> list[list[str]]:
+    index, low, stack, on, out = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in sorted(graph[v]):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_the_package_has_no_import_cycle():
+    top, inner = _graph()
+    both = {m: top[m] | inner[m] for m in top}
+    assert _cycles(both) == []
+
+
+def test_solver_and_studies_import_the_package_at_the_top_only():
+    _, inner = _graph()
+    hidden = {m: sorted(inner[m]) for m in inner if m.startswith(("jaxwaiter.solver", "jaxwaiter.studies")) and inner[m]}
+    assert hidden == {}
+
+
+def test_the_checks_see_a_cycle_and_a_hidden_import():
+    """The checks can fail: a made-up graph with a cycle and the real graph's solver modules."""
+    assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+    top, _ = _graph()
+    assert "jaxwaiter.solver.kkt" in top["jaxwaiter.solver.polish"]  # the parser reads relative imports
