@@ -6,6 +6,7 @@
     jaxwaiter sweep SCENARIO --mu0 0.2:1.0:32 --out DIR   one optimum per case (vmap, resumable)
     jaxwaiter identify DATA.csv --robot ROBOT --out MODEL.xml   identify the dynamic model from torques
     jaxwaiter identify DATA.csv --robot ROBOT --simulate          write synthetic data to DATA.csv
+    jaxwaiter identify DATA.csv --compliance SCENARIO --out compliance.toml   joint stiffness and damping
     jaxwaiter verify DIR/solution.json [--sweep mu=0.2:1.0:64] [--backend mjx] [--out DIR]
                                       replay in MuJoCo with free cups: verify.json, slip plots
     jaxwaiter slosh DIR/solution.json --fill 0.020:0.060:9 [--model-only]
@@ -285,6 +286,38 @@ def _cmd_sweep(args) -> int:
           + (f"; t_e = {PAPER_T_E} s (the paper's) at mu0 = {summary['mu0_at_paper_t_e']:.3f}" if summary.get("mu0_at_paper_t_e") else "")
           + (f"; wrote {len(figs)} figures" if figs else ""))
     return 0 if summary["n_ok"] == res.n_cases else 1
+def _cmd_identify_compliance(args) -> int:
+    from .identification.compliance import (
+        identify_compliance_file,
+        simulate_compliance_file,
+    )
+    from .scenario.scenario import load_scenario
+
+    scen = load_scenario(args.compliance)
+    if args.simulate:
+        res = simulate_compliance_file(args.data, scen, rate_hz=1000.0 if args.rate is None else args.rate,
+                                       period=6.0 if args.period is None else args.period,
+                                       q_noise=5e-6 if args.q_noise is None else args.q_noise, seed=args.seed)
+        print(f"wrote       {res['csv']} ({res['samples']} samples of C MuJoCo's flexible arm, K and D of {args.compliance})")
+        return 0
+    if not args.out:
+        print("jaxwaiter: error: --out = None is invalid: the [compliance] table to write (e.g. compliance.toml), or --simulate", file=sys.stderr)
+        return 2
+    rep = identify_compliance_file(args.data, scen, args.out, cutoff_hz=40.0 if args.cutoff is None else args.cutoff,
+                                   validate=args.validate)
+    val = rep.get("validation")
+    print(f"data        {rep['data']}: {rep['n_samples']} samples, low-pass {rep['cutoff_hz']:g} Hz")
+    print(f"\n{'joint':<22}{'K N m/rad':>12}{'std %':>7}{'D N m s/rad':>13}{'std %':>7}{'cond':>7}"
+          + (f"{'deflection err %':>18}" if val else ""))
+    for nm in scen.robot.joint_names:
+        k, d = rep["stiffness"][nm], rep["damping"][nm]
+        print(f"{nm:<22}{k:>12.5g}{100 * rep['stiffness_std'][nm] / abs(k):>7.2f}{d:>13.4g}"
+              f"{100 * rep['damping_std'][nm] / max(abs(d), 1e-300):>7.1f}{rep['cond'][nm]:>7.3g}"
+              + (f"{100 * val['deflection_relative_error'][nm]:>18.2f}" if val else ""))
+    print(f"\nwrote       {rep['table_file']} ([compliance] table), {rep['report_file']}")
+    return 0
+
+
 def _cmd_identify(args) -> int:
     from .identification.workflow import (
         identify_file,
@@ -292,12 +325,19 @@ def _cmd_identify(args) -> int:
         simulate_file,
     )
 
+    if args.compliance:
+        return _cmd_identify_compliance(args)
+    if not args.robot:
+        print("jaxwaiter: error: --robot = None is invalid: the nominal robot (a built-in name or a robot file)", file=sys.stderr)
+        return 2
     robot = load_for_identification(args.robot, ee_link=args.ee_link, coulomb_eps=args.coulomb_eps)
     if args.simulate:
         print(f"simulating {robot.name}: {args.perturbation:.0%} perturbed model, noise {args.noise:g} tau_max, "
               f"{args.steps} excitation steps (first call compiles)", flush=True)
-        res = simulate_file(args.data, robot, perturbation=args.perturbation, noise=args.noise, q_noise=args.q_noise,
-                            rate_hz=args.rate, period=args.period, steps=args.steps, derivatives=not args.no_derivatives,
+        res = simulate_file(args.data, robot, perturbation=args.perturbation, noise=args.noise,
+                            q_noise=0.0 if args.q_noise is None else args.q_noise,
+                            rate_hz=100.0 if args.rate is None else args.rate,
+                            period=10.0 if args.period is None else args.period, steps=args.steps, derivatives=not args.no_derivatives,
                             seed=args.seed)
         print(f"wrote       {res['csv']} ({res['samples']} samples), {res['truth']}\n"
               f"excitation  cond(W_b) {res['cond_initial']:.4g} -> {res['cond_base_regressor']:.4g}, "
@@ -306,7 +346,8 @@ def _cmd_identify(args) -> int:
     if not args.out:
         print("jaxwaiter: error: --out = None is invalid: the model file to write (e.g. identified.xml), or --simulate", file=sys.stderr)
         return 2
-    rep = identify_file(args.data, robot, args.out, cutoff_hz=args.cutoff, validate=args.validate, folds=args.folds)
+    rep = identify_file(args.data, robot, args.out, cutoff_hz=10.0 if args.cutoff is None else args.cutoff,
+                        validate=args.validate, folds=args.folds)
     ident = rep["identification"]
     print(f"data        {rep['data']}: {rep['n_samples']} samples, derivatives {rep['derivatives']}")
     print(f"base        {rep['base_rank']} base parameters of {13 * robot.n_joints} (rank tolerance {rep['rank_tolerance']:.2g}), "
@@ -350,10 +391,14 @@ def _cmd_identify(args) -> int:
 def _add_identify_parser(sub) -> None:
     i = sub.add_parser("identify", help="identify base parameters from measured torques; write a model file")
     i.add_argument("data", help="CSV: time, q_<joint>, [qd_<joint>, qdd_<joint>], tau_<joint> (feedforward.csv layout)")
-    i.add_argument("--robot", required=True, help=_robot_help("nominal robot"))
+    i.add_argument("--robot", default=None, help=_robot_help("nominal robot") + " (required without --compliance)")
+    i.add_argument("--compliance", default=None, metavar="SCENARIO",
+                   help="identify joint stiffness and damping instead: DATA has time, theta_<joint> (motor), q_<joint> (link) "
+                        "columns; the scenario's arm and cups are the link model; --out gets a [compliance] table")
     i.add_argument("--ee-link", default=None, help="EE body of the chain (default: the file's last body)")
     i.add_argument("--out", default=None, help="model file to write (MJCF); a JSON report goes next to it")
-    i.add_argument("--cutoff", type=float, default=10.0, help="low-pass cutoff (Hz) when qd/qdd come from q")
+    i.add_argument("--cutoff", type=float, default=None, help="low-pass cutoff (Hz) when qd/qdd come from q (default 10; "
+                   "with --compliance 40: above the arm's natural frequencies)")
     i.add_argument("--coulomb-eps", type=float, default=0.01, help="speed (rad/s) of the smooth Coulomb friction")
     i.add_argument("--validate", default=None, help="second CSV (same layout) not fitted: torque prediction RMS of the model vs the nominal")
     i.add_argument("--folds", type=int, default=5, help="cross-validation time blocks when there is no --validate file (0: none)")
@@ -361,9 +406,9 @@ def _add_identify_parser(sub) -> None:
     i.add_argument("--simulate", action="store_true", help="write synthetic data to DATA instead of identifying")
     i.add_argument("--perturbation", type=float, default=0.1, help="--simulate: relative perturbation of the true model")
     i.add_argument("--noise", type=float, default=0.005, help="--simulate: torque noise std as a fraction of tau_max")
-    i.add_argument("--q-noise", type=float, default=0.0, help="--simulate: position noise std (rad)")
-    i.add_argument("--rate", type=float, default=100.0, help="--simulate: sampling rate (Hz)")
-    i.add_argument("--period", type=float, default=10.0, help="--simulate: trajectory duration (s)")
+    i.add_argument("--q-noise", type=float, default=None, help="--simulate: position noise std (rad; default 0, with --compliance 5e-6 on q)")
+    i.add_argument("--rate", type=float, default=None, help="--simulate: sampling rate (Hz; default 100, with --compliance 1000)")
+    i.add_argument("--period", type=float, default=None, help="--simulate: trajectory duration (s; default 10, with --compliance 6)")
     i.add_argument("--steps", type=int, default=100, help="--simulate: excitation optimiser steps (0: random Fourier)")
     i.add_argument("--no-derivatives", action="store_true", help="--simulate: omit qd_/qdd_ columns")
     i.add_argument("--seed", type=int, default=0, help="--simulate: random seed")

@@ -72,3 +72,27 @@ def test_cutoff_above_nyquist_and_unreachable_excitation_name_the_field(flex):
         IC.identify_compliance(scen.robot, scen.cups, rec, cutoff_hz=600.0)
     with pytest.raises(ScenarioError, match=r"^limit_fraction = 0\.01 .*limit use at rest"):
         IC.excitation(scen.robot, q_center=np.asarray(scen.q0), limit_fraction=0.01)
+
+
+def test_files_give_a_compliance_table_a_scenario_loads(flex, tmp_path):
+    """``jaxwaiter identify --compliance``'s pipeline: recordings as CSV, the [compliance] table
+    written, then read by the scenario parser with the estimate's numbers."""
+    import tomllib
+
+    from jaxwaiter.scenario.compliance import parse_compliance
+
+    scen, rec, rec_held, est = flex
+    names = scen.robot.joint_names
+    IC.write_recording(str(tmp_path / "fit.csv"), names, rec)
+    IC.write_recording(str(tmp_path / "held.csv"), names, rec_held)
+    rep = IC.identify_compliance_file(str(tmp_path / "fit.csv"), scen, str(tmp_path / "c.toml"), validate=str(tmp_path / "held.csv"))
+    with open(tmp_path / "c.toml", "rb") as f:
+        comp = parse_compliance(tomllib.load(f)["compliance"], len(names))
+    assert np.allclose(np.asarray(comp.stiffness), est.stiffness, rtol=1e-5)
+    assert np.allclose(np.asarray(comp.damping), est.damping, rtol=1e-5)
+    assert float(comp.residual_acc_max) == float(scen.compliance.residual_acc_max)
+    assert max(rep["validation"]["deflection_relative_error"].values()) < 0.05
+    (tmp_path / "bad.csv").write_text("time,q_joint_1\n0,1\n")
+    with pytest.raises(ScenarioError, match=r"^columns of .*bad\.csv.*theta_joint_1"):
+        IC.identify_compliance_file(str(tmp_path / "bad.csv"), scen, str(tmp_path / "d.toml"))
+    assert not (tmp_path / "d.toml").exists()

@@ -205,7 +205,7 @@ def predict_link_motion(robot, cups, stiffness, damping, rec: FlexRecording, *, 
     _check_recording(rec, n, "recording")
     t, th, thd, q, qd, _ = _filtered(rec, cutoff_hz)
     h = float(np.mean(np.diff(t)))
-    f = lambda x: jnp.asarray(np.asarray(x, float))  # noqa: E731
+    f = lambda x: jnp.asarray(np.asarray(x, float))
     ys = _program("simulate")(robot, cups, f(np.concatenate([q[0], qd[0]])), f(th), f(thd), f(h), f(stiffness), f(damping))
     return t, np.asarray(ys)[:, :n]
 
@@ -273,7 +273,7 @@ def simulate_flexible(scenario, compliance, trajectory: FourierTrajectory, *, ra
     every = round(1.0 / (rate_hz * timestep))
     if every < 1 or abs(every * rate_hz * timestep - 1.0) > 1e-9:
         raise field_error("rate_hz", rate_hz, f"a rate whose period is a whole number of MuJoCo steps of {timestep:g} s")
-    model, qadr, dadr = compliant_arm_model(scenario, compliance, timestep)
+    model, qadr, _ = compliant_arm_model(scenario, compliance, timestep)
     model.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4  # see the docstring
     data = mujoco.MjData(model)
     n_settle = round(settle / timestep)
@@ -299,3 +299,117 @@ def simulate_flexible(scenario, compliance, trajectory: FourierTrajectory, *, ra
     rng = np.random.default_rng(seed)
     return FlexRecording(time=t, theta=theta + theta_noise * rng.standard_normal(theta.shape),
                          q=q + q_noise * rng.standard_normal(q.shape))
+
+
+def write_recording(path: str, joint_names, rec: FlexRecording) -> str:
+    """Write a recording as CSV: time, theta_<joint>, q_<joint> (s, rad)."""
+    import csv
+    import os
+
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    head = ["time"] + [f"theta_{j}" for j in joint_names] + [f"q_{j}" for j in joint_names]
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(head)
+        for row in np.concatenate([np.asarray(rec.time)[:, None], rec.theta, rec.q], axis=1):
+            w.writerow([f"{x:.12g}" for x in row])
+    return path
+
+
+def read_recording(path: str, joint_names) -> FlexRecording:
+    """Read a CSV with the columns time (s), theta_<joint> and q_<joint> (rad) of every joint
+    (any order, extra columns ignored)."""
+    import csv
+    import os
+
+    from .data import DataError
+
+    need = ["time"] + [f"theta_{j}" for j in joint_names] + [f"q_{j}" for j in joint_names]
+    if not os.path.isfile(path):
+        raise field_error("data file", path, f"an existing CSV file with columns {need}", DataError)
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            reader = csv.reader(fh, strict=True)
+            rows = [r for r in reader if r and any(x.strip() for x in r)]
+    except UnicodeDecodeError as exc:
+        raise DataError(f"data file {path}: not a UTF-8 text (CSV) file: {exc}") from None
+    except csv.Error as exc:
+        raise DataError(f"data file {path}: line {reader.line_num}: not valid CSV: {exc}") from None
+    header = [h.strip() for h in rows[0]] if rows else []
+    missing = [c for c in need if c not in header]
+    if missing:
+        raise field_error(f"columns of {path!r}", missing, f"present: the file needs {need}; it has {header}", DataError)
+    idx = [header.index(c) for c in need]
+    out = np.zeros((len(rows) - 1, len(need)))
+    for i, r in enumerate(rows[1:]):
+        for k, c in enumerate(idx):
+            try:
+                out[i, k] = float(r[c]) if c < len(r) else np.nan
+            except ValueError:
+                raise field_error(f"{need[k]} in row {i + 2} of {path!r}", r[c], "a number", DataError) from None
+    n = len(joint_names)
+    return FlexRecording(time=out[:, 0], theta=out[:, 1 : 1 + n], q=out[:, 1 + n :])
+
+
+def _per_joint(names, x) -> dict:
+    return dict(zip(names, np.asarray(x, float).tolist()))
+
+
+def identify_compliance_file(data_path: str, scenario, out_path: str, *, cutoff_hz: float = 40.0,
+                             validate: str | None = None, residual_acc_max: float | None = None) -> dict[str, Any]:
+    """K, D of ``scenario``'s arm (its robot and cups as the link model) from the recording CSV
+    ``data_path``; writes ``out_path``, a ``[compliance]`` table ready for a scenario, and
+    ``<out_path without extension>.json`` (report). ``validate``: a second recording, not fitted,
+    whose deflection the estimate predicts. ``residual_acc_max`` of the table: the scenario's
+    (when it has a ``[compliance]`` table) or 0.5 m/s^2."""
+    import json
+    import os
+
+    names = scenario.robot.joint_names
+    rec = read_recording(data_path, names)
+    held = read_recording(validate, names) if validate is not None else None  # bad input before the work
+    _check_recording(rec, len(names), f"recording {data_path!r}")
+    if held is not None:
+        _check_recording(held, len(names), f"recording {validate!r}")
+    est = identify_compliance(scenario.robot, scenario.cups, rec, cutoff_hz=cutoff_hz)
+    if residual_acc_max is None:
+        residual_acc_max = float(scenario.compliance.residual_acc_max) if scenario.compliance is not None else 0.5
+    table = est.table(residual_acc_max)
+    report: dict[str, Any] = {
+        "data": os.path.abspath(data_path), "n_samples": est.n_samples, "cutoff_hz": est.cutoff_hz,
+        "stiffness": _per_joint(names, est.stiffness), "stiffness_std": _per_joint(names, est.stiffness_std),
+        "damping": _per_joint(names, est.damping), "damping_std": _per_joint(names, est.damping_std),
+        "cond": _per_joint(names, est.cond), "residual_rms": _per_joint(names, est.residual_rms),
+        "deflection_rms": _per_joint(names, est.deflection_rms), "compliance": table,
+    }
+    if held is not None:
+        v = validate_compliance(scenario.robot, scenario.cups, est, held)
+        report["validation"] = {"source": os.path.abspath(validate), "deflection_rms_error": _per_joint(names, v["rms_error"]),
+                                "deflection_relative_error": _per_joint(names, v["relative_error"])}
+    os.makedirs(os.path.dirname(os.path.abspath(out_path)), exist_ok=True)
+    with open(out_path, "w") as fh:
+        fh.write(f"# joint stiffness and damping identified from {os.path.basename(data_path)} "
+                 f"({est.n_samples} samples, low-pass {est.cutoff_hz:g} Hz)\n[compliance]\n")
+        fh.write(f"stiffness = [{', '.join(f'{x:.6g}' for x in table['stiffness'])}]   # N m/rad\n")
+        fh.write(f"damping = [{', '.join(f'{x:.6g}' for x in table['damping'])}]   # N m s/rad\n")
+        fh.write(f"residual_acc_max = {table['residual_acc_max']:g}   # m/s^2\n")
+    report_path = os.path.splitext(out_path)[0] + ".json"
+    with open(report_path, "w") as fh:
+        json.dump(report, fh, indent=1)
+    return {**report, "table_file": out_path, "report_file": report_path, "estimate": est}
+
+
+def simulate_compliance_file(out_csv: str, scenario, *, period: float = 6.0, harmonics: int = 10,
+                             limit_fraction: float = 0.8, rate_hz: float = 1000.0, theta_noise: float = 1e-6,
+                             q_noise: float = 5e-6, seed: int = 0) -> dict[str, Any]:
+    """Write a recording of ``scenario``'s flexible arm (its ``[compliance]`` table the true K, D)
+    along a random excitation about its start q0 (``simulate_flexible``). Returns a summary."""
+    if scenario.compliance is None:
+        raise field_error("compliance", None, "a [compliance] table in the scenario: the true stiffness and damping to simulate")
+    tr = excitation(scenario.robot, q_center=np.asarray(scenario.q0), period=period, harmonics=harmonics,
+                    limit_fraction=limit_fraction, seed=seed)
+    rec = simulate_flexible(scenario, scenario.compliance, tr, rate_hz=rate_hz, theta_noise=theta_noise,
+                            q_noise=q_noise, seed=seed + 1)
+    write_recording(out_csv, scenario.robot.joint_names, rec)
+    return {"csv": out_csv, "samples": int(rec.time.size), "stiffness": np.asarray(scenario.compliance.stiffness).tolist(),
+            "damping": np.asarray(scenario.compliance.damping).tolist()}
