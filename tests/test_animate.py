@@ -148,3 +148,86 @@ def test_mp4_through_ffmpeg(solution_json, tmp_path):
          "-of", "csv=p=0", str(out)], capture_output=True, text=True, check=True,
     )
     assert probe.stdout.strip() == "200,120,6"
+
+
+@pytest.fixture(scope="module")
+def wall_motion(tmp_path_factory):
+    """The obstacle test scene (its box wall, plus a capsule post and a sphere) along a
+    synthetic motion, three frames."""
+    from obstacle_scene import LIFTER, wall_dict
+
+    from jaxwaiter.scenario.scenario import scenario_from_dict
+
+    tmp = tmp_path_factory.mktemp("wall")
+    (tmp / "lifter.urdf").write_text(LIFTER)
+    d = wall_dict(N=12)
+    d["obstacles"] += [{"name": "post", "shape": "capsule", "a": [0.2, -0.5, 0.0], "b": [0.2, -0.5, 0.4], "radius": 0.05},
+                       {"name": "ball", "shape": "sphere", "center": [-0.4, 0.3, 0.3], "radius": 0.08}]
+    scen = scenario_from_dict(d, base_dir=str(tmp), check_static=False)
+    return scen, motion(scen, synthetic_solution(scen, t_e=2.0, N=12), np.linspace(0.0, 2.0, 3))
+
+
+def test_matplotlib_draws_the_obstacles(wall_motion):
+    """Each obstacle is one artist (gid obstacle:<name>) of the overview, whose polygons lie on
+    the obstacle's surface: the box's corners, the capsule's points at its radius from the
+    segment, the sphere's at its radius from the centre; the frame differs from the same frame
+    without obstacles."""
+    import dataclasses
+
+    import matplotlib.pyplot as plt
+
+    from jaxwaiter.animation import matplotlib_render as mr
+
+    scen, m = wall_motion
+    gen = mr.frames(m, 240, 160)
+    first = next(gen)
+    ax = plt.gcf().axes[0]
+    gids = sorted(c.get_gid() for c in ax.collections if (c.get_gid() or "").startswith("obstacle:"))
+    gen.close()
+    assert gids == ["obstacle:ball", "obstacle:post", "obstacle:wall"]
+    geoms = {o.name: o for o in m.obstacles}
+    obs = scen.obstacles
+    pts = np.concatenate(mr.obstacle_faces(geoms["wall"]))
+    signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float)
+    corners = np.asarray(obs.box_center[0]) + (signs * np.asarray(obs.box_half[0])) @ np.asarray(obs.box_rot[0]).T
+    assert np.allclose(np.unique(np.round(pts, 9), axis=0), np.unique(np.round(corners, 9), axis=0))
+    a, b = np.array([0.2, -0.5, 0.0]), np.array([0.2, -0.5, 0.4])
+    p = np.concatenate(mr.obstacle_faces(geoms["post"]))
+    s = np.clip((p - a) @ (b - a) / ((b - a) @ (b - a)), 0.0, 1.0)
+    assert np.allclose(np.linalg.norm(p - (a + s[:, None] * (b - a)), axis=1), 0.05)
+    assert np.ptp(p[:, 2]) == pytest.approx(0.5)  # the segment plus a radius at each end
+    q = np.concatenate(mr.obstacle_faces(geoms["ball"]))
+    assert np.allclose(np.linalg.norm(q - [-0.4, 0.3, 0.3], axis=1), 0.08)
+    bare = next(mr.frames(dataclasses.replace(m, obstacles=()), 240, 160))
+    assert np.mean(np.any(first != bare, axis=-1)) > 0.01
+
+
+def test_mujoco_scene_draws_the_obstacles(wall_motion):
+    """The worker's job holds the wall as a MuJoCo box of the obstacle's size, pose and colour
+    (and the post and the ball as a capsule and a sphere); rendered, the frame has the
+    obstacles' colour where the same frame without them has none."""
+    import dataclasses
+
+    import mujoco
+
+    from jaxwaiter.animation.style import OBSTACLE_RGBA
+
+    scen, m = wall_motion
+    job = dict(zip((o.name for o in m.obstacles), mujoco_render.obstacle_job(m)))
+    obs, g = scen.obstacles, mujoco.mjtGeom
+    assert [int(job[k][0]) for k in ("wall", "post", "ball")] == [int(g.mjGEOM_BOX), int(g.mjGEOM_CAPSULE), int(g.mjGEOM_SPHERE)]
+    box = job["wall"]
+    assert np.allclose(box[1:4], np.asarray(obs.box_half[0])) and np.allclose(box[4:7], np.asarray(obs.box_center[0]))
+    assert np.allclose(box[7:16].reshape(3, 3), np.asarray(obs.box_rot[0])) and np.allclose(box[16:], OBSTACLE_RGBA)
+    post = job["post"]  # radius, half length; centre; the local z along the segment
+    assert np.allclose(post[1:3], [0.05, 0.2]) and np.allclose(post[4:7], [0.2, -0.5, 0.2])
+    assert np.allclose(post[7:16].reshape(3, 3)[:, 2], [0.0, 0.0, 1.0])
+    try:
+        with_wall = next(mujoco_render.frames(m, scen, 240, 160))
+    except mujoco_render.RendererUnavailable as exc:
+        pytest.skip(str(exc))
+    bare = next(mujoco_render.frames(dataclasses.replace(m, obstacles=()), scen, 240, 160))
+    changed = np.any(np.abs(with_wall.astype(int) - bare.astype(int)) > 20, axis=-1)
+    assert np.mean(changed) > 0.01
+    red_over_blue = with_wall[..., 0].astype(int) - with_wall[..., 2].astype(int)
+    assert np.mean(red_over_blue[changed] > 30) > 0.5  # the terracotta wall, not the grey arm or floor

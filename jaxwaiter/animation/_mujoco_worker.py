@@ -6,7 +6,7 @@ cannot take the caller down).
 
 JOB.npz holds the model file name, qpos [F, nq], the joint chain [F, P, 3], the cameras
 [F, C, 6] (C views side by side), the cup bodies with their cylinder sizes and colours, the
-floor, the link radii, the scene's extent and the frame size; FRAMES.npy receives uint8
+floor, the static obstacles [o, 20] (type, size, position, orientation, colour), the link radii, the scene's extent and the frame size; FRAMES.npy receives uint8
 [F, H, W, 3]. Only numpy and mujoco are imported.
 """
 
@@ -94,12 +94,14 @@ def main(job_path: str, frames_path: str) -> int:
 
 def _draw(mujoco, renderer, data, cam, job, f):
     """The renderer's image (RGB, or depth where enabled) of frame f: the model's geoms, the
-    floor, the arm (capsules between the chain points, spheres at the joints) and the cups."""
+    floor, the obstacles, the arm (capsules between the chain points, spheres at the joints) and the cups."""
     eye = np.eye(3)
     renderer.update_scene(data, camera=cam)
     scn = renderer.scene
     _add_sun(mujoco, scn)
     _add(mujoco, scn, mujoco.mjtGeom.mjGEOM_BOX, job["floor"][3:], job["floor"][:3], eye, _FLOOR_RGBA)
+    for o in job.get("obstacles", np.zeros((0, 20))):
+        _add(mujoco, scn, int(o[0]), o[1:4], o[4:7], o[7:16], o[16:20])
     link_radius, joint_radius = (float(v) for v in job["radii"])
     pts = job["chain"][f]
     for a, b in zip(pts[:-1], pts[1:]):

@@ -1,6 +1,7 @@
 """The matplotlib renderer (always available): the arm as line segments between its joint
-centres, the tray as a rectangle, the cups as cylinders, in a fixed 3-D view of the whole arm
-and, with cups, a second view that follows the tray."""
+centres, the tray as a rectangle, the cups as cylinders, the scenario's obstacles as
+translucent spheres, capsules and boxes (artist gid ``obstacle:<name>``), in a fixed 3-D view
+of the whole arm and, with cups, a second view that follows the tray."""
 
 from __future__ import annotations
 
@@ -8,8 +9,8 @@ from typing import Iterator
 
 import numpy as np
 
-from .motion import Motion, scene_points
-from .style import CUP_RGBA
+from .motion import Motion, ObstacleGeom, scene_points
+from .style import CUP_RGBA, OBSTACLE_RGBA
 from .video import time_label
 
 _SIDES = 16
@@ -27,6 +28,34 @@ def _cylinder_faces(com, rot, r0, h_c) -> list[np.ndarray]:
     return sides + [top[:-1]]
 
 
+def _sphere_cap(r: float, z0: float, lat0: float, lat1: float) -> np.ndarray:
+    """[rings + 1, sides + 1, 3] points of a sphere zone of radius r centred at (0, 0, z0),
+    latitudes lat0..lat1 (rad)."""
+    lat = np.linspace(lat0, lat1, 5)[:, None]
+    lon = np.linspace(0.0, 2.0 * np.pi, _SIDES + 1)[None, :]
+    return np.stack([r * np.cos(lat) * np.cos(lon), r * np.cos(lat) * np.sin(lon), z0 + r * np.sin(lat) + 0.0 * lon], axis=-1)
+
+
+def _grid_quads(p: np.ndarray) -> list[np.ndarray]:
+    return [np.array([p[i, j], p[i, j + 1], p[i + 1, j + 1], p[i + 1, j]]) for i in range(p.shape[0] - 1) for j in range(p.shape[1] - 1)]
+
+
+def obstacle_faces(o: ObstacleGeom) -> list[np.ndarray]:
+    """The drawn polygons [m, 3] of an obstacle, world frame."""
+    if o.kind == "box":
+        signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float)
+        c = signs * np.asarray(o.size, float)
+        quads = [[0, 1, 3, 2], [4, 5, 7, 6], [0, 1, 5, 4], [2, 3, 7, 6], [0, 2, 6, 4], [1, 3, 7, 5]]
+        local = [c[q] for q in quads]
+    else:
+        r, h = float(o.size[0]), float(o.size[1]) if o.kind == "capsule" else 0.0
+        local = _grid_quads(_sphere_cap(r, h, 0.0, np.pi / 2)) + _grid_quads(_sphere_cap(r, -h, -np.pi / 2, 0.0))
+        if h > 0:
+            ring = _sphere_cap(r, 0.0, 0.0, 0.0)[0]
+            local += _grid_quads(np.stack([ring - [0, 0, h], ring + [0, 0, h]]))
+    return [o.pos + p @ o.rot.T for p in local]
+
+
 def _bounds(m: Motion) -> tuple[np.ndarray, np.ndarray]:
     pts = scene_points(m)
     lo, hi = pts.min(axis=0), pts.max(axis=0)
@@ -35,8 +64,8 @@ def _bounds(m: Motion) -> tuple[np.ndarray, np.ndarray]:
     return lo - pad, hi + pad
 
 
-def _draw(ax, m: Motion, f: int, lo, hi, colours, lw: float) -> None:
-    """Frame f of ``m`` into the 3-D axes ``ax`` with the box lo..hi."""
+def _draw(ax, m: Motion, f: int, lo, hi, colours, lw: float, obstacles: bool = True) -> None:
+    """Frame f of ``m`` into the 3-D axes ``ax`` with the box lo..hi (and the obstacles)."""
     from matplotlib.ticker import MaxNLocator
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
@@ -58,6 +87,10 @@ def _draw(ax, m: Motion, f: int, lo, hi, colours, lw: float) -> None:
     for i in range(len(m.cup_radius)):
         faces = _cylinder_faces(m.cup_com[f, i], m.cup_rot[f, i], m.cup_radius[i], m.cup_com_height[i])
         ax.add_collection3d(Poly3DCollection(faces, facecolor=colours[i % len(colours)], edgecolor="none", alpha=0.95))
+    for o in m.obstacles if obstacles else ():
+        poly = Poly3DCollection(obstacle_faces(o), facecolor=OBSTACLE_RGBA, edgecolor=(0.5, 0.28, 0.2, 0.35), linewidth=0.3)
+        poly.set_gid(f"obstacle:{o.name}")
+        ax.add_collection3d(poly)
 
 
 def frames(m: Motion, width: int, height: int, title: str = "") -> Iterator[np.ndarray]:
@@ -82,7 +115,7 @@ def frames(m: Motion, width: int, height: int, title: str = "") -> Iterator[np.n
         for f in range(len(m.time)):
             _draw(axes[0], m, f, lo, hi, colours, lw=4)
             if close_up:
-                _draw(axes[1], m, f, centre[f] - half, centre[f] + half, colours, lw=8)
+                _draw(axes[1], m, f, centre[f] - half, centre[f] + half, colours, lw=8, obstacles=False)
             fig.suptitle(f"{title}   {time_label(m.time[f], step)}".strip(), fontsize=9)
             fig.canvas.draw()
             yield np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()

@@ -5,7 +5,8 @@ Shapes (F frames, n joints, k cups, P = n + 3 chain points): ``chain`` [F, P, 3]
 ``tray_rot`` [F, 3, 3], ``tray_pos`` [F, 3] (world <- tray frame E); ``cup_com`` [F, k, 3]
 and ``cup_rot`` [F, k, 3, 3] (world pose of each cup's centre of mass, axes those of frame E
 at rest). Without a replay the cups move with the tray; with one they are MuJoCo's free cups
-(verification scene and replay, jaxwaiter.verification).
+(verification scene and replay, jaxwaiter.verification). ``obstacles``: the scenario's static
+obstacles (``[[obstacles]]``) as drawn primitives, world frame.
 """
 
 from __future__ import annotations
@@ -16,6 +17,55 @@ import functools
 import numpy as np
 
 from .options import AnimationOptions
+
+
+@dataclasses.dataclass(frozen=True)
+class ObstacleGeom:
+    """One static obstacle as a drawn primitive (world frame, m)."""
+
+    name: str
+    """The obstacle's name in the scenario."""
+    kind: str
+    """'sphere', 'capsule' (its axis the local z) or 'box'."""
+    size: np.ndarray
+    """[3] sphere: (radius, 0, 0); capsule: (radius, half length of the segment, 0); box: half sides."""
+    pos: np.ndarray
+    """[3] centre."""
+    rot: np.ndarray
+    """[3, 3] orientation (world <- local axes)."""
+
+    def extent(self) -> np.ndarray:
+        """[8, 3] corners of a box around the primitive."""
+        r, h = float(self.size[0]), float(self.size[1])
+        half = {"sphere": np.array([r, r, r]), "capsule": np.array([r, r, h + r])}.get(self.kind, np.asarray(self.size, float))
+        signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float)
+        return self.pos + (signs * half) @ self.rot.T
+
+
+def _axis_frame(d: np.ndarray) -> np.ndarray:
+    """[3, 3] a rotation whose z axis is the unit vector d."""
+    helper = np.array([1.0, 0.0, 0.0]) if abs(d[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(helper, d)
+    x /= np.linalg.norm(x)
+    return np.stack([x, np.cross(d, x), d], axis=1)
+
+
+def obstacle_geoms(obstacles) -> tuple[ObstacleGeom, ...]:
+    """The drawn primitives of a scenario's ``Obstacles`` (None: none)."""
+    if obstacles is None:
+        return ()
+    out = []
+    for i, name in enumerate(obstacles.cap_names):
+        a, b = np.asarray(obstacles.cap_a[i], float), np.asarray(obstacles.cap_b[i], float)
+        r, length = float(obstacles.cap_radius[i]), float(np.linalg.norm(b - a))
+        if obstacles.cap_shapes[i] == "sphere" or length < 1e-9:
+            out.append(ObstacleGeom(name, "sphere", np.array([r, 0.0, 0.0]), a, np.eye(3)))
+        else:
+            out.append(ObstacleGeom(name, "capsule", np.array([r, length / 2, 0.0]), (a + b) / 2, _axis_frame((b - a) / length)))
+    for i, name in enumerate(obstacles.box_names):
+        out.append(ObstacleGeom(name, "box", np.asarray(obstacles.box_half[i], float), np.asarray(obstacles.box_center[i], float),
+                                np.asarray(obstacles.box_rot[i], float)))
+    return tuple(out)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -40,13 +90,16 @@ class Motion:
     """[k] footprint radius r0 (the drawn cup's radius)."""
     cup_com_height: np.ndarray
     """[k] centre-of-mass height h_c (the drawn cup is 2 h_c tall)."""
+    obstacles: tuple = ()
+    """The static obstacles (``ObstacleGeom``), drawn in every frame."""
 
 
 def scene_points(m: Motion) -> np.ndarray:
-    """[F (P + 4), 3] the joint chain and the tray corners of every frame: what a view must
-    show (cups of a replay may fall off the tray and out of the picture)."""
+    """[F (P + 4) + 8 o, 3] the joint chain and the tray corners of every frame and the corners
+    around each obstacle: what a view must show (cups of a replay may fall off the tray and out
+    of the picture)."""
     tray = m.tray_pos[:, None, :] + np.einsum("fij,cj->fci", m.tray_rot, m.tray_corners)
-    return np.concatenate([m.chain, tray], axis=1).reshape(-1, 3)
+    return np.concatenate([np.concatenate([m.chain, tray], axis=1).reshape(-1, 3), *(o.extent() for o in m.obstacles)])
 
 
 def frame_times(t_e: float, opts: AnimationOptions) -> tuple[np.ndarray, float]:
@@ -142,5 +195,5 @@ def motion(scenario, solution, times: np.ndarray, replay: bool = False, settle: 
         cup_rot = np.repeat(rot[:, None], k, axis=1)
     return Motion(
         time=np.asarray(times, dtype=float), chain=chain, tray_rot=rot, tray_pos=pos, tray_corners=_tray_corners(scenario),
-        cup_com=com, cup_rot=cup_rot, cup_radius=r0, cup_com_height=h_c,
+        cup_com=com, cup_rot=cup_rot, cup_radius=r0, cup_com_height=h_c, obstacles=obstacle_geoms(scenario.obstacles),
     )

@@ -1,6 +1,7 @@
 """The MuJoCo renderer: the verification scene (jaxwaiter.verification.scene: tray patches
 and free cups) drawn by MuJoCo's offscreen renderer, with the arm's links as capsules between
-its joint centres, the cups as cylinders and a floor added to each frame. With cups, each
+its joint centres, the cups as cylinders, the scenario's obstacles (spheres, capsules, boxes)
+and a floor added to each frame. With cups, each
 frame is two views side by side: the whole arm, and a close-up that follows the tray.
 
 Rendering runs in a child process (``_mujoco_worker.py``) per OpenGL platform tried: the
@@ -20,7 +21,7 @@ import numpy as np
 
 from ..errors import JaxwaiterError
 from .motion import Motion, scene_points
-from .style import CUP_RGBA
+from .style import CUP_RGBA, OBSTACLE_RGBA
 
 GL_PLATFORMS = ("egl", "osmesa")
 """OpenGL platforms tried, in order, after the environment's MUJOCO_GL."""
@@ -91,6 +92,16 @@ def _view(m: Motion, close_up: bool) -> tuple[np.ndarray, np.ndarray, float]:
     return np.stack(views, axis=1), floor, scale
 
 
+def obstacle_job(m: Motion) -> np.ndarray:
+    """[o, 20] the worker's rows of the obstacles: mjtGeom type, size [3], position [3],
+    orientation [9] (row-major), colour [4]."""
+    import mujoco
+
+    kind = {"sphere": mujoco.mjtGeom.mjGEOM_SPHERE, "capsule": mujoco.mjtGeom.mjGEOM_CAPSULE, "box": mujoco.mjtGeom.mjGEOM_BOX}
+    rows = [np.concatenate([[int(kind[o.kind])], o.size, o.pos, np.asarray(o.rot).ravel(), OBSTACLE_RGBA]) for o in m.obstacles]
+    return np.array(rows, dtype=float).reshape(len(rows), 20)
+
+
 def frames(m: Motion, scenario, width: int, height: int) -> Iterator[np.ndarray]:
     """Yield the frames [height, width, 3] (uint8) of ``m`` rendered by MuJoCo; raises
     ``RendererUnavailable`` (before the first frame) where no OpenGL platform opens."""
@@ -108,7 +119,7 @@ def frames(m: Motion, scenario, width: int, height: int) -> Iterator[np.ndarray]
             chain=m.chain, cup_body=np.asarray(cup_body, dtype=int),
             cup_size=np.stack([m.cup_radius, m.cup_com_height, np.zeros(k)], axis=1) if k else np.zeros((0, 3)),
             cup_rgba=np.array([CUP_RGBA[i % len(CUP_RGBA)] for i in range(k)]).reshape(k, 4),
-            floor=floor, camera=camera, radii=np.array([0.016 * scale, 0.022 * scale]), extent=np.array(scale),
+            floor=floor, obstacles=obstacle_job(m), camera=camera, radii=np.array([0.016 * scale, 0.022 * scale]), extent=np.array(scale),
         )
         out = os.path.join(tmp, "frames.npy")
         _run_worker(job, out)
