@@ -15,7 +15,7 @@ NOTEBOOKS = sorted(glob.glob(os.path.join(ROOT, "notebooks", "*.ipynb")))
 
 def test_there_are_notebooks():
     names = [os.path.basename(p) for p in NOTEBOOKS]
-    for want in ("01_paper_reproduction.ipynb", "02_sweeps.ipynb", "03_layout_design.ipynb"):
+    for want in ("01_paper_reproduction.ipynb", "02_sweeps.ipynb", "03_layout_design.ipynb", "05_compliance_obstacles.ipynb"):
         assert want in names
 
 
