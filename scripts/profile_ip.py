@@ -57,7 +57,7 @@ def main() -> None:
     stages = {
         "node derivatives, exact Hessian (ip.node_derivatives)": (lambda sc, s_, v_: ip._derivatives(sc, s_, v_, z_node, z_int, True), scen, s, v),
         "node derivatives, Newton-Euler curvature at half the nodes (default)": (
-            lambda sc, s_, v_: ip._derivatives(sc, s_, v_, z_node, z_int, True, jw.SolverOptions().ip_hessian_nodes), scen, s, v),
+            lambda sc, s_, v_: ip._derivatives(sc, s_, v_, z_node, z_int, True, jw.SolverOptions().ip.hessian_nodes), scen, s, v),
         "node derivatives, plain forward-over-reverse": (
             lambda sc, s_: jax.vmap(lambda x, z: ip._value_jac_whess(lambda y: node_constraints(sc, y), x, z, True))(s_, z_node), scen, s),
         "node derivatives, Jacobians only": (lambda sc, s_, v_: ip._derivatives(sc, s_, v_, z_node, z_int, False), scen, s, v),

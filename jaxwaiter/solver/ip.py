@@ -13,13 +13,13 @@ interval and rolled out through in the line search, so the iterates stay on them
    (r: the terminal residual, linear in the state) with the primal-dual Hessian
    H = grad^2 J + sum z_i grad^2 c_i + J^T diag(z / -c) J, solved by the Riccati recursion of
    ``riccati.py`` (t_e a constant state), with Levenberg-Marquardt damping raised within the
-   iteration until the step is finite and a descent direction; with ``ip_corrector``, a second
+   iteration until the step is finite and a descent direction; with ``ip.corrector``, a second
    back-substitution on the same factorization adds Mehrotra's correction -dw dz to the
    linearised complementarity w z = mu (kept where it is still a descent direction);
 3. a backtracking line search on the barrier merit that keeps every slack -c above
    1 % of its value (fraction to the boundary, nonlinear constraints evaluated exactly),
    halving from the longest step that keeps the linearised slacks above 5 % of theirs
-   (``ip_tau_linear``);
+   (``ip.tau_linear``);
 4. the dual step z + alpha_z dz (fraction to the boundary, with the corrector's term) and Ipopt's safeguard
    z in [mu / (kappa w), kappa mu / w];
 5. Ipopt's monotone barrier rule: once the barrier problem's error is below kappa_eps mu,
@@ -566,7 +566,7 @@ def ip_iterations(scen: Scenario, carry: IPCarry, stop_at, opts: SolverOptions, 
                 a_max = jnp.minimum(1.0, 0.3 * te / jnp.maximum(jnp.abs(ds[0, 3 * n]), 1e-300))
                 if opts.ip.tau_linear > 0.0:
                     # the first trial stops where a linearised slack would fall below
-                    # 1 - ip_tau_linear of its value: after a cut of mu the active slacks must
+                    # 1 - ip.tau_linear of its value: after a cut of mu the active slacks must
                     # shrink by up to 1000x, and halving from alpha = 1 (rejected by the fraction to
                     # the boundary) shrank them 2x per iteration
                     dc_n, dc_i = _linear_change(d, ds, dv)

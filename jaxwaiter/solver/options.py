@@ -19,6 +19,9 @@ class _Choice(str, enum.Enum):
     def __str__(self) -> str:
         return self.value
 
+    def __repr__(self) -> str:
+        return repr(self.value)
+
     __format__ = str.__format__
 
 

@@ -170,7 +170,7 @@ class CasePool:
       scenario: the base scenario (every case shares its structure).
       params: parameter name -> [C, ...] values of the cases (``studies.params`` names).
       options: ``SolverOptions`` of every case; each case stops at its own iteration cap
-        (``ip_max_iterations``, or ``max_outer`` for 'al').
+        (``ip.max_iterations``, or ``al.max_outer`` for 'al').
       lanes: cases solved at once.
       chunk_iterations: iterations per call of the iterations program (a stopped lane waits
         at most this many iterations for its refill; fewer means more host round trips).
