@@ -5,9 +5,10 @@ import os
 import sys
 
 import nbformat
-from nbclient import NotebookClient
 
 HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.join(os.path.dirname(HERE), "scripts"))
+from make_notebooks import build, execute  # noqa: E402  (the one notebook builder: cells, kernel, relative paths)
 
 cells = [
     ("md", """# 04 Liquid-filled cups: sloshing model and SPH (paper Section 6)
@@ -109,16 +110,8 @@ else:
 ]
 
 
-def build():
-    nb = nbformat.v4.new_notebook()
-    nb.cells = [nbformat.v4.new_markdown_cell(src) if kind == "md" else nbformat.v4.new_code_cell(src) for kind, src in cells]
-    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
-    return nb
-
-
 if __name__ == "__main__":
-    nb = build()
-    NotebookClient(nb, timeout=1800, kernel_name="python3", resources={"metadata": {"path": HERE}}).execute()
     out = os.path.join(HERE, "04_liquid.ipynb")
-    nbformat.write(nb, out)
+    nbformat.write(build(cells), out)
+    execute(out, timeout=1800)
     print("wrote", out, file=sys.stderr)

@@ -6,9 +6,10 @@ import os
 import sys
 
 import nbformat
-from nbclient import NotebookClient
 
 HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.join(os.path.dirname(HERE), "scripts"))
+from make_notebooks import build, execute  # noqa: E402  (the one notebook builder: cells, kernel, relative paths)
 
 cells = [
     ("md", """# 05 Obstacles and flexible joints
@@ -167,16 +168,8 @@ print("deflection prediction error, % of its RMS per joint:", np.round(100 * val
 ]
 
 
-def build():
-    nb = nbformat.v4.new_notebook()
-    nb.cells = [nbformat.v4.new_markdown_cell(src) if kind == "md" else nbformat.v4.new_code_cell(src) for kind, src in cells]
-    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
-    return nb
-
-
 if __name__ == "__main__":
-    nb = build()
-    NotebookClient(nb, timeout=1800, kernel_name="python3", resources={"metadata": {"path": HERE}}).execute()
     out = os.path.join(HERE, "05_compliance_obstacles.ipynb")
-    nbformat.write(nb, out)
+    nbformat.write(build(cells), out)
+    execute(out, timeout=1800)
     print("wrote", out, file=sys.stderr)
