@@ -95,11 +95,18 @@ def mass_and_bias(robot: Robot, cups: Cup | None, q, qd):
     return jax.jacfwd(tau, has_aux=True)(jnp.zeros_like(q))
 
 
-def link_acceleration(p: FlexParams, q_l, qd_l, delta, delta_d, mass):
-    """[n] physical link acceleration from the spring-damper torques (delta_d: physical rate)."""
-    c = p.compliance
-    torque = c.stiffness * delta + c.damping * delta_d - bias_torques(p.robot, p.cups, q_l, qd_l)
+def spring_driven_acceleration(robot: Robot, cups: Cup | None, stiffness, damping, q_l, qd_l, delta, delta_d, mass):
+    """[n] link acceleration M(q_l)^-1 (K delta + D delta' - h(q_l, qd_l)) of Spong's model: the
+    links driven by the joint springs and dampers (delta = q_motor - q_link, delta_d its rate,
+    physical; ``mass``: M at q_l)."""
+    torque = stiffness * delta + damping * delta_d - bias_torques(robot, cups, q_l, qd_l)
     return jnp.linalg.solve(mass, torque)
+
+
+def link_acceleration(p: FlexParams, q_l, qd_l, delta, delta_d, mass):
+    """[n] physical link acceleration of the compliant step (``spring_driven_acceleration``)."""
+    c = p.compliance
+    return spring_driven_acceleration(p.robot, p.cups, c.stiffness, c.damping, q_l, qd_l, delta, delta_d, mass)
 
 
 def _split(s, n):

@@ -175,22 +175,22 @@ def identify_compliance(robot, cups, rec: FlexRecording, *, cutoff_hz: float = 4
 def _simulate(robot, cups, y0, th, thd, h, K, D):
     """[S, 2n] link states (q, q') by RK4 on the sample grid, the motor state (th, thd) [S, n]
     linear between samples; the mass matrix held over each step (at its start)."""
-    from ..dynamics.compliance import bias_torques, mass_matrix
+    from ..dynamics.compliance import mass_matrix, spring_driven_acceleration
 
     n = th.shape[1]
 
-    def f(y, a, ad, minv):
+    def f(y, a, ad, mass):
         q, qd = y[:n], y[n:]
-        return jnp.concatenate([qd, minv @ (K * (a - q) + D * (ad - qd) - bias_torques(robot, cups, q, qd))])
+        return jnp.concatenate([qd, spring_driven_acceleration(robot, cups, K, D, q, qd, a - q, ad - qd, mass)])
 
     def one(y, k):
-        minv = jnp.linalg.inv(mass_matrix(robot, cups, y[:n]))
+        mass = mass_matrix(robot, cups, y[:n])
         a, b = (th[k], thd[k]), (th[k + 1], thd[k + 1])
         m = (0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1]))
-        k1 = f(y, *a, minv)
-        k2 = f(y + 0.5 * h * k1, *m, minv)
-        k3 = f(y + 0.5 * h * k2, *m, minv)
-        k4 = f(y + h * k3, *b, minv)
+        k1 = f(y, *a, mass)
+        k2 = f(y + 0.5 * h * k1, *m, mass)
+        k3 = f(y + 0.5 * h * k2, *m, mass)
+        k4 = f(y + h * k3, *b, mass)
         y = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         return y, y
 
