@@ -195,6 +195,7 @@ def _cmd_solve(args) -> int:
 
         figs.append(deflection_figure(sol, args.out))
     act = ", ".join(f"{k} {v:.0%}" for k, v in sol.active_fractions().items() if v > 0)
+    closest = ", ".join(f"{k} {v:+.1e}" for k, v in sorted(sol.worst_margins().items(), key=lambda kv: -kv[1])[:4])
     print(
         f"\nstatus      {sol.message}\n"
         f"t_e         {float(sol.t_e):.6f} s\n"
@@ -204,6 +205,7 @@ def _cmd_solve(args) -> int:
         f"kkt         {float(sol.kkt):.2e}\n"
         f"time        {float(sol.solve_time):.2f} s solve, {float(sol.compile_time):.1f} s compile, {wall:.1f} s in all\n"
         f"active      {act or 'none'} of the nodes\n"
+        f"closest     {closest} (largest normalised margin per group, <= 0 holds)\n"
         f"{_min_friction_line(scen, sol)}\n"
         f"wrote       {files['json']}, {files['csv']}" + (f", {len(figs)} figures" if figs else "")
     )

@@ -11,7 +11,8 @@ Shapes (fixed for the whole module; n joints, k cups):
   v  [N, n]       jerk in normalised time per interval
   node constraints    [N+1, 8n+4k(+B O)] (q_max, q_min, qd+, qd-, qdd+, qdd-, tau+, tau-, lift, slip, tip, twist,
                       and with obstacles the clearance of B body capsules from O obstacles,
-                      3 B O rows: at the node and half an interval before and after it)
+                      3 B O rows: at the node and half an interval before and after it), in the
+                      groups of ``NODE_ROW_FAMILIES`` (``constraint_layout``)
   interval constraints [N, 2n]       (jerk +, jerk -)
   terminal residual   [3n]           y_N - (qe, 0, 0), normalised
 All constraints are normalised and hold where <= 0 (limits: value / limit - 1; cups: the
@@ -22,29 +23,27 @@ Objective: J = t_e + k sum_k h u_k^T u_k = t_e + (k / N) sum_k |v_k|^2 / t_e^5.
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple
+from typing import Any, Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-from .dynamics.clearance import clearance_names, node_clearance_rows
+from .dynamics.clearance import CLEARANCE_SCALE, clearance_names, node_clearance_rows
 from .dynamics.contact import contact_margins
 from .dynamics.inverse_dynamics import _link_spatial_inertias, backward_pass, cup_wrenches_from_motion, motor_torques
 from .dynamics.kinematics import link_motion
 from .dynamics.newton_euler import rnea_with_cups
+from .layout import ConstraintLayout, RowGroup
 from .scenario.scenario import Scenario
 
 NODE_GROUPS = ("q_max", "q_min", "qd_pos", "qd_neg", "qdd_pos", "qdd_neg", "tau_pos", "tau_neg")
+POSITION_GROUPS = ("q_max", "q_min")
+"""The joint position rows: they do not depend on the final time (no start margin there)."""
 CUP_GROUPS = ("lift", "slip", "tip", "twist")
 CLEARANCE_GROUP = "clearance"
 """The node rows of the distance to the obstacles (``dynamics/clearance.py``), last, only in a
 scenario with obstacles."""
-
-
-def newton_euler_rows(scenario: Scenario) -> slice:
-    """The node rows that depend on the Newton-Euler pass: the torque rows and the cup rows."""
-    n = scenario.robot.n_joints
-    return slice(6 * n, 8 * n + 4 * scenario.n_cups)
 
 
 def _inv(limit):
@@ -187,22 +186,14 @@ def node_constraints(scenario: Scenario, s, newton_euler: str = "components"):
 
 
 def node_constraints_from(scenario: Scenario, ph: Physical, tau, wrench):
-    """The node constraint rows from the joint motion ``ph``, the motor torques ``tau`` [n] and
-    the cup wrenches ``wrench`` [k, 6] (tray frame) of ``torques_and_wrenches``: cheap, so that
-    derivatives can treat the Newton-Euler part separately (``solver/ip.py``)."""
-    robot = scenario.robot
-    rng = jnp.where(jnp.isfinite(robot.q_max - robot.q_min), robot.q_max - robot.q_min, 1.0)
-    q_hi = jnp.where(jnp.isfinite(robot.q_max), (ph.q - robot.q_max) / rng, -1.0)
-    q_lo = jnp.where(jnp.isfinite(robot.q_min), (robot.q_min - ph.q) / rng, -1.0)
-    sd = ph.qd * _inv(robot.qd_max)
-    sa = ph.qdd * _inv(robot.qdd_max)
-    st = tau * _inv(robot.tau_max)
-    parts = [q_hi, q_lo, sd - 1.0, -sd - 1.0, sa - 1.0, -sa - 1.0, st - 1.0, -st - 1.0]
-    if scenario.n_cups:
-        m = contact_margins(wrench, scenario.cups, slip_twist_coupling=scenario.slip_twist_coupling)
-        parts += [m.lift, m.slip, m.tip, m.twist]
-    if scenario.obstacles is not None:
-        parts.append(node_clearance_rows(scenario, ph.q, ph.qd, ph.qdd, ph.t_e))
+    """The node constraint rows (``constraint_layout``) from the joint motion ``ph``, the motor
+    torques ``tau`` [n] and the cup wrenches ``wrench`` [k, 6] (tray frame) of
+    ``torques_and_wrenches``: cheap, so that derivatives can treat the Newton-Euler part
+    separately (``solver/ip.py``)."""
+    parts = []
+    for fam in NODE_ROW_FAMILIES:
+        if fam.present(scenario):
+            parts += list(fam.rows(scenario, ph, tau, wrench))
     return jnp.concatenate(parts)
 
 
@@ -261,11 +252,94 @@ def objective(scenario: Scenario, S, V):
     return S[0, 3 * m] + jnp.sum(r * r)
 
 
+class NodeRowFamily(NamedTuple):
+    """Groups of node constraint rows computed together (one row per member of each group)."""
+
+    groups: tuple
+    """(name, unit) of each group, in row order."""
+    present: Callable
+    """present(scenario) -> bool: whether the scenario has these rows."""
+    members: Callable
+    """members(scenario) -> list of str: the member of each row of one group (joint, cup, ...)."""
+    rows: Callable
+    """rows(scenario, ph, tau [n], wrench [k, 6]) -> one normalised row array per group (<= 0 holds)."""
+    newton_euler: bool = False
+    """Whether the rows depend on the Newton-Euler pass (torques, wrenches): the solver gives
+    their curvature its own treatment (``solver/ip.py``)."""
+
+
+def _limit_rows(scenario, ph, tau, wrench):
+    robot = scenario.robot
+    rng = jnp.where(jnp.isfinite(robot.q_max - robot.q_min), robot.q_max - robot.q_min, 1.0)
+    q_hi = jnp.where(jnp.isfinite(robot.q_max), (ph.q - robot.q_max) / rng, -1.0)
+    q_lo = jnp.where(jnp.isfinite(robot.q_min), (robot.q_min - ph.q) / rng, -1.0)
+    return q_hi, q_lo
+
+
+def _motion_rows(scenario, ph, tau, wrench):
+    sd = ph.qd * _inv(scenario.robot.qd_max)
+    sa = ph.qdd * _inv(scenario.robot.qdd_max)
+    return sd - 1.0, -sd - 1.0, sa - 1.0, -sa - 1.0
+
+
+def _torque_rows(scenario, ph, tau, wrench):
+    st = tau * _inv(scenario.robot.tau_max)
+    return st - 1.0, -st - 1.0
+
+
+def _cup_rows(scenario, ph, tau, wrench):
+    m = contact_margins(wrench, scenario.cups, slip_twist_coupling=scenario.slip_twist_coupling)
+    return m.lift, m.slip, m.tip, m.twist
+
+
+def _clearance_rows(scenario, ph, tau, wrench):
+    return (node_clearance_rows(scenario, ph.q, ph.qd, ph.qdd, ph.t_e),)
+
+
+def _joints(scenario):
+    return list(scenario.robot.joint_names)
+
+
+NODE_ROW_FAMILIES = (
+    NodeRowFamily((("q_max", "joint range"), ("q_min", "joint range")), lambda s: True, _joints, _limit_rows),
+    NodeRowFamily((("qd_pos", "qd_max"), ("qd_neg", "qd_max"), ("qdd_pos", "qdd_max"), ("qdd_neg", "qdd_max")),
+                  lambda s: True, _joints, _motion_rows),
+    NodeRowFamily((("tau_pos", "tau_max"), ("tau_neg", "tau_max")), lambda s: True, _joints, _torque_rows, True),
+    NodeRowFamily((("lift", "m g"), ("slip", "m g"), ("tip", "m g r0"), ("twist", "m g r0")),
+                  lambda s: s.n_cups > 0, lambda s: list(s.cup_names), _cup_rows, True),
+    NodeRowFamily(((CLEARANCE_GROUP, f"{CLEARANCE_SCALE} m"),), lambda s: s.obstacles is not None,
+                  lambda s: [nm.partition(":")[2] for nm in clearance_names(s)], _clearance_rows),
+)
+"""The node constraint rows, family by family, in row order (module doc): a new group of node
+rows is a new entry here; the layout, the names and every consumer follow from it."""
+
+
+def constraint_layout(scenario: Scenario, extra_names=()) -> ConstraintLayout:
+    """The ``ConstraintLayout`` of the node constraint rows of ``scenario``, followed by the rows
+    named ``extra_names`` (nonlinear stage dynamics' own node rows, ``group:member``)."""
+    groups, at = [], 0
+    for fam in NODE_ROW_FAMILIES:
+        if not fam.present(scenario):
+            continue
+        members = tuple(fam.members(scenario))
+        for name, unit in fam.groups:
+            groups.append(RowGroup(name, tuple(range(at, at + len(members))), members, unit))
+            at += len(members)
+    layout = ConstraintLayout(tuple(groups))
+    return layout.extended(extra_names) if len(extra_names) else layout
+
+
+def newton_euler_rows(scenario: Scenario) -> slice:
+    """The node rows that depend on the Newton-Euler pass (``NodeRowFamily.newton_euler``: the
+    torque and the cup rows), contiguous."""
+    layout = constraint_layout(scenario)
+    names = [g for fam in NODE_ROW_FAMILIES if fam.newton_euler and fam.present(scenario) for g, _ in fam.groups]
+    idx = layout.indices(*names)
+    if idx.size and not np.array_equal(idx, np.arange(idx[0], idx[-1] + 1)):
+        raise ValueError("the Newton-Euler node rows must be contiguous (order of problem.NODE_ROW_FAMILIES)")
+    return slice(int(idx[0]), int(idx[-1]) + 1) if idx.size else slice(0, 0)
+
+
 def constraint_names(scenario: Scenario) -> list[str]:
-    """Names of the node constraint rows (group:joint or group:cup)."""
-    r = scenario.robot
-    names = [f"{g}:{j}" for g in NODE_GROUPS for j in r.joint_names]
-    names += [f"{g}:{c}" for g in CUP_GROUPS for c in scenario.cup_names]
-    if scenario.obstacles is not None:
-        names += clearance_names(scenario)
-    return names
+    """Names of the node constraint rows (group:joint, group:cup, clearance:body/obstacle)."""
+    return list(constraint_layout(scenario).names)

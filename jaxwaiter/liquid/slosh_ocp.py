@@ -53,7 +53,7 @@ from ..dynamics.contact import contact_margins
 from ..dynamics.newton_euler import rnea_with_cups
 from ..model.cup import Cup
 from ..model.payload import lump_cups
-from ..problem import CUP_GROUPS, physical
+from ..problem import CUP_GROUPS, constraint_layout, physical
 from ..solver.dynamics import Nonlinear, step_of_integrator
 from .geometry import PAPER_CUP, ConicalCup
 from .slosh_model import SloshModel, cup_model, rim_height, rk4_interval, slosh_wrench
@@ -338,7 +338,6 @@ def as_solution(scen, fill: float, res: SloshAwareResult, cup_index: int | None 
     extra = None
     if res.z is not None:
         # the filled cup's contact rows with the slosh reaction replace its rigid ones
-        n, k = fs.robot.n_joints, fs.n_cups
         prob = slosh_problem(scen, fill, cup_index=ci, cup=cup, margin=margin, slosh=slosh)
         p = prob.dynamics.params
         N = fs.N
@@ -347,7 +346,8 @@ def as_solution(scen, fill: float, res: SloshAwareResult, cup_index: int | None 
         rows = jax.jit(jax.vmap(lambda q, qd, qdd, z, l: slosh_rows_at(p, q, qd, qdd, z, l)))(
             post["q"], post["qd"], post["qdd"], z_nodes, last)
         contact = jnp.max(rows.reshape(N + 1, -1, len(ROW_KINDS))[:, :, :4], axis=1)
-        cols = jnp.asarray([8 * n + g * k + ci for g in range(4)])
+        layout = constraint_layout(fs)
+        cols = jnp.asarray([layout.row(g, fs.cup_names[ci]) for g in CUP_GROUPS])
         node = post["node_margins"].at[:, cols].set(contact)
         post.update(node_margins=node)
         extra = z_nodes.reshape(N + 1, -1)

@@ -21,7 +21,7 @@ from typing import Any, NamedTuple
 
 import jax.numpy as jnp
 
-from ..problem import TimeScaling, time_scaled_node_constraints
+from ..problem import POSITION_GROUPS, TimeScaling, constraint_layout, time_scaled_node_constraints
 from ..scenario.scenario import Scenario
 from .status import Status
 
@@ -80,10 +80,9 @@ class StartCheck(NamedTuple):
 def rest_feasibility(scenario: Scenario, ts: TimeScaling, margin, fraction) -> RestFeasibility:
     """``RestFeasibility`` of the path of ``ts`` with the start margin ``margin`` and the fraction
     ``fraction`` of the slack at rest that a margin may take (module doc)."""
-    n = scenario.robot.n_joints
     rest = time_scaled_node_constraints(scenario, ts, jnp.asarray(REST_TIME, ts.s1.dtype))
     n_nodes, m = rest.shape
-    position = (jnp.arange(m) < 2 * n)[None, :]
+    position = constraint_layout(scenario).mask(*POSITION_GROUPS)[None, :]
     slack = jnp.maximum(-rest, 0.0)
     marg = jnp.where(position, 0.0, jnp.minimum(margin, fraction * slack))
     ends = jnp.stack([rest[0], rest[-1]])

@@ -12,6 +12,8 @@ import jax
 import jax.numpy as jnp
 
 from ..problem import (
+    POSITION_GROUPS,
+    constraint_layout,
     interval_constraints,
     n_dof,
     node_constraints,
@@ -55,10 +57,9 @@ def max_constraint(scenario: Scenario, s, v, margin=0.0):
 def _worst(scenario: Scenario, cn, s, v, margin, node_margin=None):
     """``max_constraint`` from the node constraints ``cn`` [N+1, m] of (s, v); ``node_margin``
     [N+1, m]: the margin of every node row instead of ``margin`` (the jerk rows keep ``margin``)."""
-    n = scenario.robot.n_joints
     ci = jax.vmap(lambda x, u: interval_constraints(scenario, x, u))(s[:-1], v)
     if node_margin is None:
-        node_margin = jnp.where(jnp.arange(cn.shape[1]) < 2 * n, 0.0, margin)[None, :]
+        node_margin = jnp.where(constraint_layout(scenario).mask(*POSITION_GROUPS), 0.0, margin)[None, :]
     rows = jnp.max(cn + node_margin, axis=0)
     worst_node, worst_int = jnp.max(rows), jnp.max(ci) + margin
     return jnp.maximum(worst_node, worst_int), jnp.where(worst_node >= worst_int, jnp.argmax(rows), -1)
@@ -81,9 +82,8 @@ def initial_guess(scenario: Scenario, margin: float = 0.1, n_grid: int = 48, mar
     col = 3 * n_dof(scenario)
 
     rest = rest_feasibility(scenario, ts, margin, margin_fraction)
-    n = scenario.robot.n_joints
     if margin_fraction >= 1.0:  # the fixed margin
-        node_margin = jnp.where(jnp.arange(rest.rest.shape[1]) < 2 * n, 0.0, margin)[None, :]
+        node_margin = jnp.where(constraint_layout(scenario).mask(*POSITION_GROUPS), 0.0, margin)[None, :]
     else:
         node_margin = rest.margin
 

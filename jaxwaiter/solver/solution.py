@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 
 from .._pytree import pytree_dataclass, static_field
+from ..layout import ConstraintLayout
 from .status import MESSAGES, Status
 
 
@@ -95,12 +96,23 @@ class Solution:
         st = Status(int(self.status))
         return MESSAGES[st] + (f" ({self.reason})" if self.reason else "")
 
+    @property
+    def layout(self) -> ConstraintLayout:
+        """The ``ConstraintLayout`` of ``node_margins`` (groups of rows, from ``constraint_names``)."""
+        return ConstraintLayout.from_names(self.constraint_names)
+
+    def margins(self, group: str):
+        """[N+1, rows] the node margins of constraint group ``group`` (``layout``; <= 0 holds)."""
+        return np.asarray(self.node_margins)[:, self.layout.group(group).rows]
+
+    def worst_margins(self) -> dict[str, float]:
+        """Largest node margin of every constraint group, and of the jerk rows (<= 0 holds)."""
+        out = self.layout.worst(self.node_margins)
+        out["jerk"] = float(np.max(np.asarray(self.jerk_margins)))
+        return out
+
     def active_fractions(self, tol: float = 1e-4) -> dict[str, float]:
         """Fraction of nodes at which each constraint group is active (margin > -tol)."""
-        marg = np.asarray(self.node_margins)
-        groups: dict[str, list[int]] = {}
-        for i, name in enumerate(self.constraint_names):
-            groups.setdefault(name.split(":")[0], []).append(i)
-        out = {g: float(np.mean(np.any(marg[:, idx] > -tol, axis=1))) for g, idx in groups.items()}
+        out = self.layout.active_fractions(self.node_margins, tol)
         out["jerk"] = float(np.mean(np.any(np.asarray(self.jerk_margins) > -tol, axis=1)))
         return out

@@ -21,6 +21,7 @@ import numpy as np
 
 from .. import _cache
 from ..errors import ScenarioError, field_error
+from ..layout import ConstraintLayout
 from ..problem import constraint_names
 from ..scenario.scenario import Scenario, scenario_valid
 from ..solver.functional import solve_jax
@@ -33,10 +34,7 @@ from .params import with_params
 
 def dominant_active(margins: np.ndarray, jerk: np.ndarray, names: list[str], tol: float = 1e-4) -> str:
     """The constraint group (or 'jerk') active at the largest share of the nodes ('' if none)."""
-    groups: dict[str, list[int]] = {}
-    for i, nm in enumerate(names):
-        groups.setdefault(nm.split(":")[0], []).append(i)
-    frac = {g: float(np.mean(np.any(margins[:, ix] > -tol, axis=1))) for g, ix in groups.items()}
+    frac = ConstraintLayout.from_names(names).active_fractions(margins, tol)
     frac["jerk"] = float(np.mean(np.any(jerk > -tol, axis=1)))
     best = max(frac, key=frac.get)
     return best if frac[best] > 0 else ""
