@@ -1,35 +1,58 @@
 """Primal-dual interior-point multiple-shooting solver with a Riccati-structured Newton step.
 
+The problem and the method, in the notation of the code (shapes as in ``jaxwaiter.problem``:
+n joints, N intervals, m node rows; ns = 3n + 1 states, more with the extra states of a
+``dynamics.Nonlinear`` after t_e)::
+
+    s [N+1, ns]   node states (q, q', q'' in normalised time, t_e), s_0 fixed but for t_e
+    v [N, n]      controls (normalised jerks)
+    min  J(s, v) = t_e + (k / N) sum |v|^2 / t_e^5
+    s.t. s_{k+1} = A s_k + B v_k                     (or f(s_k, v_k); eliminated by roll-out)
+         c_node(s_k) <= 0      [N+1, m]   slacks w_n = -c_node, duals z_n >= 0
+         c_int(s_k, v_k) <= 0  [N, 2n]    slacks w_i = -c_int,  duals z_i >= 0 (jerk rows)
+         r(s_N) = 0            [3n]       terminal residual: multiplier lam_T, penalty rho_T
+
+    barrier merit  phi_mu = J - mu sum log(w) + lam_T^T r + rho_T/2 |r|^2
+    Newton model   H = grad^2 J + sum z_j grad^2 c_j + J_c^T diag(z / w) J_c   (per stage)
+                   g = grad J + J_c^T (mu / w) + J_r^T (lam_T + rho_T r)
+    complementarity  w z = mu, linearised:  dz = (mu - r_c) / w - z + (z / w) J_c d
+
 The default initial guess is strictly feasible (every constraint <= -init_margin), and the
 shooting dynamics are linear (normalised time), so the method keeps every iterate strictly
 inside the inequalities and on the dynamics: a feasible primal-dual barrier method. General
 differentiable stage dynamics (``dynamics.Nonlinear``, with extra states) are linearised per
-interval and rolled out through in the line search, so the iterates stay on them too
-(``ip_iterations``). Per iteration:
+interval and rolled out through in the line search, so the iterates stay on them too.
 
-1. per node and interval, by autodiff: constraint values c, Jacobians J and (``hessian =
-   'exact'``) the Hessian of z^T c, the duals' weighted curvature;
-2. the Newton step of the barrier problem  min J - mu sum log(-c) + lam_T^T r + rho_T/2 |r|^2
-   (r: the terminal residual, linear in the state) with the primal-dual Hessian
-   H = grad^2 J + sum z_i grad^2 c_i + J^T diag(z / -c) J, solved by the Riccati recursion of
-   ``riccati.py`` (t_e a constant state), with Levenberg-Marquardt damping raised within the
-   iteration until the step is finite and a descent direction; with ``ip.corrector``, a second
-   back-substitution on the same factorization adds Mehrotra's correction -dw dz to the
-   linearised complementarity w z = mu (kept where it is still a descent direction);
-3. a backtracking line search on the barrier merit that keeps every slack -c above
-   1 % of its value (fraction to the boundary, nonlinear constraints evaluated exactly),
-   halving from the longest step that keeps the linearised slacks above 5 % of theirs
-   (``ip.tau_linear``);
-4. the dual step z + alpha_z dz (fraction to the boundary, with the corrector's term) and Ipopt's safeguard
-   z in [mu / (kappa w), kappa mu / w];
-5. Ipopt's monotone barrier rule: once the barrier problem's error is below kappa_eps mu,
-   mu <- max(mu_min, min(0.2 mu, mu^theta)) and the terminal multiplier takes its AL update.
+One iteration (``ip_iteration``), the steps in order, each a function of this module:
 
-The state is the augmented Lagrangian's ``SolverState`` (``lam`` = the duals z and the
+1. ``linearise``: per node and interval, by autodiff, the constraint values c, Jacobians J_c
+   and (``hessian = 'exact'``) the Hessian of z^T c; the dynamics' Jacobians and the
+   stationarity of the Lagrangian (for ``Nonlinear`` from the costates, whose weighted
+   curvature of f joins the interval Hessians);
+2. ``optimality``: the stopping test (violation <= tol_feas, max(stationarity, max z w) <=
+   tol_kkt, duality gap sum z w <= tol_kkt max(1, t_e)); a converged iterate takes no step;
+3. ``barrier_update``: Ipopt's monotone rule: once the barrier problem's error is below
+   kappa_eps mu, mu <- max(mu_min, min(kappa_mu mu, mu^theta_mu)), and the terminal multiplier
+   takes its AL update lam_T <- lam_T + rho_T r;
+4. ``quadratic_model``: the model (H, g) above at the iterate (t_e a constant state);
+5. ``damped_step``: the Levenberg-Marquardt damping, raised x10 until the line search accepts:
+   a. ``newton_direction``: the Riccati factorization of the damped model and its
+      back-substitution (``riccati.py``);
+   b. ``corrector`` (``ip.corrector``): a second back-substitution on the same factorization
+      with Mehrotra's correction -dw dz of the linearised complementarity, kept where it is
+      still a descent direction;
+   c. ``line_search``: backtracking on the barrier merit (Armijo), keeping every exact slack
+      above 1 % of its value (fraction to the boundary), halving from the longest step that
+      keeps the linearised slacks above 5 % of theirs (``ip.tau_linear``);
+6. the updates: ``update_primal`` (states rolled out from the fixed start, or through f),
+   ``update_duals`` (z + alpha_z dz, fraction to the boundary, with the corrector's term, and
+   Ipopt's safeguard z in [mu / (kappa w), kappa mu / w]) and ``update_damping``;
+7. ``next_state``: the status (CONVERGED, NAN, or on) and the best feasible evaluated iterate.
+
+The iterate is the augmented Lagrangian's ``SolverState`` (``lam`` = the duals z and the
 terminal multiplier, ``rho`` = rho_T, ``outer`` = ``inner_total`` = iterations), so the
-post-processing, the polish, the sensitivities and the warm start are shared.
-
-Shapes as in ``jaxwaiter.problem``: S [N+1, ns] (ns = 3n+1), V [N, n].
+post-processing, the polish, the sensitivities and the warm start are shared; the loop carries
+it with mu and the best iterate as ``IPCarry``.
 """
 
 from __future__ import annotations
@@ -460,10 +483,406 @@ def ip_start(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOption
     return IPCarry(st0, mu0, st0)
 
 
+class _Loop(NamedTuple):
+    """What every iteration of one interior-point loop shares, built once outside the loop: the
+    problem, the options, the stage dynamics and the constants of the Newton step."""
+
+    scen: Scenario
+    opts: SolverOptions
+    dyn: Any  # the stage dynamics (None / ``dynamics.Linear`` or ``dynamics.Nonlinear``)
+    n: int  # joints; t_e is state 3n
+    linear: bool  # the problem's own triple integrator
+    exact: bool  # exact Hessian (else Gauss-Newton)
+    a: Any  # [ns, ns] the integrator's state matrix (linear dynamics)
+    b: Any  # [ns, n] its control matrix
+    y0: Any  # [3n] the fixed start (q, q', q'')
+    x0_extra: Any  # [n_extra] the extra states' fixed start
+    free_index: Any  # indices of the free start states (t_e) where extra states follow it, else None
+    factorize: Any  # the Riccati factorization (``riccati_functions``)
+    back_substitute: Any  # its back-substitution
+    rho_t: Any  # [] rho_T, the penalty on the terminal residual
+    mu_min: Any  # [] the smallest barrier parameter
+
+
+class _Linearisation(NamedTuple):
+    """The derivatives at the iterate and the optimality measures that come with them."""
+
+    te: Any  # [] final time
+    d: _Derivs  # values, Jacobians and curvature of the node and interval rows
+    w_n: Any  # [N+1, m] slacks -c of the node rows
+    w_i: Any  # [N, 2n] slacks of the interval rows
+    r_t: Any  # terminal residual
+    lam_eff: Any  # lam_T + rho_T r: the terminal multiplier of the stationarity
+    a_k: Any  # dynamics' state Jacobians ([ns, ns] linear, [N, ns, ns] nonlinear)
+    b_k: Any  # their control Jacobians
+    dfc: Any  # [N, ns] defects of the nonlinear dynamics (None for the linear ones)
+    stat: Any  # [] scaled stationarity
+
+
+class _Optimality(NamedTuple):
+    """The stopping test of the iterate."""
+
+    viol: Any  # [] largest constraint violation (and defect)
+    kkt: Any  # [] max(stationarity, largest z w)
+    comp_mu: Any  # [] largest |z w - mu|: the barrier problem's complementarity error
+    converged: Any  # [] bool
+
+
+class _StepData(NamedTuple):
+    """What the Newton direction, the corrector and the line search of one iteration read."""
+
+    s: Any
+    v: Any
+    z: Multipliers
+    lin: _Linearisation
+    mu: Any  # [] the barrier parameter of this step (after the barrier update)
+    lam_t: Any  # the terminal multiplier of this step
+    model: QuadraticModel  # the barrier merit's quadratic model
+    dfc: Any  # [N, ns] defects the step closes
+    ds0_fixed: Any  # the step of the fixed start states
+    scale_v: Any  # [n] the controls' scale of the damping
+    c_here: Constraints  # constraints at the iterate
+    m0: Any  # [] the merit at the iterate
+
+
+class _Step(NamedTuple):
+    """The outcome of the damped Newton step and its line search."""
+
+    tries: Any  # [] int: damping values tried
+    reg: Any  # [] the last damping tried
+    accepted: Any  # [] bool: the line search accepted a step
+    alpha: Any  # [] the step length taken (0 where none)
+    alpha_first: Any  # [] the line search's first trial
+    ds: Any  # [N+1, ns] state direction
+    dv: Any  # [N, n] control direction
+    c_new: Constraints  # constraints at the accepted trial (at the iterate where none)
+    r_n: Any  # [N+1, m] the corrector's term dw dz of the node rows (0 where unused)
+    r_i: Any  # [N, 2n] and of the interval rows
+
+
+class _NewIterate(NamedTuple):
+    """The iterate after the step (the same where none was taken)."""
+
+    s: Any
+    v: Any
+    z_node: Any
+    z_int: Any
+    reg: Any  # [] the damping for the next iteration
+    finite: Any  # [] bool: every number of the new iterate is finite
+    stuck: Any  # [] bool: no step even at the largest damping
+
+
+def _loop(scen: Scenario, dtype, opts: SolverOptions, dyn) -> _Loop:
+    """The shared data of the iterations (``_Loop``)."""
+    n = n_dof(scen)
+    linear = stage_dynamics.is_linear(dyn)
+    a, b = integrator_matrices(n, scen.N, dtype=dtype)
+    y0 = start_state(scen)
+    x0_extra = stage_dynamics.start_extra(dyn, dtype)
+    n_extra = x0_extra.shape[0]
+    free_index = (3 * n,) if n_extra else None  # the extra states start fixed, after t_e
+    exact = opts.hessian != "gauss_newton"
+    ric = riccati_functions(opts.riccati)
+    return _Loop(scen, opts, dyn, n, linear, exact, a, b, y0, x0_extra, free_index, ric.factorize, ric.back_substitute,
+                 jnp.asarray(opts.ip.rho_terminal, dtype), jnp.asarray(opts.ip.mu_min, dtype))
+
+
+def _trial(lp: _Loop, s, v, ds, dv, al):
+    """The iterate at step length al: on the linearisation for the linear dynamics (exact),
+    through f for ``Nonlinear`` (a roll-out from the fixed start with the trial final time)."""
+    if lp.linear:
+        return s + al * ds, v + al * dv
+    v_new = v + al * dv
+    n = lp.n
+    x0 = jnp.concatenate([lp.y0, jnp.reshape(s[0, 3 * n] + al * ds[0, 3 * n], (1,)), lp.x0_extra])
+    return stage_dynamics.rollout(lp.dyn, x0, v_new), v_new
+
+
+def linearise(lp: _Loop, st: SolverState) -> _Linearisation:
+    """Step 1, linearise: constraint values, Jacobians and curvature at the iterate, the
+    dynamics' Jacobians, and the stationarity (for ``Nonlinear`` with the costates, whose
+    weighted dynamics' curvature joins the interval Hessians)."""
+    scen, n, dyn, exact = lp.scen, lp.n, lp.dyn, lp.exact
+    s, v, z = st.s, st.v, st.lam
+    te = s[0, 3 * n]
+    d = _derivatives(scen, s, v, z.node, z.interval, exact, lp.opts.ip.hessian_nodes, dyn)
+    w_n, w_i = -d.c_node, -d.c_int
+    # optimality of the current iterate, from the derivatives just computed
+    r_t = stage_terminal(scen, s[-1], dyn)
+    lam_eff = z.terminal + lp.rho_t * r_t
+    dfc_nl = None
+    if lp.linear:
+        a_k, b_k = lp.a, lp.b
+        stat = stationarity(scen, s, d, z.node, z.interval, lam_eff)
+    else:
+        a_k, b_k, dfc_nl = stage_dynamics.jacobians(dyn, s, v)
+        stat, costate = stage_costates(scen, s, d, z.node, z.interval, lam_eff, a_k, b_k, dyn)
+        if exact:  # the dynamics' curvature, weighted by the costates
+            d = d._replace(h_int=d.h_int + stage_dynamics.curvature(dyn, s, v, costate))
+    return _Linearisation(te, d, w_n, w_i, r_t, lam_eff, a_k, b_k, dfc_nl, stat)
+
+
+def optimality(lp: _Loop, st: SolverState, mu, lin: _Linearisation) -> _Optimality:
+    """Step 2, the stopping test: violation, KKT residual and duality gap of the iterate."""
+    opts, z, d = lp.opts, st.lam, lin.d
+    w_n, w_i = lin.w_n, lin.w_i
+    comp0 = jnp.maximum(jnp.max(z.node * w_n), jnp.max(z.interval * w_i))
+    comp_mu = jnp.maximum(jnp.max(jnp.abs(z.node * w_n - mu)), jnp.max(jnp.abs(z.interval * w_i - mu)))
+    # the objective's distance to the optimum is bounded by the duality gap sum z w, not
+    # by its largest term: with ~10^4 constraints, max z w = 1e-7 can leave 1e-3 in t_e
+    gap = jnp.sum(z.node * w_n) + jnp.sum(z.interval * w_i)
+    viol = violation(Constraints(d.c_node, d.c_int, lin.r_t))
+    if not lp.linear:
+        viol = jnp.maximum(viol, jnp.max(jnp.abs(lin.dfc)))
+    kkt = jnp.maximum(lin.stat, comp0)
+    converged = (viol <= opts.tol_feas) & (kkt <= opts.tol_kkt) & (gap <= opts.tol_kkt * jnp.maximum(1.0, lin.te))
+    return _Optimality(viol, kkt, comp_mu, converged)
+
+
+def barrier_update(lp: _Loop, mu, lin: _Linearisation, opt: _Optimality, lam_terminal):
+    """Step 3, the barrier update: Ipopt's monotone rule and the terminal multiplier's AL update,
+    once the barrier problem is solved to kappa_eps mu; returns (mu, lam_T) of the step."""
+    opts = lp.opts
+    # (the floor: stationarity stops near 1e-8 from round-off, and mu must still fall to close
+    # the duality gap)
+    sub_done = jnp.maximum(lin.stat, opt.comp_mu) <= jnp.maximum(opts.ip.kappa_eps * mu, 0.1 * opts.tol_kkt)
+    mu = jnp.where(sub_done, jnp.maximum(lp.mu_min, jnp.minimum(opts.ip.kappa_mu * mu, mu**opts.ip.theta_mu)), mu)
+    lam_t = jnp.where(sub_done, lin.lam_eff, lam_terminal)
+    return mu, lam_t
+
+
+def quadratic_model(lp: _Loop, st: SolverState, lin: _Linearisation, mu, lam_t) -> _StepData:
+    """Step 4, the quadratic model of the barrier merit at the iterate (primal-dual Hessian,
+    barrier gradient), the defects the step closes and the merit at the iterate."""
+    scen, n = lp.scen, lp.n
+    s, v, z, d = st.s, st.v, st.lam, lin.d
+    model = _model(scen, s, d, z.node, z.interval, lam_t, lp.rho_t, mu, lp.dyn)
+    dfc = defects(scen, s, v) if lp.linear else lin.dfc
+    ds0_fixed = (lp.y0 - s[0, : 3 * n] if not lp.x0_extra.shape[0] else
+                 jnp.concatenate([lp.y0 - s[0, : 3 * n], lp.x0_extra - s[0, 3 * n + 1 :]]))
+    scale_v = jnp.square(lin.te**3 * control_scale(scen))
+    c_here = Constraints(d.c_node, d.c_int, lin.r_t)
+    m0 = _merit_of(scen, s, v, c_here, lam_t, lp.rho_t, mu)
+    return _StepData(s, v, z, lin, mu, lam_t, model, dfc, ds0_fixed, scale_v, c_here, m0)
+
+
+def newton_direction(lp: _Loop, p: _StepData, reg):
+    """Step 5a, the Newton direction: the Riccati factorization of the model with the
+    Levenberg-Marquardt damping reg (scaled per variable) and its back-substitution;
+    returns (factorization, step)."""
+    lin, model, n = p.lin, p.model, lp.n
+    fac = lp.factorize(model, lin.a_k, lin.b_k, 3 * n, reg / p.scale_v, jnp.reshape(reg / lin.te**2, (1,)), lp.free_index)
+    stp = lp.back_substitute(fac, model.g_s, model.g_v, lin.a_k, lin.b_k, p.dfc, p.ds0_fixed, 3 * n, lp.free_index)
+    return fac, stp
+
+
+def corrector(lp: _Loop, p: _StepData, fac, stp):
+    """Step 5b, Mehrotra's corrector (``ip.corrector``): a second back-substitution with the
+    complementarity term dw dz, kept where it is a descent direction; returns (step, r_n, r_i)."""
+    lin, model, mu, z, n = p.lin, p.model, p.mu, p.z, lp.n
+    w_n, w_i = lin.w_n, lin.w_i
+    r_n, r_i = jnp.zeros_like(w_n), jnp.zeros_like(w_i)
+    if not lp.opts.ip.corrector:
+        return stp, r_n, r_i
+    # Mehrotra's second-order correction of the complementarity at the same mu:
+    # w z = mu linearised drops dw dz; where a dual must grow several-fold the
+    # predictor's slack overshoots by the same factor (a ~ 1 / (1 + dz / z))
+    pc_n, pc_i = _linear_change(lin.d, stp.ds, stp.dv)
+    r_n = -pc_n * _dual_direction(mu, w_n, z.node, pc_n)  # dw dz
+    r_i = -pc_i * _dual_direction(mu, w_i, z.interval, pc_i)
+    r_n = jnp.where(jnp.all(jnp.isfinite(r_n)), r_n, 0.0)
+    r_i = jnp.where(jnp.all(jnp.isfinite(r_i)), r_i, 0.0)
+    # the barrier gradient J^T (mu / w) becomes J^T ((mu - r) / w)
+    g_s_c, g_v_c = _pull_back(lin.d, -r_n / w_n, -r_i / w_i)
+    stp_c = lp.back_substitute(fac, model.g_s + g_s_c, model.g_v + g_v_c, lin.a_k, lin.b_k, p.dfc, p.ds0_fixed, 3 * n,
+                               lp.free_index)
+    slope_c = jnp.sum(model.g_s * stp_c.ds) + jnp.sum(model.g_v * stp_c.dv)
+    use = jnp.all(jnp.isfinite(stp_c.ds)) & jnp.all(jnp.isfinite(stp_c.dv)) & (slope_c < 0.0)
+    stp = jax.tree_util.tree_map(lambda c_, p_: jnp.where(use, c_, p_), stp_c, stp)
+    r_n, r_i = jnp.where(use, r_n, 0.0), jnp.where(use, r_i, 0.0)
+    return stp, r_n, r_i
+
+
+def line_search(lp: _Loop, p: _StepData, stp):
+    """Step 5c, the line search: the first trial at the fraction to the boundary of the
+    linearised slacks (``ip.tau_linear``), then halving until Armijo's condition on the barrier
+    merit holds at a trial that keeps every exact slack above 1 % of its value; returns
+    (accepted, alpha, first trial, ds, dv, constraints at the accepted trial)."""
+    scen, opts, n = lp.scen, lp.opts, lp.n
+    s, v, lin, model = p.s, p.v, p.lin, p.model
+    w_n, w_i = lin.w_n, lin.w_i
+    slope = jnp.sum(model.g_s * stp.ds) + jnp.sum(model.g_v * stp.dv)
+    finite = jnp.all(jnp.isfinite(stp.ds)) & jnp.all(jnp.isfinite(stp.dv)) & jnp.isfinite(slope)
+    ds = jnp.where(finite, stp.ds, 0.0)
+    dv = jnp.where(finite, stp.dv, 0.0)
+    a_max = jnp.minimum(1.0, 0.3 * lin.te / jnp.maximum(jnp.abs(ds[0, 3 * n]), 1e-300))
+    if opts.ip.tau_linear > 0.0:
+        # the first trial stops where a linearised slack would fall below
+        # 1 - ip.tau_linear of its value: after a cut of mu the active slacks must
+        # shrink by up to 1000x, and halving from alpha = 1 (rejected by the fraction to
+        # the boundary) shrank them 2x per iteration
+        dc_n, dc_i = _linear_change(lin.d, ds, dv)
+        a_lin = jnp.minimum(_max_step(w_n, -dc_n, opts.ip.tau_linear), _max_step(w_i, -dc_i, opts.ip.tau_linear))
+        a_max = jnp.minimum(a_max, a_lin)
+    descent = finite & (slope < 0.0)
+
+    # sequential backtracking (most iterations take the first or second trial; a
+    # parallel search over all n_alpha lengths cost a third of the solve time)
+    def ls_cond(x):
+        j, ok = x[0], x[1]
+        return ~ok & (j < opts.n_alpha) & descent
+
+    def ls_body(x):
+        j = x[0]
+        al = a_max * 0.5**j
+        s_try, v_try = _trial(lp, s, v, ds, dv, al)
+        val, c_try = barrier_merit(scen, s_try, v_try, p.lam_t, lp.rho_t, p.mu, w_n, w_i, lp.dyn)
+        ok = (val <= p.m0 + opts.armijo * al * slope) & jnp.isfinite(val)
+        return jnp.where(ok, j, j + 1), ok, c_try
+
+    # the accepted trial's constraints serve the dual update (no further evaluation)
+    j, ok, c_try = jax.lax.while_loop(ls_cond, ls_body, (jnp.zeros((), jnp.int32), jnp.zeros((), bool), p.c_here))
+    alpha = jnp.where(ok, a_max * 0.5**j, 0.0)
+    return ok, alpha, a_max, ds, dv, jax.tree_util.tree_map(lambda a_, b_: jnp.where(ok, a_, b_), c_try, p.c_here)
+
+
+def damped_step(lp: _Loop, p: _StepData, reg0) -> _Step:
+    """Step 5, the damped Newton step: direction, corrector and line search, with the
+    Levenberg-Marquardt damping raised (x10) until the line search accepts, at most
+    ``ip.reg_tries`` times."""
+    opts = lp.opts
+
+    def attempt(reg):
+        fac, stp = newton_direction(lp, p, reg)
+        stp, r_n, r_i = corrector(lp, p, fac, stp)
+        ok, al, a_max, ds, dv, c_acc = line_search(lp, p, stp)
+        return ok, al, a_max, ds, dv, c_acc, r_n, r_i
+
+    def retry_cond(x):
+        k, acc = x[0], x[2]
+        return ~acc & (k < opts.ip.reg_tries)
+
+    def retry_body(x):
+        k, reg = x[0], x[1]
+        reg = jnp.where(k == 0, reg, jnp.maximum(reg * 10.0, 1e-8))
+        acc, al, a_max, ds, dv, c_acc, r_n, r_i = attempt(reg)
+        return k + 1, reg, acc, al, a_max, ds, dv, c_acc, r_n, r_i
+
+    s, v, w_n, w_i = p.s, p.v, p.lin.w_n, p.lin.w_i
+    zeros_s, zeros_v = jnp.zeros_like(s), jnp.zeros_like(v)
+    return _Step(*jax.lax.while_loop(
+        retry_cond, retry_body, (jnp.zeros((), jnp.int32), reg0, jnp.zeros((), bool), jnp.zeros((), s.dtype),
+                                 jnp.ones((), s.dtype), zeros_s, zeros_v, p.c_here, jnp.zeros_like(w_n), jnp.zeros_like(w_i))
+    ))
+
+
+def _report_step(p: _StepData, step: _Step, dc_n, dc_i) -> None:
+    """``verbose >= 2``: the step length, the damping and the rows that limit the step (a host
+    callback)."""
+    w_n, w_i, z = p.lin.w_n, p.lin.w_i, p.z
+    rn = jnp.where(dc_n > 0.0, w_n / jnp.where(dc_n > 0.0, dc_n, 1.0), jnp.inf)
+    ri = jnp.where(dc_i > 0.0, w_i / jnp.where(dc_i > 0.0, dc_i, 1.0), jnp.inf)
+    jn, ji = jnp.argmin(rn), jnp.argmin(ri)
+    jax.debug.callback(_print_step, step.alpha, step.alpha_first, step.tries, step.reg, jn, rn.reshape(-1)[jn], ji,
+                       ri.reshape(-1)[ji], w_n.reshape(-1)[jn], z.node.reshape(-1)[jn], w_n.shape[1])
+
+
+def update_primal(lp: _Loop, p: _StepData, step: _Step):
+    """Step 6a, the primal update: (s, v) + alpha (ds, dv), the states rolled out from the fixed
+    start (linear dynamics) or through f (``Nonlinear``)."""
+    s, v, al, ds, dv = p.s, p.v, step.alpha, step.ds, step.dv
+    if lp.linear:
+        s_new = rollout(lp.y0, (s + al * ds)[0, 3 * lp.n], v + al * dv, lp.scen.N)
+        v_new = v + al * dv
+    else:
+        s_new, v_new = _trial(lp, s, v, ds, dv, al)
+    return s_new, v_new
+
+
+def update_duals(p: _StepData, step: _Step, dc_n, dc_i):
+    """Step 6b, the dual update: z + alpha_z dz from the linearised complementarity (with the
+    corrector's term), alpha_z the fraction to the boundary, then Ipopt's safeguard
+    z in [mu / (kappa w), kappa mu / w] at the new slacks."""
+    mu, z, w_n, w_i, c_new = p.mu, p.z, p.lin.w_n, p.lin.w_i, step.c_new
+    # dual step: z + dz = (mu - r) / w + sigma J dx (linearised complementarity)
+    dz_n = _dual_direction(mu, w_n, z.node, dc_n, step.r_n)
+    dz_i = _dual_direction(mu, w_i, z.interval, dc_i, step.r_i)
+    az = jnp.minimum(_max_step(z.node, dz_n), _max_step(z.interval, dz_i))
+    az = jnp.where(step.accepted, az, 0.0)
+    wn_new, wi_new = jnp.maximum(-c_new.node, 1e-300), jnp.maximum(-c_new.interval, 1e-300)
+    zn = jnp.clip(z.node + az * dz_n, mu / (KAPPA_SIGMA * wn_new), KAPPA_SIGMA * mu / wn_new)
+    zi = jnp.clip(z.interval + az * dz_i, mu / (KAPPA_SIGMA * wi_new), KAPPA_SIGMA * mu / wi_new)
+    return zn, zi
+
+
+def update_damping(lp: _Loop, step: _Step):
+    """Step 6c, the damping for the next iteration: an inertia correction, raised only when no
+    step was found (``damped_step``), lowered after every step accepted at the first damping
+    (short steps come from the boundary, not the model)."""
+    acc, k, reg = step.accepted, step.tries, step.reg
+    reg_new = jnp.where(acc & (k <= 1), reg / 3.0, jnp.where(acc, reg, reg * 10.0))
+    return jnp.clip(reg_new, lp.opts.ip.reg_min, 1e12)
+
+
+def newton_iteration(lp: _Loop, st: SolverState, lin: _Linearisation, mu, lam_t) -> _NewIterate:
+    """Steps 4 to 6 from an iterate that has not converged: model, damped step, updates."""
+    p = quadratic_model(lp, st, lin, mu, lam_t)
+    step = damped_step(lp, p, st.reg)
+    dc_n, dc_i = _linear_change(lin.d, step.ds, step.dv)
+    if lp.opts.verbose >= 2:
+        _report_step(p, step, dc_n, dc_i)
+    s_new, v_new = update_primal(lp, p, step)
+    zn, zi = update_duals(p, step, dc_n, dc_i)
+    reg_new = update_damping(lp, step)
+    finite = jnp.all(jnp.isfinite(s_new)) & jnp.all(jnp.isfinite(v_new)) & jnp.all(jnp.isfinite(zn)) & jnp.all(jnp.isfinite(zi))
+    stuck = ~step.accepted & (step.reg >= 1e11)
+    return _NewIterate(s_new, v_new, zn, zi, reg_new, finite, stuck)
+
+
+def _no_step(st: SolverState) -> _NewIterate:
+    """The converged iterate, unchanged."""
+    z = st.lam
+    return _NewIterate(st.s, st.v, z.node, z.interval, st.reg, jnp.ones((), bool), jnp.zeros((), bool))
+
+
+def next_state(lp: _Loop, carry: IPCarry, lin: _Linearisation, opt: _Optimality, mu, lam_t, new: _NewIterate) -> IPCarry:
+    """Step 7, the status: CONVERGED (the evaluated iterate kept), NAN (the last finite iterate
+    kept), or the new iterate; and the best feasible evaluated iterate so far."""
+    st, z = carry.st, carry.st.lam
+    viol, kkt, converged = opt.viol, opt.kkt, opt.converged
+    # ``violation`` and ``kkt`` describe the last iterate whose derivatives were evaluated
+    # (with the terminal multiplier lam_T + rho_T r that the stationarity above used)
+    here = st._replace(violation=viol, kkt=kkt, lam=z._replace(terminal=lin.lam_eff))
+    stepped = SolverState(
+        s=new.s, v=new.v, lam=Multipliers(new.z_node, new.z_int, lam_t), rho=lp.rho_t, reg=new.reg,
+        outer=st.outer + 1, inner_total=st.inner_total + 1, violation=viol, kkt=kkt,
+        status=jnp.asarray(int(Status.MAX_ITERATIONS), jnp.int32), done=new.stuck, stall=st.stall, still=st.still,
+    )
+    nan = here._replace(status=jnp.asarray(int(Status.NAN), jnp.int32), done=jnp.ones((), bool))
+    conv = here._replace(status=jnp.asarray(int(Status.CONVERGED), jnp.int32), done=jnp.ones((), bool))
+    state = jax.tree_util.tree_map(lambda c_, n_, s_: jnp.where(converged, c_, jnp.where(new.finite, s_, n_)), conv, nan, stepped)
+    # keep the best feasible evaluated iterate (lowest KKT residual)
+    better = (viol <= lp.opts.tol_feas) & (kkt <= carry.best.kkt)
+    best = jax.tree_util.tree_map(lambda a_, b_: jnp.where(better, a_, b_), here, carry.best)
+    return IPCarry(state, mu, best)
+
+
+def ip_iteration(lp: _Loop, carry: IPCarry) -> IPCarry:
+    """One interior-point iteration, the steps in order (module doc)."""
+    st = carry.st
+    lin = linearise(lp, st)
+    opt = optimality(lp, st, carry.mu, lin)
+    mu, lam_t = barrier_update(lp, carry.mu, lin, opt, st.lam.terminal)
+    # the converged iterate's derivatives served the stopping test: no step from it
+    new = jax.lax.cond(opt.converged, lambda _: _no_step(st), lambda _: newton_iteration(lp, st, lin, mu, lam_t), None)
+    return next_state(lp, carry, lin, opt, mu, lam_t, new)
+
+
 def ip_iterations(scen: Scenario, carry: IPCarry, stop_at, opts: SolverOptions, dyn=None) -> IPCarry:
-    """Interior-point iterations from ``carry`` until the state is done, ``opts.ip.max_iterations``
-    iterations are reached, or the iteration count reaches ``stop_at`` ([] int, traced: one
-    compiled program serves every chunk length). ``dyn``: the stage dynamics (``interior_point``).
+    """Interior-point iterations (``ip_iteration``) from ``carry`` until the state is done,
+    ``opts.ip.max_iterations`` iterations are reached, or the iteration count reaches ``stop_at``
+    ([] int, traced: one compiled program serves every chunk length). ``dyn``: the stage
+    dynamics (``interior_point``).
 
     With ``dynamics.Nonlinear`` each iteration linearises f per interval (A_k, B_k), takes the
     costates from the adjoint sweep of the stationarity test, adds their curvature
@@ -471,194 +890,12 @@ def ip_iterations(scen: Scenario, carry: IPCarry, stop_at, opts: SolverOptions, 
     drops it), and the line search's trial points are roll-outs of the trial controls and final
     time through f: the iterates stay on the dynamics (defects at round-off, which the
     feasibility test includes), and the merit needs no defect term."""
-    n = n_dof(scen)
-    dtype = carry.st.s.dtype
-    linear = stage_dynamics.is_linear(dyn)
-    a, b = integrator_matrices(n, scen.N, dtype=dtype)
-    y0 = start_state(scen)
-    x0_extra = stage_dynamics.start_extra(dyn, dtype)
-    n_extra = x0_extra.shape[0]
-    free_index = (3 * n,) if n_extra else None  # the extra states start fixed, after t_e
-
-    def start_of(te_new):
-        """The fixed start with final time te_new (a ``Nonlinear`` roll-out's first state)."""
-        return jnp.concatenate([y0, jnp.reshape(te_new, (1,)), x0_extra])
-
-    def trial(s, v, ds, dv, al):
-        """The iterate at step length al: on the linearisation for the linear dynamics (exact),
-        through f for ``Nonlinear``."""
-        if linear:
-            return s + al * ds, v + al * dv
-        v_new = v + al * dv
-        return stage_dynamics.rollout(dyn, start_of(s[0, 3 * n] + al * ds[0, 3 * n]), v_new), v_new
-    exact = opts.hessian != "gauss_newton"
-    ric = riccati_functions(opts.riccati)
-    factorize, back_substitute = ric.factorize, ric.back_substitute
-    rho_t = jnp.asarray(opts.ip.rho_terminal, dtype)
-    mu_min = jnp.asarray(opts.ip.mu_min, dtype)
-
-    def body(carry: IPCarry) -> IPCarry:
-        st, mu = carry.st, carry.mu
-        s, v, z = st.s, st.v, st.lam
-        te = s[0, 3 * n]
-        d = _derivatives(scen, s, v, z.node, z.interval, exact, opts.ip.hessian_nodes, dyn)
-        w_n, w_i = -d.c_node, -d.c_int
-        # optimality of the current iterate, from the derivatives just computed
-        r_t = stage_terminal(scen, s[-1], dyn)
-        lam_eff = z.terminal + rho_t * r_t
-        if linear:
-            a_k, b_k = a, b
-            stat = stationarity(scen, s, d, z.node, z.interval, lam_eff)
-        else:
-            a_k, b_k, dfc_nl = stage_dynamics.jacobians(dyn, s, v)
-            stat, costate = stage_costates(scen, s, d, z.node, z.interval, lam_eff, a_k, b_k, dyn)
-            if exact:  # the dynamics' curvature, weighted by the costates
-                d = d._replace(h_int=d.h_int + stage_dynamics.curvature(dyn, s, v, costate))
-        comp0 = jnp.maximum(jnp.max(z.node * w_n), jnp.max(z.interval * w_i))
-        comp_mu = jnp.maximum(jnp.max(jnp.abs(z.node * w_n - mu)), jnp.max(jnp.abs(z.interval * w_i - mu)))
-        # the objective's distance to the optimum is bounded by the duality gap sum z w, not
-        # by its largest term: with ~10^4 constraints, max z w = 1e-7 can leave 1e-3 in t_e
-        gap = jnp.sum(z.node * w_n) + jnp.sum(z.interval * w_i)
-        viol = violation(Constraints(d.c_node, d.c_int, r_t))
-        if not linear:
-            viol = jnp.maximum(viol, jnp.max(jnp.abs(dfc_nl)))
-        kkt = jnp.maximum(stat, comp0)
-        converged = (viol <= opts.tol_feas) & (kkt <= opts.tol_kkt) & (gap <= opts.tol_kkt * jnp.maximum(1.0, te))
-        # barrier update (Ipopt's monotone rule) and the terminal multiplier's AL update
-        # (the floor: stationarity stops near 1e-8 from round-off, and mu must still fall to
-        # close the duality gap)
-        sub_done = jnp.maximum(stat, comp_mu) <= jnp.maximum(opts.ip.kappa_eps * mu, 0.1 * opts.tol_kkt)
-        mu = jnp.where(sub_done, jnp.maximum(mu_min, jnp.minimum(opts.ip.kappa_mu * mu, mu**opts.ip.theta_mu)), mu)
-        lam_t = jnp.where(sub_done, lam_eff, z.terminal)
-
-        def take_step(_):
-            model = _model(scen, s, d, z.node, z.interval, lam_t, rho_t, mu, dyn)
-            dfc = defects(scen, s, v) if linear else dfc_nl
-            ds0_fixed = y0 - s[0, : 3 * n] if not n_extra else jnp.concatenate([y0 - s[0, : 3 * n], x0_extra - s[0, 3 * n + 1 :]])
-            scale_v = jnp.square(te**3 * control_scale(scen))
-            c_here = Constraints(d.c_node, d.c_int, r_t)
-            m0 = _merit_of(scen, s, v, c_here, lam_t, rho_t, mu)
-
-            def attempt(reg):
-                fac = factorize(model, a_k, b_k, 3 * n, reg / scale_v, jnp.reshape(reg / te**2, (1,)), free_index)
-                stp = back_substitute(fac, model.g_s, model.g_v, a_k, b_k, dfc, ds0_fixed, 3 * n, free_index)
-                r_n, r_i = jnp.zeros_like(w_n), jnp.zeros_like(w_i)
-                if opts.ip.corrector:
-                    # Mehrotra's second-order correction of the complementarity at the same mu:
-                    # w z = mu linearised drops dw dz; where a dual must grow several-fold the
-                    # predictor's slack overshoots by the same factor (a ~ 1 / (1 + dz / z))
-                    pc_n, pc_i = _linear_change(d, stp.ds, stp.dv)
-                    r_n = -pc_n * _dual_direction(mu, w_n, z.node, pc_n)  # dw dz
-                    r_i = -pc_i * _dual_direction(mu, w_i, z.interval, pc_i)
-                    r_n = jnp.where(jnp.all(jnp.isfinite(r_n)), r_n, 0.0)
-                    r_i = jnp.where(jnp.all(jnp.isfinite(r_i)), r_i, 0.0)
-                    # the barrier gradient J^T (mu / w) becomes J^T ((mu - r) / w)
-                    g_s_c, g_v_c = _pull_back(d, -r_n / w_n, -r_i / w_i)
-                    stp_c = back_substitute(fac, model.g_s + g_s_c, model.g_v + g_v_c, a_k, b_k, dfc, ds0_fixed, 3 * n, free_index)
-                    slope_c = jnp.sum(model.g_s * stp_c.ds) + jnp.sum(model.g_v * stp_c.dv)
-                    use = jnp.all(jnp.isfinite(stp_c.ds)) & jnp.all(jnp.isfinite(stp_c.dv)) & (slope_c < 0.0)
-                    stp = jax.tree_util.tree_map(lambda c_, p_: jnp.where(use, c_, p_), stp_c, stp)
-                    r_n, r_i = jnp.where(use, r_n, 0.0), jnp.where(use, r_i, 0.0)
-                slope = jnp.sum(model.g_s * stp.ds) + jnp.sum(model.g_v * stp.dv)
-                finite = jnp.all(jnp.isfinite(stp.ds)) & jnp.all(jnp.isfinite(stp.dv)) & jnp.isfinite(slope)
-                ds = jnp.where(finite, stp.ds, 0.0)
-                dv = jnp.where(finite, stp.dv, 0.0)
-                a_max = jnp.minimum(1.0, 0.3 * te / jnp.maximum(jnp.abs(ds[0, 3 * n]), 1e-300))
-                if opts.ip.tau_linear > 0.0:
-                    # the first trial stops where a linearised slack would fall below
-                    # 1 - ip.tau_linear of its value: after a cut of mu the active slacks must
-                    # shrink by up to 1000x, and halving from alpha = 1 (rejected by the fraction to
-                    # the boundary) shrank them 2x per iteration
-                    dc_n, dc_i = _linear_change(d, ds, dv)
-                    a_lin = jnp.minimum(_max_step(w_n, -dc_n, opts.ip.tau_linear), _max_step(w_i, -dc_i, opts.ip.tau_linear))
-                    a_max = jnp.minimum(a_max, a_lin)
-                descent = finite & (slope < 0.0)
-
-                # sequential backtracking (most iterations take the first or second trial; a
-                # parallel search over all n_alpha lengths cost a third of the solve time)
-                def ls_cond(x):
-                    j, ok = x[0], x[1]
-                    return ~ok & (j < opts.n_alpha) & descent
-
-                def ls_body(x):
-                    j = x[0]
-                    al = a_max * 0.5**j
-                    s_try, v_try = trial(s, v, ds, dv, al)
-                    val, c_try = barrier_merit(scen, s_try, v_try, lam_t, rho_t, mu, w_n, w_i, dyn)
-                    ok = (val <= m0 + opts.armijo * al * slope) & jnp.isfinite(val)
-                    return jnp.where(ok, j, j + 1), ok, c_try
-
-                # the accepted trial's constraints serve the dual update (no further evaluation)
-                j, ok, c_try = jax.lax.while_loop(ls_cond, ls_body, (jnp.zeros((), jnp.int32), jnp.zeros((), bool), c_here))
-                return ok, jnp.where(ok, a_max * 0.5**j, 0.0), a_max, ds, dv, jax.tree_util.tree_map(lambda a_, b_: jnp.where(ok, a_, b_), c_try, c_here), r_n, r_i
-
-            def retry_cond(x):
-                k, acc = x[0], x[2]
-                return ~acc & (k < opts.ip.reg_tries)
-
-            def retry_body(x):
-                k, reg = x[0], x[1]
-                reg = jnp.where(k == 0, reg, jnp.maximum(reg * 10.0, 1e-8))
-                acc, al, a_max, ds, dv, c_acc, r_n, r_i = attempt(reg)
-                return k + 1, reg, acc, al, a_max, ds, dv, c_acc, r_n, r_i
-
-            zeros_s, zeros_v = jnp.zeros_like(s), jnp.zeros_like(v)
-            k, reg, acc, al, a_max, ds, dv, c_new, r_n, r_i = jax.lax.while_loop(
-                retry_cond, retry_body, (jnp.zeros((), jnp.int32), st.reg, jnp.zeros((), bool), jnp.zeros((), dtype),
-                                         jnp.ones((), dtype), zeros_s, zeros_v, c_here, jnp.zeros_like(w_n), jnp.zeros_like(w_i))
-            )
-            dc_n, dc_i = _linear_change(d, ds, dv)
-            if opts.verbose >= 2:
-                rn = jnp.where(dc_n > 0.0, w_n / jnp.where(dc_n > 0.0, dc_n, 1.0), jnp.inf)
-                ri = jnp.where(dc_i > 0.0, w_i / jnp.where(dc_i > 0.0, dc_i, 1.0), jnp.inf)
-                jn, ji = jnp.argmin(rn), jnp.argmin(ri)
-                jax.debug.callback(_print_step, al, a_max, k, reg, jn, rn.reshape(-1)[jn], ji, ri.reshape(-1)[ji], w_n.reshape(-1)[jn], z.node.reshape(-1)[jn], w_n.shape[1])
-            if linear:
-                s_new = rollout(y0, (s + al * ds)[0, 3 * n], v + al * dv, scen.N)
-                v_new = v + al * dv
-            else:
-                s_new, v_new = trial(s, v, ds, dv, al)
-            # dual step: z + dz = (mu - r) / w + sigma J dx (linearised complementarity)
-            dz_n = _dual_direction(mu, w_n, z.node, dc_n, r_n)
-            dz_i = _dual_direction(mu, w_i, z.interval, dc_i, r_i)
-            az = jnp.minimum(_max_step(z.node, dz_n), _max_step(z.interval, dz_i))
-            az = jnp.where(acc, az, 0.0)
-            wn_new, wi_new = jnp.maximum(-c_new.node, 1e-300), jnp.maximum(-c_new.interval, 1e-300)
-            zn = jnp.clip(z.node + az * dz_n, mu / (KAPPA_SIGMA * wn_new), KAPPA_SIGMA * mu / wn_new)
-            zi = jnp.clip(z.interval + az * dz_i, mu / (KAPPA_SIGMA * wi_new), KAPPA_SIGMA * mu / wi_new)
-            # the damping is an inertia correction: raised only when no step was found (above),
-            # lowered after every accepted one (short steps come from the boundary, not the model)
-            reg_new = jnp.where(acc & (k <= 1), reg / 3.0, jnp.where(acc, reg, reg * 10.0))
-            reg_new = jnp.clip(reg_new, opts.ip.reg_min, 1e12)
-            finite = jnp.all(jnp.isfinite(s_new)) & jnp.all(jnp.isfinite(v_new)) & jnp.all(jnp.isfinite(zn)) & jnp.all(jnp.isfinite(zi))
-            stuck = ~acc & (reg >= 1e11)
-            return s_new, v_new, zn, zi, reg_new, finite, stuck
-
-        def no_step(_):
-            return s, v, z.node, z.interval, st.reg, jnp.ones((), bool), jnp.zeros((), bool)
-
-        # the converged iterate's derivatives served the stopping test: no step from it
-        s_new, v_new, zn, zi, reg_new, finite, stuck = jax.lax.cond(converged, no_step, take_step, None)
-        # ``violation`` and ``kkt`` describe the last iterate whose derivatives were evaluated
-        # (with the terminal multiplier lam_T + rho_T r that the stationarity above used)
-        here = st._replace(violation=viol, kkt=kkt, lam=z._replace(terminal=lam_eff))
-        stepped = SolverState(
-            s=s_new, v=v_new, lam=Multipliers(zn, zi, lam_t), rho=rho_t, reg=reg_new,
-            outer=st.outer + 1, inner_total=st.inner_total + 1, violation=viol, kkt=kkt,
-            status=jnp.asarray(int(Status.MAX_ITERATIONS), jnp.int32), done=stuck, stall=st.stall, still=st.still,
-        )
-        nan = here._replace(status=jnp.asarray(int(Status.NAN), jnp.int32), done=jnp.ones((), bool))
-        conv = here._replace(status=jnp.asarray(int(Status.CONVERGED), jnp.int32), done=jnp.ones((), bool))
-        new = jax.tree_util.tree_map(lambda c_, n_, s_: jnp.where(converged, c_, jnp.where(finite, s_, n_)), conv, nan, stepped)
-        # keep the best feasible evaluated iterate (lowest KKT residual)
-        better = (viol <= opts.tol_feas) & (kkt <= carry.best.kkt)
-        best = jax.tree_util.tree_map(lambda a_, b_: jnp.where(better, a_, b_), here, carry.best)
-        return IPCarry(new, mu, best)
+    lp = _loop(scen, carry.st.s.dtype, opts, dyn)
 
     def cond(carry: IPCarry):
         return (carry.st.outer < jnp.minimum(opts.ip.max_iterations, stop_at)) & ~carry.st.done
 
-    return jax.lax.while_loop(cond, body, carry)
+    return jax.lax.while_loop(cond, lambda c: ip_iteration(lp, c), carry)
 
 
 def ip_result(carry: IPCarry, xp=jnp) -> SolverState:
