@@ -5,6 +5,7 @@ Read from the source with ``ast`` (nothing is imported or compiled)."""
 
 import ast
 import os
+import re
 
 ROOT = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "jaxwaiter")
 
@@ -99,3 +100,32 @@ def test_the_checks_see_a_cycle_and_a_hidden_import():
     assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
     top, _ = _graph()
     assert "jaxwaiter.solver.kkt" in top["jaxwaiter.solver.polish"]  # the parser reads relative imports
+
+
+IP = os.path.join(ROOT, "solver", "ip.py")
+LONGEST_FUNCTION = 80
+"""Most lines of one function of the interior point (its iteration is split into named steps)."""
+
+
+def _long_functions(source: str, limit: int) -> dict[str, int]:
+    """{name: lines} of the functions (nested ones included) longer than ``limit`` lines."""
+    return {n.name: n.end_lineno - n.lineno + 1 for n in ast.walk(ast.parse(source))
+            if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef)) and n.end_lineno - n.lineno + 1 > limit}
+
+
+def test_the_interior_point_is_split_into_short_named_steps():
+    source = open(IP).read()
+    assert _long_functions(source, LONGEST_FUNCTION) == {}
+    # every step the module docstring lists (1. ``linearise``, ..., a. ``newton_direction``)
+    # is a function of the module, and it documents itself
+    tree = ast.parse(source)
+    functions = {n.name: n for n in tree.body if isinstance(n, ast.FunctionDef)}
+    doc = ast.get_docstring(tree)
+    steps = re.findall(r"^\s*(?:\d+\.|[a-z]\.)\s+``(\w+)``", doc, flags=re.M)
+    assert len(steps) >= 7
+    assert [s for s in steps if s not in functions or not ast.get_docstring(functions[s])] == []
+
+
+def test_the_length_check_sees_a_long_function():
+    body = "\n".join(f"        x{i} = {i}" for i in range(LONGEST_FUNCTION))
+    assert _long_functions(f"def f():\n    def g():\n{body}\n", LONGEST_FUNCTION) == {"f": LONGEST_FUNCTION + 2, "g": LONGEST_FUNCTION + 1}
