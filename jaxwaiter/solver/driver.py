@@ -9,11 +9,13 @@ inside a compiled program, so every program can go into the persistent compilati
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Callable
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .. import progress
 from ..scenario.scenario import Scenario
 from .al import al_iterations, al_start
 from .ip import interior_start_constraints, ip_iterations, ip_result, ip_start
@@ -79,6 +81,26 @@ def progress_line(before: Any, after: Any, opts: SolverOptions) -> str:
             f"kkt {float(st.kkt):.2e}  mu {float(after.mu):.0e}  reg {float(st0.reg):.0e}")
 
 
+def host_loop(steps: Callable, carry: Any, opts: SolverOptions, show: bool) -> Any:
+    """The iterations as calls of a compiled program ``steps(carry, stop_at)`` (``iterations``)
+    from the loop state ``carry`` until done or at the cap (``max_iterations``): one call up to
+    the cap, or, with ``show``, one call per iteration and a progress line after each
+    (``progress_line``). Both give the iterates of ``run``. Returns the loop state (host side)."""
+    cap = max_iterations(opts)
+    stop = np.asarray(cap, np.int32)
+    while True:
+        outer = int(state(carry, opts).outer)
+        if bool(state(carry, opts).done) or outer >= cap:
+            break
+        if show:
+            before = carry
+            carry = steps(carry, np.asarray(outer + 1, np.int32))
+            progress.update(progress_line(before, carry, opts))
+        else:
+            carry = steps(carry, stop)
+    return jax.block_until_ready(carry)
+
+
 def run(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOptions) -> SolverState:
     """Solve from the iterate (s0, v0) with multipliers ``lam0`` and penalty ``rho0`` (the
     latter used by 'al' only), in one program. The active-set polish (``polish.py``) follows 'al'
@@ -87,4 +109,4 @@ def run(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOptions) ->
     return result(iterations(scen, start(scen, s0, v0, lam0, rho0, opts), max_iterations(opts), opts), opts)
 
 
-__all__ = ["METHODS", "iterations", "max_iterations", "progress_line", "result", "run", "start", "state"]
+__all__ = ["METHODS", "host_loop", "iterations", "max_iterations", "progress_line", "result", "run", "start", "state"]

@@ -13,7 +13,7 @@ n joints, N intervals, m node rows; ns = 3n + 1 states, more with the extra stat
          r(s_N) = 0            [3n]       terminal residual: multiplier lam_T, penalty rho_T
 
     barrier merit  phi_mu = J - mu sum log(w) + lam_T^T r + rho_T/2 |r|^2
-    Newton model   H = grad^2 J + sum z_j grad^2 c_j + J_c^T diag(z / w) J_c   (per stage)
+    Newton model   H = grad^2 J + sum z_j grad^2 c_j + J_c^T diag(z / w) J_c + rho_T J_r^T J_r   (per stage)
                    g = grad J + J_c^T (mu / w) + J_r^T (lam_T + rho_T r)
     complementarity  w z = mu, linearised:  dz = (mu - r_c) / w - z + (z / w) J_c d
 

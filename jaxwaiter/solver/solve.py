@@ -23,12 +23,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import progress
-from ..problem import constraint_names, n_dof, start_state
+from ..problem import constraint_names, n_dof
 from ..scenario.scenario import Scenario, load_scenario
 from . import driver
 from .dynamics import Linear
-from .functional import solve_jax
-from .integrator import rollout
+from .functional import solve_jax, warm_start_from
 from .options import SolverOptions
 from .postprocess import postprocess
 from .programs import cached, enable_persistent_cache, program_options
@@ -55,24 +54,11 @@ def _iterate(scen: Scenario, s0, v0, lam0, rho0, opts: SolverOptions):
     t0 = time.perf_counter()
     carry = start_exe(scen, s0, v0, lam0, rho0)
     solve_time = time.perf_counter() - t0
-    cap = driver.max_iterations(opts)
-    stop = np.asarray(cap, np.int32)
+    stop = np.asarray(driver.max_iterations(opts), np.int32)
     steps_exe, ct2 = cached("steps", driver.iterations, (popts,), scen, carry, stop, show=show, cacheable=cacheable)
     ct += ct2
-    chunked = show and progress.enabled()
     t0 = time.perf_counter()
-    while True:
-        st = driver.state(carry, opts)
-        outer = int(st.outer)
-        if bool(st.done) or outer >= cap:
-            break
-        if chunked:
-            before = carry
-            carry = steps_exe(scen, carry, np.asarray(outer + 1, np.int32))
-            progress.update(driver.progress_line(before, carry, opts))
-        else:
-            carry = steps_exe(scen, carry, stop)
-    carry = jax.block_until_ready(carry)
+    carry = driver.host_loop(lambda c, k: steps_exe(scen, c, k), carry, opts, show and progress.enabled())
     solve_time += time.perf_counter() - t0
     st = driver.result(jax.tree_util.tree_map(np.asarray, carry), opts, np)
     return jax.tree_util.tree_map(jnp.asarray, st), ct, solve_time
@@ -124,9 +110,7 @@ def solve(scenario_or_problem: Any, *, options: SolverOptions | None = None, ini
         if np.shape(init.s) != (scen.N + 1, 3 * n + 1):
             raise ValueError(f"init has state shape {np.shape(init.s)}; this scenario needs {(scen.N + 1, 3 * n + 1)}")
         # re-impose the start state and roll out: a consistent warm start
-        y0 = start_state(scen)
-        s0 = rollout(y0, init.s[0, 3 * n], init.v, scen.N)
-        v0, lam0, rho0 = init.v, init.multipliers, jnp.asarray(init.rho)
+        s0, v0, lam0, rho0 = warm_start_from(scen, init)
         feasible, start_status = True, int(Status.INFEASIBLE)
     else:
         s0, v0, lam0, rho0, feasible, start_status, reason, ct = default_start(scen, opts)

@@ -29,7 +29,7 @@ from ..errors import JaxwaiterError
 from ..problem import constraint_names, n_dof, start_state
 from ..scenario.scenario import Scenario
 from . import dynamics as stage_dynamics
-from .driver import progress_line
+from .driver import host_loop
 from .ip import (
     _derivatives,
     interior_start_constraints,
@@ -143,20 +143,11 @@ def solve_staged(scen: Scenario, opts: SolverOptions, init: Solution | None, dyn
             raise JaxwaiterError(f"no start for {scen.name}: {why}")
         carry = start_from(s_g[0, 3 * n], v_g, None)
     solve_time = time.perf_counter() - t0 - (compile_time - ct0)
-    cap = opts.ip.max_iterations
-    stop = np.asarray(cap, np.int32)
+    stop = np.asarray(opts.ip.max_iterations, np.int32)
     steps_exe, ct = cached("steps-staged", _steps_program, (popts,), scen, dyn, carry, stop, show=show, cacheable=False)
     compile_time += ct
-    chunked = show and progress.enabled()
     t0 = time.perf_counter()
-    while not bool(carry.st.done) and int(carry.st.outer) < cap:
-        if chunked:
-            before = carry
-            carry = steps_exe(scen, dyn, carry, np.asarray(int(carry.st.outer) + 1, np.int32))
-            progress.update(progress_line(before, carry, opts))
-        else:
-            carry = steps_exe(scen, dyn, carry, stop)
-    carry = jax.block_until_ready(carry)
+    carry = host_loop(lambda c, k: steps_exe(scen, dyn, c, k), carry, opts, show and progress.enabled())
     solve_time += time.perf_counter() - t0
     st = jax.tree_util.tree_map(jnp.asarray, ip_result(jax.tree_util.tree_map(np.asarray, carry), np))
     started = not (int(st.status) == int(Status.INFEASIBLE) and int(st.outer) == 0)
