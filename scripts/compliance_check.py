@@ -43,7 +43,7 @@ def main() -> None:
     from jaxwaiter.dynamics import compliance as C
     from jaxwaiter.dynamics.kinematics import tray_pose
     from jaxwaiter.scenario.scenario import load_scenario
-    from jaxwaiter.solver.compliant import link_rows, motor_trajectory, solve_compliant
+    from jaxwaiter.solver.compliant import compliant_options, link_rows, motor_trajectory, solve_compliant
     from jaxwaiter.verification.compliant import verify_compliant
 
     from jaxwaiter import progress
@@ -70,7 +70,7 @@ def main() -> None:
     rigid = phase("rigid solve", lambda: jw.solve(rigid_scen, options=opts))
     t_rigid_solve = timings["rigid solve"]
     print(f"  rigid: {rigid.message}, t_e {float(rigid.t_e):.5f} s, {int(rigid.inner_iterations)} iterations", flush=True)
-    res = phase("compliance-aware solve", lambda: solve_compliant(scen, opts))
+    res = phase("compliance-aware solve", lambda: solve_compliant(scen, compliant_options(opts)))
     t_flex_solve = timings["compliance-aware solve"]
     sol = res.solution
     print(f"  compliance-aware: {sol.message}, t_e {res.t_e:.5f} s, {int(sol.outer_iterations)} iterations, "

@@ -173,7 +173,7 @@ def node_derivatives_batch(scen: Scenario, s, z, hessian_nodes: float = 1.0):
     return c, j, 0.5 * (h + jnp.swapaxes(h, 1, 2))
 
 
-def _derivatives(scen: Scenario, s, v, z_node, z_int, exact: bool, hessian_nodes: float = 1.0, dyn=None) -> _Derivs:
+def _derivatives(scen: Scenario, s, v, z_node, z_int, exact: bool, hessian_nodes: float = 1.0, dyn=None, extra_curvature: bool = True) -> _Derivs:
     n = n_dof(scen)
     ns = s.shape[1]  # 3n + 1, and the extra states of a ``dynamics.Nonlinear``
     m_extra = _n_extra_node_rows(dyn, s)
@@ -184,7 +184,7 @@ def _derivatives(scen: Scenario, s, v, z_node, z_int, exact: bool, hessian_nodes
     else:
         c_n, j_n, h_n = jax.vmap(lambda x, z: _value_jac_whess(lambda y: node_constraints(scen, y), x, z, exact))(s, z_node)
     if m_extra:
-        c_e, j_e, h_e = jax.vmap(lambda x, z: _value_jac_whess(lambda y: dyn.node_rows(y, dyn.params), x, z, exact))(s, z_extra)
+        c_e, j_e, h_e = jax.vmap(lambda x, z: _value_jac_whess(lambda y: dyn.node_rows(y, dyn.params), x, z, exact and extra_curvature))(s, z_extra)
         c_n, j_n, h_n = jnp.concatenate([c_n, c_e], axis=1), jnp.concatenate([j_n, j_e], axis=1), h_n + h_e
 
     # the jerk rows and the smoothing term of an interval depend on (t_e, v) only: differentiate
@@ -501,7 +501,7 @@ def ip_iterations(scen: Scenario, carry: IPCarry, stop_at, opts: SolverOptions, 
         st, mu = carry.st, carry.mu
         s, v, z = st.s, st.v, st.lam
         te = s[0, 3 * n]
-        d = _derivatives(scen, s, v, z.node, z.interval, exact, opts.ip.hessian_nodes, dyn)
+        d = _derivatives(scen, s, v, z.node, z.interval, exact, opts.ip.hessian_nodes, dyn, opts.ip.dynamics_curvature)
         w_n, w_i = -d.c_node, -d.c_int
         # optimality of the current iterate, from the derivatives just computed
         r_t = stage_terminal(scen, s[-1], dyn)
@@ -512,7 +512,7 @@ def ip_iterations(scen: Scenario, carry: IPCarry, stop_at, opts: SolverOptions, 
         else:
             a_k, b_k, dfc_nl = stage_dynamics.jacobians(dyn, s, v)
             stat, costate = stage_costates(scen, s, d, z.node, z.interval, lam_eff, a_k, b_k, dyn)
-            if exact:  # the dynamics' curvature, weighted by the costates
+            if exact and opts.ip.dynamics_curvature:  # the dynamics' curvature, weighted by the costates
                 d = d._replace(h_int=d.h_int + stage_dynamics.curvature(dyn, s, v, costate))
         comp0 = jnp.maximum(jnp.max(z.node * w_n), jnp.max(z.interval * w_i))
         comp_mu = jnp.maximum(jnp.max(jnp.abs(z.node * w_n - mu)), jnp.max(jnp.abs(z.interval * w_i - mu)))

@@ -97,6 +97,10 @@ class InteriorPointOptions:
     torques and cup wrenches) enters the Newton step: those with the largest duals of the
     torque and cup rows; 1 = every node (exact Newton). The stopping test is exact whatever
     this is."""
+    dynamics_curvature: bool = True
+    """With ``hessian = 'exact'``, the curvature of nonlinear stage dynamics in the Newton step
+    (its step's costate-weighted Hessian and its node rows' dual-weighted Hessian); False:
+    Gauss-Newton on those two, the problem's own rows' curvature still exact."""
     reg_init: float = 0.1
     """Initial Levenberg-Marquardt damping (lowered 3x after every step taken with the first
     damping)."""

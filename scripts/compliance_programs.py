@@ -1,0 +1,123 @@
+"""Size and compile time of the compliance-aware solve's interior-point iteration program.
+
+For the flexible-joint problem of a scenario (``solver.compliant.compliant_problem``) the
+iteration program (``ip.ip_iterations`` on the compliant stage step) is lowered for each
+curvature model of the Newton step and, with ``--compile``, compiled by XLA:CPU with the
+solver's compiler options, under a resident-memory guard:
+
+- ``exact``: the exact Hessian, the stage step's costate-weighted curvature included;
+- ``gn_dynamics``: ``InteriorPointOptions.dynamics_curvature = False`` (Gauss-Newton on the
+  dynamics, the constraints' curvature exact);
+- ``gauss_newton``: ``SolverOptions.hessian = 'gauss_newton'`` (no curvature of any row).
+
+    python scripts/compliance_programs.py [--N 4 8 30] [--variants exact gn_dynamics] [--compile] [--mem-gb 10] [--out FILE]
+
+The carry's shapes come from ``jax.eval_shape`` of the start program (nothing is solved).
+A compile whose process grows past ``--mem-gb`` of resident memory is stopped and reported as
+such (the whole script ends: XLA's compile cannot be interrupted otherwise).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import threading
+import time
+
+VARIANTS = ("exact", "gn_dynamics", "gauss_newton")
+
+
+def _rss_gb() -> float:
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 2**20
+    return 0.0
+
+
+def _guard(limit_gb: float, peak: dict, label: dict) -> None:
+    """Stop the process once its resident memory passes ``limit_gb`` (checked every 0.5 s)."""
+    while True:
+        rss = _rss_gb()
+        peak["gb"] = max(peak["gb"], rss)
+        if rss > limit_gb:
+            print(f"STOPPED: {label['now']} reached {rss:.1f} GB resident (guard {limit_gb} GB)", flush=True)
+            os._exit(3)
+        time.sleep(0.5)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--N", type=int, nargs="+", default=[4, 8])
+    ap.add_argument("--scenario", default="paper_compliant")
+    ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=VARIANTS)
+    ap.add_argument("--compile", action="store_true", help="also compile each program (XLA:CPU) and time it")
+    ap.add_argument("--mem-gb", type=float, default=10.0, help="resident-memory guard of the compiles (GB)")
+    ap.add_argument("--t-e", type=float, default=2.97, help="start's final time (s) that chooses the RK4 substeps")
+    ap.add_argument("--out", default=None, help="JSON file for the rows")
+    args = ap.parse_args()
+
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    import jax.numpy as jnp
+    import numpy as np
+
+    from jaxwaiter._xla import jit as xla_jit
+    from jaxwaiter.scenario.scenario import load_scenario
+    from jaxwaiter.solver.compliant import compliant_problem
+    from jaxwaiter.solver.ip import stage_constraints
+    from jaxwaiter.solver.options import SolverOptions
+    from jaxwaiter.solver.staged import _start_program, _steps_program
+    from jaxwaiter.solver.types import Multipliers
+
+    peak, label = {"gb": 0.0}, {"now": "setup"}
+    threading.Thread(target=_guard, args=(args.mem_gb, peak, label), daemon=True).start()
+    options = {"exact": SolverOptions(), "gn_dynamics": SolverOptions().with_ip(dynamics_curvature=False),
+               "gauss_newton": SolverOptions(hessian="gauss_newton")}
+    rows = []
+    for N in args.N:
+        scen = load_scenario(args.scenario).replace(N=N)
+        motor, dyn = compliant_problem(scen, t_e=args.t_e)
+        n = motor.robot.n_joints
+        ns = 3 * n + 1 + dyn.n_extra
+        s0 = jax.ShapeDtypeStruct((N + 1, ns), jnp.float64)
+        v0 = jax.ShapeDtypeStruct((N, n), jnp.float64)
+        shape = jax.eval_shape(lambda s, v: stage_constraints(motor, s, v, dyn), s0, v0)
+        lam0 = Multipliers(*(jax.ShapeDtypeStruct(a.shape, a.dtype) for a in shape))
+        rho0 = jax.ShapeDtypeStruct((), jnp.float64)
+        stop = np.asarray(200, np.int32)
+        for name in args.variants:
+            opts = options[name]
+            carry = jax.eval_shape(lambda s, v, l, r: _start_program(motor, dyn, s, v, l, r, opts), s0, v0, lam0, rho0)
+            label["now"] = f"N = {N} {name}"
+            t0 = time.perf_counter()
+            lowered = xla_jit(lambda m, d, c, k: _steps_program(m, d, c, k, opts)).lower(motor, dyn, carry, stop)
+            t_lower = time.perf_counter() - t0
+            row = {"N": N, "variant": name, "substeps": int(dyn.params.compliance.substeps),
+                   "stablehlo_kB": round(len(lowered.as_text()) / 1e3, 1), "trace_lower_s": round(t_lower, 1)}
+            if args.compile:
+                peak["gb"] = _rss_gb()
+                t0 = time.perf_counter()
+                lowered.compile()
+                row["compile_s"] = round(time.perf_counter() - t0, 1)
+                row["peak_rss_GB"] = round(peak["gb"], 2)
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+    print("\n| N | curvature | StableHLO (kB) | trace + lower (s) | compile (s) | peak RSS (GB) |\n|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['N']} | {r['variant']} | {r['stablehlo_kB']:.0f} | {r['trace_lower_s']:.1f} | {r.get('compile_s', '')} | {r.get('peak_rss_GB', '')} |")
+    if args.out:
+        meta = {"scenario": args.scenario, "machine": platform.processor() or platform.machine(), "argv": sys.argv[1:],
+                "commit": subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip(),
+                "cpu_opt_level": os.environ.get("JAXWAITER_CPU_OPT_LEVEL", "default")}
+        with open(args.out, "w") as f:
+            json.dump({**meta, "rows": rows}, f, indent=2)
+
+
+if __name__ == "__main__":
+    main()
