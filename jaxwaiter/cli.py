@@ -217,13 +217,13 @@ def _solve_compliant(args, scen, rigid, opts):
     so that ``jaxwaiter verify`` replays the motor plan on the flexible arm."""
     from ._pytree import replace
     from .io import write_solution
-    from .solver.compliant import compliant_options, solve_compliant
+    from .solver.compliant import solve_compliant
     from .solver.status import Status
 
     write_solution(scen, rigid, os.path.join(args.out, "rigid"))
     print(f"rigid optimum t_e {float(rigid.t_e):.6f} s (written to {os.path.join(args.out, 'rigid')}); the scenario has a "
           "[compliance] table: solving the compliance-aware problem (flexible joints, cup rows on the link-side tray) ...", flush=True)
-    res = solve_compliant(scen, options=compliant_options(opts))
+    res = solve_compliant(scen, options=opts)
     sol = res.solution
     what = ("compliance-aware optimum" if int(sol.status) == int(Status.CONVERGED) else
             f"compliance-aware solve did not converge ({sol.message}); its last iterate")

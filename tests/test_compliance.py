@@ -17,6 +17,7 @@ from jaxwaiter.solver import dynamics as dy
 from jaxwaiter.solver.compliant import link_rows, motor_scenario, motor_trajectory, solve_compliant
 from jaxwaiter.solver.ip import stage_constraints
 from jaxwaiter.solver.init import initial_guess
+from jaxwaiter.solver.options import SolverOptions
 from jaxwaiter.solver.status import Status
 from jaxwaiter.verification import compliant as V
 from jaxwaiter.verification import replay as R
@@ -125,7 +126,7 @@ def spinner_solve(tmp_path_factory):
     path = tmp / "flex_spinner.toml"
     path.write_text(SPIN_TOML.format(N=SPIN_N, K=SPIN_K, D=SPIN_D, A=SPIN_A))
     scen = load_scenario(str(path))
-    return scen, solve_compliant(scen), path
+    return scen, solve_compliant(scen, SolverOptions()), path
 
 
 def test_compliance_aware_solve_holds_its_rows_in_a_mujoco_replay(spinner_solve):

@@ -8,10 +8,7 @@ main front end, ``jaxwaiter.solve(..., dynamics=...)`` (``staged.py``): its star
 start or the default initial guess rolled out through the compliant step, slowed down until
 strictly inside every row), interior point, post-processing and status.
 
-What is specific here: the Newton steps are Gauss-Newton on the compliant dynamics
-(``compliant_options``: the step's and the link-side rows' second derivatives, forward over
-reverse through the RK4 substeps and Newton-Euler, make an iteration program that XLA:CPU
-does not compile in minutes; docs/benchmarks.md), and the RK4 substeps of the deflection, where the ``[compliance]`` table
+What is specific here: the RK4 substeps of the deflection, where the ``[compliance]`` table
 leaves them open, are chosen from the start's final time (``auto_substeps``), so that the
 slowest motion the start may try is still a stable roll-out of the stiffest mode.
 """
@@ -53,7 +50,9 @@ def auto_substeps(omega_max: float, t_e: float, N: int) -> int:
 
 def compliant_options(options: SolverOptions | None = None) -> SolverOptions:
     """``options`` (default ``SolverOptions()``) with the curvature of the compliant dynamics left
-    out of the Newton step (``InteriorPointOptions.dynamics_curvature = False``)."""
+    out of the Newton step (``InteriorPointOptions.dynamics_curvature = False``): an iteration
+    program that XLA:CPU compiles in minutes on a six-joint arm, where the exact one does not
+    (docs/benchmarks.md); its Newton steps converge more slowly or not at all."""
     return (options or SolverOptions()).with_ip(dynamics_curvature=False)
 
 
@@ -94,10 +93,10 @@ def compliant_problem(scenario, compliance=None, t_e: float | None = None):
 
 def solve_compliant(scenario, options: SolverOptions | None = None, *, compliance=None, init=None) -> CompliantResult:
     """Solve the waiter problem of ``scenario`` with flexible joints (its ``compliance``
-    unless given) by ``jaxwaiter.solve`` on the compliant stage dynamics. ``options``: default
-    ``compliant_options()`` (taken as given otherwise). ``init``: a ``Solution`` of the motor
-    scenario (same N) to start from; default: its default guess."""
-    opts = options or compliant_options()
+    unless given) by ``jaxwaiter.solve`` on the compliant stage dynamics (``compliant_options``
+    for an iteration program that compiles on a six-joint arm). ``init``: a ``Solution`` of the
+    motor scenario (same N) to start from; default: its default guess."""
+    opts = options or SolverOptions()
     n = scenario.robot.n_joints
     motor = motor_scenario(scenario)
     te = float(default_start(motor, opts)[0][0, 3 * n])

@@ -70,7 +70,7 @@ def progress_line(before: Any, after: Any, opts: SolverOptions) -> str:
     arrays): 'ip': the iterate evaluated in it (t_e, violation, KKT) and the barrier parameter
     after it; 'al': the iterate after the outer update and its penalty."""
     st = state(after, opts)
-    n3 = (np.shape(st.s)[1] - 1)
+    n3 = 3 * np.shape(st.v)[1]  # t_e's column (extra states of stage dynamics come after it)
     if opts.method == "al":
         return (f"  outer {int(st.outer):3d}  inner {int(st.inner_total):4d}  t_e {float(np.asarray(st.s)[0, n3]):.6f} s  "
                 f"violation {float(st.violation):.2e}  kkt {float(st.kkt):.2e}  rho {float(st.rho):.0e}  reg {float(st.reg):.0e}")
