@@ -87,16 +87,16 @@ def main() -> None:
         ns = 3 * n + 1 + dyn.n_extra
         s0 = jax.ShapeDtypeStruct((N + 1, ns), jnp.float64)
         v0 = jax.ShapeDtypeStruct((N, n), jnp.float64)
-        shape = jax.eval_shape(lambda s, v: stage_constraints(motor, s, v, dyn), s0, v0)
+        shape = jax.eval_shape(lambda s, v, m=motor, d=dyn: stage_constraints(m, s, v, d), s0, v0)
         lam0 = Multipliers(*(jax.ShapeDtypeStruct(a.shape, a.dtype) for a in shape))
         rho0 = jax.ShapeDtypeStruct((), jnp.float64)
         stop = np.asarray(200, np.int32)
         for name in args.variants:
             opts = options[name]
-            carry = jax.eval_shape(lambda s, v, l, r: _start_program(motor, dyn, s, v, l, r, opts), s0, v0, lam0, rho0)
+            carry = jax.eval_shape(lambda s, v, l, r, m=motor, d=dyn, o=opts: _start_program(m, d, s, v, l, r, o), s0, v0, lam0, rho0)
             label["now"] = f"N = {N} {name}"
             t0 = time.perf_counter()
-            lowered = xla_jit(lambda m, d, c, k: _steps_program(m, d, c, k, opts)).lower(motor, dyn, carry, stop)
+            lowered = xla_jit(lambda m, d, c, k, o=opts: _steps_program(m, d, c, k, o)).lower(motor, dyn, carry, stop)
             t_lower = time.perf_counter() - t0
             row = {"N": N, "variant": name, "substeps": int(dyn.params.compliance.substeps),
                    "stablehlo_kB": round(len(lowered.as_text()) / 1e3, 1), "trace_lower_s": round(t_lower, 1)}
@@ -113,7 +113,7 @@ def main() -> None:
         print(f"| {r['N']} | {r['variant']} | {r['stablehlo_kB']:.0f} | {r['trace_lower_s']:.1f} | {r.get('compile_s', '')} | {r.get('peak_rss_GB', '')} |")
     if args.out:
         meta = {"scenario": args.scenario, "machine": platform.processor() or platform.machine(), "argv": sys.argv[1:],
-                "commit": subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip(),
+                "commit": subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=False).stdout.strip(),
                 "cpu_opt_level": os.environ.get("JAXWAITER_CPU_OPT_LEVEL", "default")}
         with open(args.out, "w") as f:
             json.dump({**meta, "rows": rows}, f, indent=2)
