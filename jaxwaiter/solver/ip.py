@@ -196,7 +196,7 @@ def node_derivatives_batch(scen: Scenario, s, z, hessian_nodes: float = 1.0):
     return c, j, 0.5 * (h + jnp.swapaxes(h, 1, 2))
 
 
-def _derivatives(scen: Scenario, s, v, z_node, z_int, exact: bool, hessian_nodes: float = 1.0, dyn=None) -> _Derivs:
+def _derivatives(scen: Scenario, s, v, z_node, z_int, exact: bool, hessian_nodes: float = 1.0, dyn=None, extra_curvature: bool = True) -> _Derivs:
     n = n_dof(scen)
     ns = s.shape[1]  # 3n + 1, and the extra states of a ``dynamics.Nonlinear``
     m_extra = _n_extra_node_rows(dyn, s)
@@ -207,7 +207,7 @@ def _derivatives(scen: Scenario, s, v, z_node, z_int, exact: bool, hessian_nodes
     else:
         c_n, j_n, h_n = jax.vmap(lambda x, z: _value_jac_whess(lambda y: node_constraints(scen, y), x, z, exact))(s, z_node)
     if m_extra:
-        c_e, j_e, h_e = jax.vmap(lambda x, z: _value_jac_whess(lambda y: dyn.node_rows(y, dyn.params), x, z, exact))(s, z_extra)
+        c_e, j_e, h_e = jax.vmap(lambda x, z: _value_jac_whess(lambda y: dyn.node_rows(y, dyn.params), x, z, exact and extra_curvature))(s, z_extra)
         c_n, j_n, h_n = jnp.concatenate([c_n, c_e], axis=1), jnp.concatenate([j_n, j_e], axis=1), h_n + h_e
 
     # the jerk rows and the smoothing term of an interval depend on (t_e, v) only: differentiate
@@ -605,7 +605,7 @@ def linearise(lp: _Loop, st: SolverState) -> _Linearisation:
     scen, n, dyn, exact = lp.scen, lp.n, lp.dyn, lp.exact
     s, v, z = st.s, st.v, st.lam
     te = s[0, 3 * n]
-    d = _derivatives(scen, s, v, z.node, z.interval, exact, lp.opts.ip.hessian_nodes, dyn)
+    d = _derivatives(scen, s, v, z.node, z.interval, exact, lp.opts.ip.hessian_nodes, dyn, lp.opts.ip.dynamics_curvature)
     w_n, w_i = -d.c_node, -d.c_int
     # optimality of the current iterate, from the derivatives just computed
     r_t = stage_terminal(scen, s[-1], dyn)
@@ -617,7 +617,7 @@ def linearise(lp: _Loop, st: SolverState) -> _Linearisation:
     else:
         a_k, b_k, dfc_nl = stage_dynamics.jacobians(dyn, s, v)
         stat, costate = stage_costates(scen, s, d, z.node, z.interval, lam_eff, a_k, b_k, dyn)
-        if exact:  # the dynamics' curvature, weighted by the costates
+        if exact and lp.opts.ip.dynamics_curvature:  # the dynamics' curvature, weighted by the costates
             d = d._replace(h_int=d.h_int + stage_dynamics.curvature(dyn, s, v, costate))
     return _Linearisation(te, d, w_n, w_i, r_t, lam_eff, a_k, b_k, dfc_nl, stat)
 
