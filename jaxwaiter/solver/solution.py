@@ -34,7 +34,8 @@ class Solution:
     wrench: Any
     """[N+1, k, 6] force and moment the tray exerts on each cup, tray frame E (N, N m)."""
     node_margins: Any
-    """[N+1, m] normalised node constraints (<= 0 holds); rows named by ``constraint_names``."""
+    """[N+1, m] normalised node constraints (<= 0 holds); rows named by ``constraint_names``, grouped
+    by ``layout`` (``margins(group)``)."""
     jerk_margins: Any
     """[N, 2n] normalised jerk constraints (+, -)."""
     terminal_residual: Any
