@@ -37,9 +37,10 @@ from .dynamics.newton_euler import rnea_with_cups
 from .layout import ConstraintLayout, RowGroup
 from .scenario.scenario import Scenario
 
-NODE_GROUPS = ("q_max", "q_min", "qd_pos", "qd_neg", "qdd_pos", "qdd_neg", "tau_pos", "tau_neg")
 POSITION_GROUPS = ("q_max", "q_min")
 """The joint position rows: they do not depend on the final time (no start margin there)."""
+NODE_GROUPS = POSITION_GROUPS + ("qd_pos", "qd_neg", "qdd_pos", "qdd_neg", "tau_pos", "tau_neg")
+"""The joint groups of node rows (one row per joint each), in row order."""
 CUP_GROUPS = ("lift", "slip", "tip", "twist")
 CLEARANCE_GROUP = "clearance"
 """The node rows of the distance to the obstacles (``dynamics/clearance.py``), last, only in a
@@ -301,11 +302,10 @@ def _joints(scenario):
 
 
 NODE_ROW_FAMILIES = (
-    NodeRowFamily((("q_max", "joint range"), ("q_min", "joint range")), lambda s: True, _joints, _limit_rows),
-    NodeRowFamily((("qd_pos", "qd_max"), ("qd_neg", "qd_max"), ("qdd_pos", "qdd_max"), ("qdd_neg", "qdd_max")),
-                  lambda s: True, _joints, _motion_rows),
-    NodeRowFamily((("tau_pos", "tau_max"), ("tau_neg", "tau_max")), lambda s: True, _joints, _torque_rows, True),
-    NodeRowFamily((("lift", "m g"), ("slip", "m g"), ("tip", "m g r0"), ("twist", "m g r0")),
+    NodeRowFamily(tuple(zip(POSITION_GROUPS, ("joint range",) * 2)), lambda s: True, _joints, _limit_rows),
+    NodeRowFamily(tuple(zip(NODE_GROUPS[2:6], ("qd_max", "qd_max", "qdd_max", "qdd_max"))), lambda s: True, _joints, _motion_rows),
+    NodeRowFamily(tuple(zip(NODE_GROUPS[6:8], ("tau_max",) * 2)), lambda s: True, _joints, _torque_rows, True),
+    NodeRowFamily(tuple(zip(CUP_GROUPS, ("m g", "m g", "m g r0", "m g r0"))),
                   lambda s: s.n_cups > 0, lambda s: list(s.cup_names), _cup_rows, True),
     NodeRowFamily(((CLEARANCE_GROUP, f"{CLEARANCE_SCALE} m"),), lambda s: s.obstacles is not None,
                   lambda s: [nm.partition(":")[2] for nm in clearance_names(s)], _clearance_rows),

@@ -111,31 +111,12 @@ TOY = textwrap.dedent('''
 
 
 def test_a_new_group_of_node_rows_is_one_entry_and_reaches_the_solution_and_the_summary(tmp_path):
+    from test_compliance import SPIN_TOML
     from test_solver import SPINNER
 
     (tmp_path / "spinner.urdf").write_text(SPINNER.format(vel=3.0, radius=0.3))
-    toml = textwrap.dedent("""
-        name = "spinner"
-        [robot]
-        file = "spinner.urdf"
-        ee_link = "plate"
-        limits = { qddd_max = [60.0] }
-        [tray]
-        extent = [-0.1, 0.1, -0.1, 0.1]
-        [[cups]]
-        position = [0.0, 0.0]
-        mass = 0.2
-        footprint_radius = 0.03
-        mu0 = 0.5
-        height = 0.05
-        [start]
-        q = [0.0]
-        [goal]
-        q = [1.5]
-        [ocp]
-        N = 16
-        k = 0.0
-    """)
+    # the flexible spinner of the compliance tests, rigid: its scenario without the [compliance] table
+    toml = SPIN_TOML.split("[compliance]")[0].format(N=16)
     path = tmp_path / "spinner.toml"
     path.write_text(toml)
     script = tmp_path / "toy.py"
