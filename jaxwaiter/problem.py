@@ -261,7 +261,8 @@ class NodeRowFamily(NamedTuple):
     present: Callable
     """present(scenario) -> bool: whether the scenario has these rows."""
     members: Callable
-    """members(scenario) -> list of str: the member of each row of one group (joint, cup, ...)."""
+    """members(scenario) -> list of str: the member of each row of one group (joint, cup, ...), the
+    same for every group, or a dict group name -> its list."""
     rows: Callable
     """rows(scenario, ph, tau [n], wrench [k, 6]) -> one normalised row array per group (<= 0 holds)."""
     newton_euler: bool = False
@@ -290,7 +291,14 @@ def _torque_rows(scenario, ph, tau, wrench):
 
 def _cup_rows(scenario, ph, tau, wrench):
     m = contact_margins(wrench, scenario.cups, slip_twist_coupling=scenario.slip_twist_coupling)
-    return m.lift, m.slip, m.tip, m.twist
+    return m.lift, jnp.concatenate([m.slip_sides[:, 0], m.slip_sides[:, 1]]), m.tip, m.twist
+
+
+def _cup_members(scenario):
+    """Members of the cup groups: one row per cup, two for slip (the two senses of the twist,
+    ``ContactMargins.slip_sides``: ``cup`` and ``cup/cw``)."""
+    cups = list(scenario.cup_names)
+    return {g: cups + [f"{c}/cw" for c in cups] if g == "slip" else cups for g in CUP_GROUPS}
 
 
 def _clearance_rows(scenario, ph, tau, wrench):
@@ -306,7 +314,7 @@ NODE_ROW_FAMILIES = (
     NodeRowFamily(tuple(zip(NODE_GROUPS[2:6], ("qd_max", "qd_max", "qdd_max", "qdd_max"))), lambda s: True, _joints, _motion_rows),
     NodeRowFamily(tuple(zip(NODE_GROUPS[6:8], ("tau_max",) * 2)), lambda s: True, _joints, _torque_rows, True),
     NodeRowFamily(tuple(zip(CUP_GROUPS, ("m g", "m g", "m g r0", "m g r0"))),
-                  lambda s: s.n_cups > 0, lambda s: list(s.cup_names), _cup_rows, True),
+                  lambda s: s.n_cups > 0, _cup_members, _cup_rows, True),
     NodeRowFamily(((CLEARANCE_GROUP, f"{CLEARANCE_SCALE} m"),), lambda s: s.obstacles is not None,
                   lambda s: [nm.partition(":")[2] for nm in clearance_names(s)], _clearance_rows),
 )
@@ -321,12 +329,24 @@ def constraint_layout(scenario: Scenario, extra_names=()) -> ConstraintLayout:
     for fam in NODE_ROW_FAMILIES:
         if not fam.present(scenario):
             continue
-        members = tuple(fam.members(scenario))
+        fam_members = fam.members(scenario)
         for name, unit in fam.groups:
+            members = tuple(fam_members[name] if isinstance(fam_members, dict) else fam_members)
             groups.append(RowGroup(name, tuple(range(at, at + len(members))), members, unit))
             at += len(members)
     layout = ConstraintLayout(tuple(groups))
     return layout.extended(extra_names) if len(extra_names) else layout
+
+
+def repeated_rows(scenario: Scenario):
+    """[m] bool (traced): the node rows that repeat another row, which an active-set system must
+    leave out: the slip rows' second sense of the twist (``slip:<cup>/cw``) when
+    ``slip_twist_coupling`` = 0, where both senses are the paper's one slip condition."""
+    layout = constraint_layout(scenario)
+    mask = np.zeros(layout.size, dtype=bool)
+    if scenario.n_cups:
+        mask[[layout.row("slip", f"{c}/cw") for c in scenario.cup_names]] = True
+    return jnp.asarray(mask) & (jnp.asarray(scenario.slip_twist_coupling) == 0.0)
 
 
 def newton_euler_rows(scenario: Scenario) -> slice:

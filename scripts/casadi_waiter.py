@@ -139,7 +139,8 @@ def _finite(x) -> np.ndarray:
 def stage_function(scen) -> ca.Function:
     """SX Function (y [3n], t_e) -> (g_rates, g_tau, g_cups) of one node: the finite speed and
     acceleration ratios x / x_max, the finite torque ratios tau / tau_max (each bounded by
-    [-1, 1]) and the four normalised cup conditions per cup (lift, slip, tip, twist; <= 0)."""
+    [-1, 1]) and the normalised cup conditions per cup (lift, slip with the twist counter-clockwise
+    and clockwise, tip, twist; <= 0)."""
     r = scen.robot
     n = r.n_joints
     y, te = ca.SX.sym("y", 3 * n), ca.SX.sym("t_e")
@@ -162,9 +163,11 @@ def stage_function(scen) -> ca.Function:
         f_t = ca.sqrt(w[0] ** 2 + w[1] ** 2 + e_f**2)
         m_t = ca.sqrt(w[3] ** 2 + w[4] ** 2 + e_m**2)
         m_z = ca.sqrt(w[5] ** 2 + e_m**2)
+        turn = coupling * w[5] / (TWIST_FACTOR * r0)  # the coupled slip row, one per sense of M_z
         margins += [
             -w[2] / fs,
-            (f_t + coupling * m_z / (TWIST_FACTOR * r0) - mu * w[2]) / fs,
+            (f_t + turn - mu * w[2]) / fs,
+            (f_t - turn - mu * w[2]) / fs,
             (m_t - r0 * w[2]) / ms,
             (m_z - TWIST_FACTOR * mu * r0 * w[2]) / ms,
         ]

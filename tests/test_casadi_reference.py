@@ -11,7 +11,7 @@ import pytest
 from isolated import run_oracle
 
 import jaxwaiter as jw
-from jaxwaiter.problem import node_constraints, torques_and_wrenches
+from jaxwaiter.problem import constraint_layout, node_constraints, torques_and_wrenches
 from jaxwaiter.solver.init import initial_guess
 
 if importlib.util.find_spec("casadi") is None:
@@ -41,7 +41,9 @@ def test_casadi_node_and_stage_functions_equal_jax(name, model):
         groups = [c[(2 + 2 * gi) * n : (3 + 2 * gi) * n][finite[gi]] + 1.0 for gi in range(3)]
         np.testing.assert_allclose(ref["g_rates"][i], np.concatenate(groups[:2]), rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(ref["g_tau"][i], groups[2], rtol=1e-12, atol=1e-12)
-        cups = c[8 * n :].reshape(4, k).T.ravel()  # per cup: lift, slip, tip, twist
+        lay = constraint_layout(scen)  # per cup: lift, slip (two senses of the twist), tip, twist
+        cups = np.concatenate([[c[lay.row(g, m)] for g, m in (("lift", nm), ("slip", nm), ("slip", f"{nm}/cw"), ("tip", nm), ("twist", nm))]
+                               for nm in scen.cup_names])
         np.testing.assert_allclose(ref["g_cups"][i], cups, rtol=1e-10, atol=1e-12)
 
 

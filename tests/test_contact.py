@@ -141,6 +141,12 @@ def test_coupled_slip_condition_in_a_closed_form_spin(gantry, coupling):
     expect = (mass * alpha * R + coupling * izz * alpha / (2 / 3 * r0) - mu0 * mass * G) / (mass * G)
     np.testing.assert_allclose(m.slip[0], expect, atol=1e-5)
     np.testing.assert_allclose(m.twist[0], contact_margins(w, cups).twist[0], atol=1e-15)
+    # the two smooth rows the optimiser uses: this spin twists counter-clockwise (M_z > 0), so
+    # the first row is the coupled condition and the second has the twist term reversed
+    other = (mass * alpha * R - coupling * izz * alpha / (2 / 3 * r0) - mu0 * mass * G) / (mass * G)
+    np.testing.assert_allclose(m.slip_sides[0], [expect, other], atol=1e-5)
+    spun_back = contact_margins(w * jnp.asarray([[1.0, 1.0, 1.0, 1.0, 1.0, -1.0]]), cups, slip_twist_coupling=coupling)
+    np.testing.assert_allclose(spun_back.slip_sides[0], [other, expect], atol=1e-5)
 
 
 def test_contact_model_is_named_in_the_scenario_and_coupled_by_default():

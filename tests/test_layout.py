@@ -34,11 +34,13 @@ def test_layout_covers_every_node_row_and_reads_back_its_names(name):
     assert layout.size == c.shape[0] == len(problem.constraint_names(scen))
     again = ConstraintLayout.from_names(layout.names, layout.units)
     assert again == layout
-    # the joint groups have one row per joint, the cup groups one per cup
+    # the joint groups have one row per joint, the cup groups one per cup (slip: one per sense
+    # of the twist)
     for g in problem.NODE_GROUPS:
         assert layout.group(g).members == scen.robot.joint_names
     for g in problem.CUP_GROUPS:
-        assert layout.group(g).members == scen.cup_names
+        cw = tuple(f"{c}/cw" for c in scen.cup_names) if g == "slip" else ()
+        assert layout.group(g).members == scen.cup_names + cw
     # a row found by name is the row of that condition: the speed row of joint 2 moves with qd_2 only
     x = _node_state(scen)
     n = scen.robot.n_joints

@@ -69,7 +69,7 @@ def model_margins(scen, sol, scale, n=600):
     traj = trajectory_from_solution(sol)
     ts = jnp.linspace(0.0, float(sol.t_e) / scale, n)
     m = jax.vmap(lambda t: contact_margins(contact_wrenches_tray(scen.robot, scen.cups, *reference(traj, scale, t, 0.0)), scen.cups))(ts)
-    return {k: np.max(np.asarray(v), axis=0) for k, v in m._asdict().items()}
+    return {k: np.max(np.asarray(getattr(m, k)), axis=0) for k in ("lift", "slip", "tip", "twist")}
 
 
 # ---------------------------------------------------------------- closed-form calibration

@@ -73,6 +73,12 @@ class ContactMargins(NamedTuple):
     """(|(M_x, M_y)| - r0 f_z) / (m g r0): non-tipping."""
     twist: Any
     """(|M_z| - (2/3) mu0 r0 f_z) / (m g r0): non-twisting."""
+    slip_sides: Any
+    """[..., k, 2] the slip condition as two smooth rows, one per sense of the twist:
+    (|f_t| + c M_z / ((2/3) r0) - mu0 f_z) / (m g) and (|f_t| - c M_z / ((2/3) r0) - mu0 f_z) / (m g);
+    both hold exactly where ``slip`` (without its eps) does. The optimiser uses these: |M_z| has a
+    kink at M_z = 0, where the coupled slip condition can be active, and a row with a kink
+    there stalls Newton's method."""
 
 
 def contact_wrenches_tray(robot: Robot, cups: Cup, q, qd, qdd):
@@ -105,7 +111,10 @@ def contact_margins(wrench_tray, cups: Cup, eps: float = 1e-6, slip_twist_coupli
             - cups.mu0 * f_z) / fs
     tip = (_smooth_norm(m_t, eps * ms) - cups.footprint_radius * f_z) / ms
     twist = (_smooth_norm(m_z, eps * ms) - TWIST_FACTOR * cups.mu0 * cups.footprint_radius * f_z) / ms
-    return ContactMargins(lift, slip, tip, twist)
+    turn = slip_twist_coupling * m_z[..., 0] / (TWIST_FACTOR * cups.footprint_radius)
+    base = _smooth_norm(f_t, eps * fs) - cups.mu0 * f_z
+    sides = jnp.stack([(base + turn) / fs, (base - turn) / fs], axis=-1)
+    return ContactMargins(lift, slip, tip, twist, sides)
 
 
 def margins_at(robot: Robot, cups: Cup, q, qd, qdd, eps: float = 1e-6, slip_twist_coupling=1.0) -> ContactMargins:

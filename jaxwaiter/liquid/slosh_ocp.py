@@ -347,8 +347,8 @@ def as_solution(scen, fill: float, res: SloshAwareResult, cup_index: int | None 
             post["q"], post["qd"], post["qdd"], z_nodes, last)
         contact = jnp.max(rows.reshape(N + 1, -1, len(ROW_KINDS))[:, :, :4], axis=1)
         layout = constraint_layout(fs)
-        cols = jnp.asarray([layout.row(g, fs.cup_names[ci]) for g in CUP_GROUPS])
-        node = post["node_margins"].at[:, cols].set(contact)
+        cols = jnp.asarray([layout.row(g, fs.cup_names[ci]) for g in CUP_GROUPS] + [layout.row("slip", f"{fs.cup_names[ci]}/cw")])
+        node = post["node_margins"].at[:, cols].set(jnp.concatenate([contact, contact[:, 1:2]], axis=1))  # both slip rows
         post.update(node_margins=node)
         extra = z_nodes.reshape(N + 1, -1)
     sol = res.solution

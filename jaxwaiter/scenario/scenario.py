@@ -505,7 +505,7 @@ def static_margins(scenario: Scenario, q) -> dict[str, np.ndarray]:
 
     z = jnp.zeros(scenario.robot.n_joints)
     m = margins_at(scenario.robot, scenario.cups, jnp.asarray(q), z, z, slip_twist_coupling=scenario.slip_twist_coupling)
-    return {key: np.asarray(v) for key, v in m._asdict().items()}
+    return {key: np.asarray(getattr(m, key)) for key in ("lift", "slip", "tip", "twist")}
 
 
 def check_static_margins(scenario: Scenario) -> None:

@@ -17,11 +17,25 @@ n joints, N intervals, m node rows; ns = 3n + 1 states, more with the extra stat
                    g = grad J + J_c^T (mu / w) + J_r^T (lam_T + rho_T r)
     complementarity  w z = mu, linearised:  dz = (mu - r_c) / w - z + (z / w) J_c d
 
-The default initial guess is strictly feasible (every constraint <= -init_margin), and the
-shooting dynamics are linear (normalised time), so the method keeps every iterate strictly
-inside the inequalities and on the dynamics: a feasible primal-dual barrier method. General
-differentiable stage dynamics (``dynamics.Nonlinear``, with extra states) are linearised per
-interval and rolled out through in the line search, so the iterates stay on them too.
+The shooting dynamics are linear (normalised time), so every iterate stays on them (roll-out
+from the fixed start). The inequality rows have two forms (``ip.slacks``):
+
+- slack form (the default for the problem's own dynamics, Ipopt's): slack variables w > 0 with
+  residual r = c + w (0 at a solution); the iterates may leave the rows' interior, the slacks
+  stay inside theirs. The Newton model keeps the form above with the barrier gradient
+  J^T (mu / w + (z / w) r), the slacks step by dw = -(r + J_c d), and dz = mu / w - z + (z / w)
+  (r + J_c d). A trial is accepted by a filter on the barrier objective phi_mu (the merit above
+  with log w) and the residual theta = sum |r| (Waechter and Biegler 2006): it must lower one
+  of the two against the iterate and against every filter entry, or, where theta is already
+  small and the step promises enough decrease of phi_mu, satisfy Armijo's condition on it.
+  After a step the slacks are raised to -c where smaller (r >= 0, both measures fall).
+- strictly feasible form: w = -c, every iterate strictly inside every row (the default
+  initial guess holds every constraint with a margin), Armijo's condition on phi_mu, and a
+  trial keeps every exact slack above 1 % of its value.
+
+General differentiable stage dynamics (``dynamics.Nonlinear``, with extra states) are
+linearised per interval and rolled out through in the line search, so the iterates stay on
+them too (strictly feasible form by default).
 
 One iteration (``ip_iteration``), the steps in order, each a function of this module:
 
@@ -41,13 +55,14 @@ One iteration (``ip_iteration``), the steps in order, each a function of this mo
    b. ``corrector`` (``ip.corrector``): a second back-substitution on the same factorization
       with Mehrotra's correction -dw dz of the linearised complementarity, kept where it is
       still a descent direction;
-   c. ``line_search``: backtracking on the barrier merit (Armijo), keeping every exact slack
-      above 1 % of its value (fraction to the boundary), halving from the longest step that
-      keeps the linearised slacks above 5 % of theirs (``ip.tau_linear``);
+   c. ``line_search``: backtracking, halving from the longest step that keeps the slacks above
+      1 % of theirs (slack form) or the linearised slacks above 5 % (``ip.tau_linear``): the
+      filter (slack form) or Armijo's condition with every exact slack above 1 % of its value;
 6. the updates: ``update_primal`` (states rolled out from the fixed start, or through f),
    ``update_duals`` (z + alpha_z dz, fraction to the boundary, with the corrector's term, and
    Ipopt's safeguard z in [mu / (kappa w), kappa mu / w]) and ``update_damping``;
-7. ``next_state``: the status (CONVERGED, NAN, or on) and the best feasible evaluated iterate.
+7. ``next_state``: the status (CONVERGED, NAN, or on) and the best feasible evaluated iterate;
+   the filter is emptied when the barrier parameter falls.
 
 The iterate is the augmented Lagrangian's ``SolverState`` (``lam`` = the duals z and the
 terminal multiplier, ``rho`` = rho_T, ``outer`` = ``inner_total`` = iterations), so the
@@ -89,6 +104,22 @@ from .riccati_parallel import riccati_functions
 from .status import Status
 from .types import Constraints, Multipliers, SolverState
 
+FILTER_SIZE = 32
+"""Entries of the slack form's filter (the oldest replaced first)."""
+FILTER_GAMMA_THETA = 1e-5
+"""A trial is acceptable to the filter with its residual below 1 - this of an entry's ..."""
+FILTER_GAMMA_PHI = 1e-8
+"""... or its barrier objective below an entry's less this times the entry's residual."""
+FILTER_THETA_MAX = 1e2
+"""Trials whose residual exceeds this times max(1, the start's residual) are rejected."""
+FILTER_THETA_MIN = 1e-4
+"""Below this times max(1, the start's residual), a step that promises enough decrease of the
+barrier objective must deliver it (Armijo), and leaves no filter entry."""
+VIOLATION_CAP = 1e-2
+"""The slack form's trials violate no row by more than this (normalised units), or by more than
+the iterate does."""
+SWITCH_S_THETA, SWITCH_S_PHI, SWITCH_DELTA = 1.1, 2.3, 1.0
+"""The switching condition: alpha (-slope)^s_phi > delta theta^s_theta alpha^s_phi."""
 FRACTION_TO_BOUNDARY = 0.99
 """A step keeps every slack -c and every dual z above 1 - this of its value."""
 KAPPA_SIGMA = 1e10
@@ -260,15 +291,20 @@ def stage_terminal(scen: Scenario, s_n, dyn=None):
     return r if stage_dynamics.is_linear(dyn) else jnp.concatenate([r, stage_dynamics.extra_terminal_rows(dyn, s_n)])
 
 
-def _model(scen: Scenario, s, d: _Derivs, z_node, z_int, lam_t, rho_t, mu, dyn=None) -> QuadraticModel:
-    """Quadratic model of the barrier merit (primal-dual Hessian, barrier gradient)."""
+def _model(scen: Scenario, s, d: _Derivs, z_node, z_int, lam_t, rho_t, mu, dyn=None, slacks=None) -> QuadraticModel:
+    """Quadratic model of the barrier merit (primal-dual Hessian, barrier gradient). ``slacks``:
+    None (the slacks are -c) or (w_n, w_i, r_n, r_i), the slack variables and the rows' residuals
+    r = c + w: the barrier gradient J^T (mu / w) becomes J^T (mu / w + (z / w) r)."""
     n = n_dof(scen)
     ns = s.shape[1]
-    w_n, w_i = -d.c_node, -d.c_int
+    w_n, w_i = (-d.c_node, -d.c_int) if slacks is None else slacks[:2]
     sig_n, sig_i = z_node / w_n, z_int / w_i
     h_n = d.h_node + jnp.einsum("kmi,km,kmj->kij", d.j_node, sig_n, d.j_node)
     h_i = d.h_int + jnp.einsum("kmi,km,kmj->kij", d.j_int, sig_i, d.j_int)
-    g_s, g_v = _pull_back(d, mu / w_n, mu / w_i)
+    if slacks is None:
+        g_s, g_v = _pull_back(d, mu / w_n, mu / w_i)
+    else:
+        g_s, g_v = _pull_back(d, mu / w_n + sig_n * slacks[2], mu / w_i + sig_i * slacks[3])
     rt = stage_terminal(scen, s[-1], dyn)
     jt = jax.jacfwd(lambda y: stage_terminal(scen, y, dyn))(s[-1])
     h_t, g_t = rho_t * jt.T @ jt, jt.T @ (lam_t + rho_t * rt)
@@ -298,6 +334,51 @@ def _merit_of(scen: Scenario, s, v, c: Constraints, lam_t, rho_t, mu, w_ref_node
     val = val - mu * (jnp.sum(jnp.log(safe_n)) + jnp.sum(jnp.log(safe_i)))
     val = val + jnp.sum(lam_t * c.terminal) + 0.5 * rho_t * jnp.sum(c.terminal * c.terminal)
     return jnp.where(ok & jnp.isfinite(val), val, jnp.inf)
+
+
+def _slack_measures(scen: Scenario, s, v, c: Constraints, w_n, w_i, lam_t, rho_t, mu):
+    """The slack form's two measures of an iterate: the barrier objective phi = J - mu sum log(w)
+    + lam_T^T r + rho_T/2 |r|^2 (inf where a slack is not positive) and the rows' residual
+    theta = sum |c + w|."""
+    ok = jnp.all(w_n > 0.0) & jnp.all(w_i > 0.0)
+    safe_n, safe_i = jnp.where(w_n > 0.0, w_n, 1.0), jnp.where(w_i > 0.0, w_i, 1.0)
+    val = objective(scen, s, v) - mu * (jnp.sum(jnp.log(safe_n)) + jnp.sum(jnp.log(safe_i)))
+    val = val + jnp.sum(lam_t * c.terminal) + 0.5 * rho_t * jnp.sum(c.terminal * c.terminal)
+    theta = jnp.sum(jnp.abs(c.node + w_n)) + jnp.sum(jnp.abs(c.interval + w_i))
+    return jnp.where(ok & jnp.isfinite(val), val, jnp.inf), jnp.where(jnp.isfinite(theta), theta, jnp.inf)
+
+
+class Filter(NamedTuple):
+    """The slack form's filter (Waechter and Biegler 2006): pairs (theta, phi) that a trial must
+    not be dominated by; emptied when the barrier parameter falls."""
+
+    theta: Any  # [FILTER_SIZE] residuals (inf: an empty entry)
+    phi: Any  # [FILTER_SIZE] barrier objectives
+    count: Any  # [] int: entries added so far (the next goes to count % FILTER_SIZE)
+    theta_max: Any  # [] the largest residual a trial may have
+    theta_min: Any  # [] the residual below which Armijo steps are taken
+
+
+def _empty_filter(theta_max, theta_min, dtype) -> Filter:
+    return Filter(jnp.full((FILTER_SIZE,), jnp.inf, dtype), jnp.full((FILTER_SIZE,), jnp.inf, dtype),
+                  jnp.zeros((), jnp.int32), theta_max, theta_min)
+
+
+def _filter_add(f: Filter, theta, phi) -> Filter:
+    k = f.count % FILTER_SIZE
+    return f._replace(theta=f.theta.at[k].set((1.0 - FILTER_GAMMA_THETA) * theta),
+                      phi=f.phi.at[k].set(phi - FILTER_GAMMA_PHI * theta), count=f.count + 1)
+
+
+def _filter_accepts(f: Filter, theta, phi):
+    """[] bool: (theta, phi) is not dominated by an entry and theta <= theta_max."""
+    return (theta <= f.theta_max) & jnp.all((theta < f.theta) | (phi < f.phi))
+
+
+def _reset_slacks(w, c):
+    """Slacks no smaller than the rows' own slack -c: the residual c + w >= 0, and the merit
+    falls (a larger log w, a smaller residual)."""
+    return jnp.maximum(w, -c)
 
 
 def _linear_change(d: _Derivs, ds, dv):
@@ -429,13 +510,23 @@ def stage_costates(scen: Scenario, s, d: _Derivs, z_node, z_int, lam_terminal, a
     return scaled_stationarity(scen, g_v, p0[3 * n], s[0, 3 * n]), lam_next
 
 
+class Slacks(NamedTuple):
+    """Slack variables w > 0 of the inequality rows, c + w = 0 at a solution (``ip.slacks``)."""
+
+    node: Any  # [N+1, m]
+    interval: Any  # [N, 2n]
+
+
 class IPCarry(NamedTuple):
-    """The interior-point loop state: the iterate ``st``, the barrier parameter ``mu`` and the
-    best feasible evaluated iterate ``best`` (lowest KKT residual)."""
+    """The interior-point loop state: the iterate ``st``, the barrier parameter ``mu``, the
+    best feasible evaluated iterate ``best`` (lowest KKT residual), the slacks ``w`` (-c of the
+    iterate unless ``ip.slacks``) and the slack form's filter ``filt``."""
 
     st: SolverState
     mu: Any
     best: SolverState
+    w: Slacks
+    filt: Filter
 
 
 def interior_point(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOptions, c0: Constraints | None = None,
@@ -480,7 +571,10 @@ def ip_start(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOption
         done=~interior, stall=jnp.zeros((), jnp.int32), still=jnp.zeros((), jnp.int32),
     )
     st0 = st0._replace(status=jnp.where(interior, st0.status, int(Status.INFEASIBLE)).astype(jnp.int32))
-    return IPCarry(st0, mu0, st0)
+    theta0 = jnp.sum(jnp.abs(c0.node + w0n)) + jnp.sum(jnp.abs(c0.interval + w0i))
+    scale = jnp.maximum(1.0, theta0)
+    filt = _empty_filter(FILTER_THETA_MAX * scale, FILTER_THETA_MIN * scale, dtype)
+    return IPCarry(st0, mu0, st0, Slacks(w0n, w0i), filt)
 
 
 class _Loop(NamedTuple):
@@ -492,6 +586,7 @@ class _Loop(NamedTuple):
     dyn: Any  # the stage dynamics (None / ``dynamics.Linear`` or ``dynamics.Nonlinear``)
     n: int  # joints; t_e is state 3n
     linear: bool  # the problem's own triple integrator
+    slacks: bool  # slack variables for the inequality rows (``ip.slacks``), else w = -c
     exact: bool  # exact Hessian (else Gauss-Newton)
     a: Any  # [ns, ns] the integrator's state matrix (linear dynamics)
     b: Any  # [ns, n] its control matrix
@@ -513,6 +608,8 @@ class _Linearisation(NamedTuple):
     w_i: Any  # [N, 2n] slacks of the interval rows
     r_t: Any  # terminal residual
     lam_eff: Any  # lam_T + rho_T r: the terminal multiplier of the stationarity
+    r_n: Any  # [N+1, m] residuals c + w of the node rows (None unless ``ip.slacks``)
+    r_i: Any  # [N, 2n] and of the interval rows
     a_k: Any  # dynamics' state Jacobians ([ns, ns] linear, [N, ns, ns] nonlinear)
     b_k: Any  # their control Jacobians
     dfc: Any  # [N, ns] defects of the nonlinear dynamics (None for the linear ones)
@@ -542,7 +639,10 @@ class _StepData(NamedTuple):
     ds0_fixed: Any  # the step of the fixed start states
     scale_v: Any  # [n] the controls' scale of the damping
     c_here: Constraints  # constraints at the iterate
-    m0: Any  # [] the merit at the iterate
+    m0: Any  # [] the merit at the iterate (slack form: its barrier objective phi)
+    theta0: Any  # [] slack form: the rows' residual at the iterate (0 otherwise)
+    viol0: Any  # [] the largest row of the iterate
+    filt: Filter  # slack form: the filter of this step
 
 
 class _Step(NamedTuple):
@@ -558,6 +658,9 @@ class _Step(NamedTuple):
     c_new: Constraints  # constraints at the accepted trial (at the iterate where none)
     r_n: Any  # [N+1, m] the corrector's term dw dz of the node rows (0 where unused)
     r_i: Any  # [N, 2n] and of the interval rows
+    w_n: Any  # [N+1, m] the slacks at the accepted trial (at the iterate where none)
+    w_i: Any  # [N, 2n]
+    filt: Filter  # the filter after the step
 
 
 class _NewIterate(NamedTuple):
@@ -570,6 +673,8 @@ class _NewIterate(NamedTuple):
     reg: Any  # [] the damping for the next iteration
     finite: Any  # [] bool: every number of the new iterate is finite
     stuck: Any  # [] bool: no step even at the largest damping
+    w: Slacks  # the slacks of the new iterate
+    filt: Filter  # the filter
 
 
 def _loop(scen: Scenario, dtype, opts: SolverOptions, dyn) -> _Loop:
@@ -583,7 +688,8 @@ def _loop(scen: Scenario, dtype, opts: SolverOptions, dyn) -> _Loop:
     free_index = (3 * n,) if n_extra else None  # the extra states start fixed, after t_e
     exact = opts.hessian != "gauss_newton"
     ric = riccati_functions(opts.riccati)
-    return _Loop(scen, opts, dyn, n, linear, exact, a, b, y0, x0_extra, free_index, ric.factorize, ric.back_substitute,
+    slacks = linear if opts.ip.slacks is None else bool(opts.ip.slacks)
+    return _Loop(scen, opts, dyn, n, linear, slacks, exact, a, b, y0, x0_extra, free_index, ric.factorize, ric.back_substitute,
                  jnp.asarray(opts.ip.rho_terminal, dtype), jnp.asarray(opts.ip.mu_min, dtype))
 
 
@@ -598,7 +704,7 @@ def _trial(lp: _Loop, s, v, ds, dv, al):
     return stage_dynamics.rollout(lp.dyn, x0, v_new), v_new
 
 
-def linearise(lp: _Loop, st: SolverState) -> _Linearisation:
+def linearise(lp: _Loop, st: SolverState, w: Slacks) -> _Linearisation:
     """Step 1, linearise: constraint values, Jacobians and curvature at the iterate, the
     dynamics' Jacobians, and the stationarity (for ``Nonlinear`` with the costates, whose
     weighted dynamics' curvature joins the interval Hessians)."""
@@ -606,7 +712,11 @@ def linearise(lp: _Loop, st: SolverState) -> _Linearisation:
     s, v, z = st.s, st.v, st.lam
     te = s[0, 3 * n]
     d = _derivatives(scen, s, v, z.node, z.interval, exact, lp.opts.ip.hessian_nodes, dyn, lp.opts.ip.dynamics_curvature)
-    w_n, w_i = -d.c_node, -d.c_int
+    if lp.slacks:
+        w_n, w_i = w.node, w.interval
+        r_n, r_i = d.c_node + w_n, d.c_int + w_i
+    else:
+        w_n, w_i, r_n, r_i = -d.c_node, -d.c_int, None, None
     # optimality of the current iterate, from the derivatives just computed
     r_t = stage_terminal(scen, s[-1], dyn)
     lam_eff = z.terminal + lp.rho_t * r_t
@@ -619,15 +729,20 @@ def linearise(lp: _Loop, st: SolverState) -> _Linearisation:
         stat, costate = stage_costates(scen, s, d, z.node, z.interval, lam_eff, a_k, b_k, dyn)
         if exact and lp.opts.ip.dynamics_curvature:  # the dynamics' curvature, weighted by the costates
             d = d._replace(h_int=d.h_int + stage_dynamics.curvature(dyn, s, v, costate))
-    return _Linearisation(te, d, w_n, w_i, r_t, lam_eff, a_k, b_k, dfc_nl, stat)
+    return _Linearisation(te, d, w_n, w_i, r_t, lam_eff, r_n, r_i, a_k, b_k, dfc_nl, stat)
 
 
 def optimality(lp: _Loop, st: SolverState, mu, lin: _Linearisation) -> _Optimality:
     """Step 2, the stopping test: violation, KKT residual and duality gap of the iterate."""
     opts, z, d = lp.opts, st.lam, lin.d
     w_n, w_i = lin.w_n, lin.w_i
-    comp0 = jnp.maximum(jnp.max(z.node * w_n), jnp.max(z.interval * w_i))
     comp_mu = jnp.maximum(jnp.max(jnp.abs(z.node * w_n - mu)), jnp.max(jnp.abs(z.interval * w_i - mu)))
+    if lp.slacks:
+        # the barrier problem's error includes the rows' residuals; the stopping test reads
+        # the rows' own slacks
+        comp_mu = jnp.maximum(comp_mu, jnp.maximum(jnp.max(lin.r_n), jnp.max(lin.r_i)))
+        w_n, w_i = jnp.maximum(-d.c_node, 0.0), jnp.maximum(-d.c_int, 0.0)
+    comp0 = jnp.maximum(jnp.max(z.node * w_n), jnp.max(z.interval * w_i))
     # the objective's distance to the optimum is bounded by the duality gap sum z w, not
     # by its largest term: with ~10^4 constraints, max z w = 1e-7 can leave 1e-3 in t_e
     gap = jnp.sum(z.node * w_n) + jnp.sum(z.interval * w_i)
@@ -651,19 +766,24 @@ def barrier_update(lp: _Loop, mu, lin: _Linearisation, opt: _Optimality, lam_ter
     return mu, lam_t
 
 
-def quadratic_model(lp: _Loop, st: SolverState, lin: _Linearisation, mu, lam_t) -> _StepData:
+def quadratic_model(lp: _Loop, st: SolverState, lin: _Linearisation, mu, lam_t, filt: Filter) -> _StepData:
     """Step 4, the quadratic model of the barrier merit at the iterate (primal-dual Hessian,
     barrier gradient), the defects the step closes and the merit at the iterate."""
     scen, n = lp.scen, lp.n
     s, v, z, d = st.s, st.v, st.lam, lin.d
-    model = _model(scen, s, d, z.node, z.interval, lam_t, lp.rho_t, mu, lp.dyn)
+    slk = (lin.w_n, lin.w_i, lin.r_n, lin.r_i) if lp.slacks else None
+    model = _model(scen, s, d, z.node, z.interval, lam_t, lp.rho_t, mu, lp.dyn, slk)
     dfc = defects(scen, s, v) if lp.linear else lin.dfc
     ds0_fixed = (lp.y0 - s[0, : 3 * n] if not lp.x0_extra.shape[0] else
                  jnp.concatenate([lp.y0 - s[0, : 3 * n], lp.x0_extra - s[0, 3 * n + 1 :]]))
     scale_v = jnp.square(lin.te**3 * control_scale(scen))
     c_here = Constraints(d.c_node, d.c_int, lin.r_t)
-    m0 = _merit_of(scen, s, v, c_here, lam_t, lp.rho_t, mu)
-    return _StepData(s, v, z, lin, mu, lam_t, model, dfc, ds0_fixed, scale_v, c_here, m0)
+    if lp.slacks:
+        m0, theta0 = _slack_measures(scen, s, v, c_here, lin.w_n, lin.w_i, lam_t, lp.rho_t, mu)
+    else:
+        m0, theta0 = _merit_of(scen, s, v, c_here, lam_t, lp.rho_t, mu), jnp.zeros((), s.dtype)
+    viol0 = jnp.maximum(jnp.max(d.c_node), jnp.max(d.c_int))
+    return _StepData(s, v, z, lin, mu, lam_t, model, dfc, ds0_fixed, scale_v, c_here, m0, theta0, viol0, filt)
 
 
 def newton_direction(lp: _Loop, p: _StepData, reg):
@@ -688,6 +808,8 @@ def corrector(lp: _Loop, p: _StepData, fac, stp):
     # w z = mu linearised drops dw dz; where a dual must grow several-fold the
     # predictor's slack overshoots by the same factor (a ~ 1 / (1 + dz / z))
     pc_n, pc_i = _linear_change(lin.d, stp.ds, stp.dv)
+    if lp.slacks:  # the slacks' step is -(r + J d)
+        pc_n, pc_i = pc_n + lin.r_n, pc_i + lin.r_i
     r_n = -pc_n * _dual_direction(mu, w_n, z.node, pc_n)  # dw dz
     r_i = -pc_i * _dual_direction(mu, w_i, z.interval, pc_i)
     r_n = jnp.where(jnp.all(jnp.isfinite(r_n)), r_n, 0.0)
@@ -706,8 +828,13 @@ def corrector(lp: _Loop, p: _StepData, fac, stp):
 def line_search(lp: _Loop, p: _StepData, stp):
     """Step 5c, the line search: the first trial at the fraction to the boundary of the
     linearised slacks (``ip.tau_linear``), then halving until Armijo's condition on the barrier
-    merit holds at a trial that keeps every exact slack above 1 % of its value; returns
-    (accepted, alpha, first trial, ds, dv, constraints at the accepted trial)."""
+    merit holds at a trial that keeps every exact slack above 1 % of its value. With
+    ``ip.slacks`` the slacks take their own step -(r + J d) (fraction to the boundary on it, no
+    test of the exact rows) and a trial must be acceptable to the filter: it lowers the rows'
+    residual theta or the barrier objective phi against the iterate and every filter entry, or,
+    where theta is small and the step promises enough decrease of phi (the switching condition),
+    satisfies Armijo's condition on phi (Waechter and Biegler 2006). Returns (accepted, alpha,
+    first trial, ds, dv, constraints at the accepted trial, slacks there, filter)."""
     scen, opts, n = lp.scen, lp.opts, lp.n
     s, v, lin, model = p.s, p.v, p.lin, p.model
     w_n, w_i = lin.w_n, lin.w_i
@@ -716,15 +843,48 @@ def line_search(lp: _Loop, p: _StepData, stp):
     ds = jnp.where(finite, stp.ds, 0.0)
     dv = jnp.where(finite, stp.dv, 0.0)
     a_max = jnp.minimum(1.0, 0.3 * lin.te / jnp.maximum(jnp.abs(ds[0, 3 * n]), 1e-300))
-    if opts.ip.tau_linear > 0.0:
-        # the first trial stops where a linearised slack would fall below
-        # 1 - ip.tau_linear of its value: after a cut of mu the active slacks must
-        # shrink by up to 1000x, and halving from alpha = 1 (rejected by the fraction to
-        # the boundary) shrank them 2x per iteration
+    if lp.slacks:
         dc_n, dc_i = _linear_change(lin.d, ds, dv)
-        a_lin = jnp.minimum(_max_step(w_n, -dc_n, opts.ip.tau_linear), _max_step(w_i, -dc_i, opts.ip.tau_linear))
-        a_max = jnp.minimum(a_max, a_lin)
-    descent = finite & (slope < 0.0)
+        dw_n, dw_i = -(lin.r_n + dc_n), -(lin.r_i + dc_i)
+        a_max = jnp.minimum(a_max, jnp.minimum(_max_step(w_n, dw_n), _max_step(w_i, dw_i)))
+        # the model's slope g^T d = -d^T H d: a step along which the damped model is not convex
+        # is refused (more damping), as an inertia correction would
+        descent = finite & (slope < 0.0)
+        # the barrier objective's slope along (d, dw)
+        sig_r_n, sig_r_i = p.z.node / w_n * lin.r_n, p.z.interval / w_i * lin.r_i
+        slope = (slope - jnp.sum(sig_r_n * dc_n) - jnp.sum(sig_r_i * dc_i)
+                 + p.mu * (jnp.sum(lin.r_n / w_n) + jnp.sum(lin.r_i / w_i)))
+    else:
+        if opts.ip.tau_linear > 0.0:
+            # the first trial stops where a linearised slack would fall below
+            # 1 - ip.tau_linear of its value: after a cut of mu the active slacks must
+            # shrink by up to 1000x, and halving from alpha = 1 (rejected by the fraction to
+            # the boundary) shrank them 2x per iteration
+            dc_n, dc_i = _linear_change(lin.d, ds, dv)
+            a_lin = jnp.minimum(_max_step(w_n, -dc_n, opts.ip.tau_linear), _max_step(w_i, -dc_i, opts.ip.tau_linear))
+            a_max = jnp.minimum(a_max, a_lin)
+        descent = finite & (slope < 0.0)
+
+    def accept(al):
+        """(accepted, constraints, slacks, whether the step is Armijo's) at step length al."""
+        s_try, v_try = _trial(lp, s, v, ds, dv, al)
+        if not lp.slacks:
+            val, c_try = barrier_merit(scen, s_try, v_try, p.lam_t, lp.rho_t, p.mu, w_n, w_i, lp.dyn)
+            ok = (val <= p.m0 + opts.armijo * al * slope) & jnp.isfinite(val)
+            return ok, c_try, w_n, w_i, ok
+        c_try = stage_constraints(scen, s_try, v_try, lp.dyn)
+        wn_try = _reset_slacks(w_n + al * dw_n, c_try.node)
+        wi_try = _reset_slacks(w_i + al * dw_i, c_try.interval)
+        phi, theta = _slack_measures(scen, s_try, v_try, c_try, wn_try, wi_try, p.lam_t, lp.rho_t, p.mu)
+        switch = (slope < 0.0) & (al * (-slope) ** SWITCH_S_PHI > SWITCH_DELTA * p.theta0**SWITCH_S_THETA)
+        armijo_step = switch & (p.theta0 <= p.filt.theta_min)
+        armijo = phi <= p.m0 + opts.armijo * al * slope
+        decrease = (theta <= (1.0 - FILTER_GAMMA_THETA) * p.theta0) | (phi <= p.m0 - FILTER_GAMMA_PHI * p.theta0)
+        ok = _filter_accepts(p.filt, theta, phi) & jnp.isfinite(phi) & jnp.where(armijo_step, armijo, decrease)
+        # no row may be violated by more than VIOLATION_CAP (or the iterate's own violation)
+        worst = jnp.maximum(jnp.max(c_try.node), jnp.max(c_try.interval))
+        ok = ok & (worst <= jnp.maximum(VIOLATION_CAP, p.viol0))
+        return ok, c_try, wn_try, wi_try, armijo_step
 
     # sequential backtracking (most iterations take the first or second trial; a
     # parallel search over all n_alpha lengths cost a third of the solve time)
@@ -734,16 +894,19 @@ def line_search(lp: _Loop, p: _StepData, stp):
 
     def ls_body(x):
         j = x[0]
-        al = a_max * 0.5**j
-        s_try, v_try = _trial(lp, s, v, ds, dv, al)
-        val, c_try = barrier_merit(scen, s_try, v_try, p.lam_t, lp.rho_t, p.mu, w_n, w_i, lp.dyn)
-        ok = (val <= p.m0 + opts.armijo * al * slope) & jnp.isfinite(val)
-        return jnp.where(ok, j, j + 1), ok, c_try
+        ok, c_try, wn_try, wi_try, f_type = accept(a_max * 0.5**j)
+        return jnp.where(ok, j, j + 1), ok, c_try, wn_try, wi_try, f_type
 
     # the accepted trial's constraints serve the dual update (no further evaluation)
-    j, ok, c_try = jax.lax.while_loop(ls_cond, ls_body, (jnp.zeros((), jnp.int32), jnp.zeros((), bool), p.c_here))
+    j, ok, c_try, wn_try, wi_try, f_type = jax.lax.while_loop(
+        ls_cond, ls_body, (jnp.zeros((), jnp.int32), jnp.zeros((), bool), p.c_here, w_n, w_i, jnp.zeros((), bool)))
     alpha = jnp.where(ok, a_max * 0.5**j, 0.0)
-    return ok, alpha, a_max, ds, dv, jax.tree_util.tree_map(lambda a_, b_: jnp.where(ok, a_, b_), c_try, p.c_here)
+    pick = jax.tree_util.tree_map(lambda a_, b_: jnp.where(ok, a_, b_), (c_try, wn_try, wi_try), (p.c_here, w_n, w_i))
+    filt = p.filt
+    if lp.slacks:  # a step that was not Armijo's leaves the iterate's pair in the filter
+        grown = _filter_add(filt, p.theta0, p.m0)
+        filt = jax.tree_util.tree_map(lambda a_, b_: jnp.where(ok & ~f_type, a_, b_), grown, filt)
+    return ok, alpha, a_max, ds, dv, pick[0], pick[1], pick[2], filt
 
 
 def damped_step(lp: _Loop, p: _StepData, reg0) -> _Step:
@@ -755,8 +918,8 @@ def damped_step(lp: _Loop, p: _StepData, reg0) -> _Step:
     def attempt(reg):
         fac, stp = newton_direction(lp, p, reg)
         stp, r_n, r_i = corrector(lp, p, fac, stp)
-        ok, al, a_max, ds, dv, c_acc = line_search(lp, p, stp)
-        return ok, al, a_max, ds, dv, c_acc, r_n, r_i
+        ok, al, a_max, ds, dv, c_acc, wn, wi, filt = line_search(lp, p, stp)
+        return ok, al, a_max, ds, dv, c_acc, r_n, r_i, wn, wi, filt
 
     def retry_cond(x):
         k, acc = x[0], x[2]
@@ -765,14 +928,14 @@ def damped_step(lp: _Loop, p: _StepData, reg0) -> _Step:
     def retry_body(x):
         k, reg = x[0], x[1]
         reg = jnp.where(k == 0, reg, jnp.maximum(reg * 10.0, 1e-8))
-        acc, al, a_max, ds, dv, c_acc, r_n, r_i = attempt(reg)
-        return k + 1, reg, acc, al, a_max, ds, dv, c_acc, r_n, r_i
+        return (k + 1, reg, *attempt(reg))
 
     s, v, w_n, w_i = p.s, p.v, p.lin.w_n, p.lin.w_i
     zeros_s, zeros_v = jnp.zeros_like(s), jnp.zeros_like(v)
     return _Step(*jax.lax.while_loop(
         retry_cond, retry_body, (jnp.zeros((), jnp.int32), reg0, jnp.zeros((), bool), jnp.zeros((), s.dtype),
-                                 jnp.ones((), s.dtype), zeros_s, zeros_v, p.c_here, jnp.zeros_like(w_n), jnp.zeros_like(w_i))
+                                 jnp.ones((), s.dtype), zeros_s, zeros_v, p.c_here, jnp.zeros_like(w_n), jnp.zeros_like(w_i),
+                                 w_n, w_i, p.filt)
     ))
 
 
@@ -804,12 +967,17 @@ def update_duals(p: _StepData, step: _Step, dc_n, dc_i):
     corrector's term), alpha_z the fraction to the boundary, then Ipopt's safeguard
     z in [mu / (kappa w), kappa mu / w] at the new slacks."""
     mu, z, w_n, w_i, c_new = p.mu, p.z, p.lin.w_n, p.lin.w_i, step.c_new
+    if p.lin.r_n is not None:  # slack form: the slacks' step is -(r + J d)
+        dc_n, dc_i = dc_n + p.lin.r_n, dc_i + p.lin.r_i
     # dual step: z + dz = (mu - r) / w + sigma J dx (linearised complementarity)
     dz_n = _dual_direction(mu, w_n, z.node, dc_n, step.r_n)
     dz_i = _dual_direction(mu, w_i, z.interval, dc_i, step.r_i)
     az = jnp.minimum(_max_step(z.node, dz_n), _max_step(z.interval, dz_i))
     az = jnp.where(step.accepted, az, 0.0)
-    wn_new, wi_new = jnp.maximum(-c_new.node, 1e-300), jnp.maximum(-c_new.interval, 1e-300)
+    if p.lin.r_n is not None:
+        wn_new, wi_new = step.w_n, step.w_i
+    else:
+        wn_new, wi_new = jnp.maximum(-c_new.node, 1e-300), jnp.maximum(-c_new.interval, 1e-300)
     zn = jnp.clip(z.node + az * dz_n, mu / (KAPPA_SIGMA * wn_new), KAPPA_SIGMA * mu / wn_new)
     zi = jnp.clip(z.interval + az * dz_i, mu / (KAPPA_SIGMA * wi_new), KAPPA_SIGMA * mu / wi_new)
     return zn, zi
@@ -824,9 +992,9 @@ def update_damping(lp: _Loop, step: _Step):
     return jnp.clip(reg_new, lp.opts.ip.reg_min, 1e12)
 
 
-def newton_iteration(lp: _Loop, st: SolverState, lin: _Linearisation, mu, lam_t) -> _NewIterate:
+def newton_iteration(lp: _Loop, st: SolverState, lin: _Linearisation, mu, lam_t, filt: Filter) -> _NewIterate:
     """Steps 4 to 6 from an iterate that has not converged: model, damped step, updates."""
-    p = quadratic_model(lp, st, lin, mu, lam_t)
+    p = quadratic_model(lp, st, lin, mu, lam_t, filt)
     step = damped_step(lp, p, st.reg)
     dc_n, dc_i = _linear_change(lin.d, step.ds, step.dv)
     if lp.opts.verbose >= 2:
@@ -836,13 +1004,14 @@ def newton_iteration(lp: _Loop, st: SolverState, lin: _Linearisation, mu, lam_t)
     reg_new = update_damping(lp, step)
     finite = jnp.all(jnp.isfinite(s_new)) & jnp.all(jnp.isfinite(v_new)) & jnp.all(jnp.isfinite(zn)) & jnp.all(jnp.isfinite(zi))
     stuck = ~step.accepted & (step.reg >= 1e11)
-    return _NewIterate(s_new, v_new, zn, zi, reg_new, finite, stuck)
+    w_new = Slacks(step.w_n, step.w_i) if lp.slacks else Slacks(-step.c_new.node, -step.c_new.interval)
+    return _NewIterate(s_new, v_new, zn, zi, reg_new, finite, stuck, w_new, step.filt)
 
 
-def _no_step(st: SolverState) -> _NewIterate:
+def _no_step(st: SolverState, w: Slacks, filt: Filter) -> _NewIterate:
     """The converged iterate, unchanged."""
     z = st.lam
-    return _NewIterate(st.s, st.v, z.node, z.interval, st.reg, jnp.ones((), bool), jnp.zeros((), bool))
+    return _NewIterate(st.s, st.v, z.node, z.interval, st.reg, jnp.ones((), bool), jnp.zeros((), bool), w, filt)
 
 
 def next_state(lp: _Loop, carry: IPCarry, lin: _Linearisation, opt: _Optimality, mu, lam_t, new: _NewIterate) -> IPCarry:
@@ -864,17 +1033,25 @@ def next_state(lp: _Loop, carry: IPCarry, lin: _Linearisation, opt: _Optimality,
     # keep the best feasible evaluated iterate (lowest KKT residual)
     better = (viol <= lp.opts.tol_feas) & (kkt <= carry.best.kkt)
     best = jax.tree_util.tree_map(lambda a_, b_: jnp.where(better, a_, b_), here, carry.best)
-    return IPCarry(state, mu, best)
+    stepped_on = ~converged & new.finite
+    w = jax.tree_util.tree_map(lambda a_, b_: jnp.where(stepped_on, a_, b_), new.w, carry.w)
+    filt = jax.tree_util.tree_map(lambda a_, b_: jnp.where(stepped_on, a_, b_), new.filt, carry.filt)
+    return IPCarry(state, mu, best, w, filt)
 
 
 def ip_iteration(lp: _Loop, carry: IPCarry) -> IPCarry:
     """One interior-point iteration, the steps in order (module doc)."""
     st = carry.st
-    lin = linearise(lp, st)
+    lin = linearise(lp, st, carry.w)
     opt = optimality(lp, st, carry.mu, lin)
     mu, lam_t = barrier_update(lp, carry.mu, lin, opt, st.lam.terminal)
     # the converged iterate's derivatives served the stopping test: no step from it
-    new = jax.lax.cond(opt.converged, lambda _: _no_step(st), lambda _: newton_iteration(lp, st, lin, mu, lam_t), None)
+    # a new barrier problem starts with an empty filter
+    filt = carry.filt
+    filt = jax.tree_util.tree_map(lambda e_, f_: jnp.where(mu < carry.mu, e_, f_),
+                                  _empty_filter(filt.theta_max, filt.theta_min, filt.phi.dtype), filt)
+    new = jax.lax.cond(opt.converged, lambda _: _no_step(st, carry.w, filt),
+                       lambda _: newton_iteration(lp, st, lin, mu, lam_t, filt), None)
     return next_state(lp, carry, lin, opt, mu, lam_t, new)
 
 

@@ -108,6 +108,14 @@ class InteriorPointOptions:
     """Smallest damping."""
     reg_tries: int = 8
     """Damping increases (x10) tried within one iteration before it gives up."""
+    slacks: bool | None = None
+    """Slack variables w > 0 for the inequality rows (c + w = 0 at a solution, Ipopt's form): the
+    iterates may leave the rows' interior while the slacks keep to theirs, and a filter line
+    search on (barrier objective, residual |c + w|) accepts the steps. False: the slacks are -c,
+    every iterate stays strictly inside the rows, and the line search is Armijo's on the barrier
+    merit. None: the slack form for the problem's own dynamics, the strictly feasible form with
+    nonlinear stage dynamics (whose cup rows keep |M_z|, a kink that the slack form does not
+    take)."""
 
     def __post_init__(self):
         if not 0.0 < self.hessian_nodes <= 1.0:

@@ -36,7 +36,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..problem import n_dof
+from ..problem import n_dof, repeated_rows
 from ..scenario.scenario import Scenario
 from .driver import run
 from .kkt import (
@@ -56,8 +56,10 @@ ACTIVE_REL = 1e-6
 
 def active_selection(scen: Scenario, lam: Multipliers, nz: int):
     """(indices [K], mask [K]) of the constraints treated as active: the K = min(nz, rows)
-    largest multipliers, terminal equalities first, masked by the ACTIVE_REL threshold."""
-    lam_in = jnp.concatenate([lam.node.ravel(), lam.interval.ravel()])
+    largest multipliers, terminal equalities first, masked by the ACTIVE_REL threshold; a row
+    that repeats another (``problem.repeated_rows``) is never chosen."""
+    node = jnp.where(repeated_rows(scen)[None, :], 0.0, lam.node)
+    lam_in = jnp.concatenate([node.ravel(), lam.interval.ravel()])
     n_term = lam.terminal.shape[0]
     score = jnp.concatenate([lam_in, jnp.full((n_term,), jnp.inf, lam_in.dtype)])
     k = min(nz, score.shape[0])
