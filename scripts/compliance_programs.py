@@ -5,8 +5,11 @@ iteration program (``ip.ip_iterations`` on the compliant stage step) is lowered 
 curvature model of the Newton step and, with ``--compile``, compiled by XLA:CPU with the
 solver's compiler options, under a resident-memory guard:
 
-- ``exact``: the exact Hessian, the stage step's costate-weighted curvature included, the
-  link-side node rows' curvature from their structure (``compliance.node_derivatives``);
+- ``exact``: the exact Hessian, the stage step's costate-weighted curvature included (from its
+  structure, ``compliance.step_curvature``), the link-side node rows' curvature from their
+  structure (``compliance.node_derivatives``);
+- ``exact_step_autodiff``: ``exact`` with the stage step's curvature by forward-over-reverse
+  autodiff of the whole step (``Nonlinear.step_curvature = None``);
 - ``exact_autodiff``: the same with the link-side node rows' curvature by forward-over-reverse
   autodiff of ``compliance.node_rows`` (``Nonlinear.node_derivatives = None``);
 - ``exact_no_step_hessian``: ``exact`` with the stage step's costate-weighted Hessian replaced
@@ -20,7 +23,9 @@ solver's compiler options, under a resident-memory guard:
 
 ``--pieces`` also lowers (and compiles) the link-side node rows' value, Jacobian and
 dual-weighted Hessian alone at the N + 1 nodes, structured (``node_rows_structured``) and by
-autodiff (``node_rows_autodiff``), before the iteration programs.
+autodiff (``node_rows_autodiff``), and the stage step's costate-weighted Hessian alone at the N
+intervals, structured (``step_curvature_structured``) and by autodiff
+(``step_curvature_autodiff``), before the iteration programs.
 
 The carry's shapes come from ``jax.eval_shape`` of the start program (nothing is solved).
 A compile whose process grows past ``--mem-gb`` of resident memory is stopped and reported as
@@ -39,8 +44,8 @@ import sys
 import threading
 import time
 
-VARIANTS = ("exact", "exact_autodiff", "exact_no_step_hessian", "gn_dynamics", "gauss_newton")
-PIECES = ("node_rows_structured", "node_rows_autodiff")
+VARIANTS = ("exact", "exact_step_autodiff", "exact_autodiff", "exact_no_step_hessian", "gn_dynamics", "gauss_newton")
+PIECES = ("node_rows_structured", "node_rows_autodiff", "step_curvature_structured", "step_curvature_autodiff")
 
 
 def _rss_gb() -> float:
@@ -122,13 +127,14 @@ def main() -> None:
     from jaxwaiter._pytree import replace
     from jaxwaiter.dynamics import compliance as C
     from jaxwaiter.solver.ip import _value_jac_whess, stage_constraints
+    from jaxwaiter.solver import dynamics
     from jaxwaiter.solver.options import SolverOptions
     from jaxwaiter.solver.staged import _start_program, _steps_program
     from jaxwaiter.solver.types import Multipliers
 
     peak, label = {"gb": 0.0}, {"now": "setup"}
     threading.Thread(target=_guard, args=(args.mem_gb, peak, label), daemon=True).start()
-    options = {"exact": SolverOptions(), "exact_autodiff": SolverOptions(), "exact_no_step_hessian": SolverOptions(), "gn_dynamics": SolverOptions().with_ip(dynamics_curvature=False),
+    options = {"exact": SolverOptions(), "exact_step_autodiff": SolverOptions(), "exact_autodiff": SolverOptions(), "exact_no_step_hessian": SolverOptions(), "gn_dynamics": SolverOptions().with_ip(dynamics_curvature=False),
                "gauss_newton": SolverOptions(hessian="gauss_newton")}
     rows = []
     for N in args.N:
@@ -146,14 +152,20 @@ def main() -> None:
                    "node_rows_autodiff": lambda x, z, p: _value_jac_whess(lambda y: C.node_rows(y, p), x, z, True)}
         for name in (args.pieces or PIECES) if args.pieces is not None else ():
             label["now"] = f"N = {N} {name}"
-            z0 = jax.ShapeDtypeStruct((N + 1, len(dyn.row_names)), jnp.float64)
             t0 = time.perf_counter()
-            lowered = xla_jit(lambda s, z, p, f=rows_fn[name]: jax.vmap(lambda x, zz: f(x, zz, p))(s, z)).lower(s0, z0, dyn.params)
+            if name.startswith("step_curvature"):
+                d_c = dyn if name == "step_curvature_structured" else replace(dyn, step_curvature=None)
+                lam_c = jax.ShapeDtypeStruct((N, ns), jnp.float64)
+                lowered = xla_jit(lambda d, s, v, lam: dynamics.curvature(d, s, v, lam)).lower(d_c, s0, v0, lam_c)
+            else:
+                z0 = jax.ShapeDtypeStruct((N + 1, len(dyn.row_names)), jnp.float64)
+                lowered = xla_jit(lambda s, z, p, f=rows_fn[name]: jax.vmap(lambda x, zz: f(x, zz, p))(s, z)).lower(s0, z0, dyn.params)
             rows.append(_measure(lowered, {"N": N, "variant": name, "substeps": int(dyn.params.compliance.substeps)},
                                  time.perf_counter() - t0, args.compile, peak))
         for name in args.variants:
             opts = options[name]
-            dyn_v = replace(dyn, node_derivatives=None) if name == "exact_autodiff" else dyn
+            dyn_v = {"exact_autodiff": replace(dyn, node_derivatives=None, step_curvature=None),
+                     "exact_step_autodiff": replace(dyn, step_curvature=None)}.get(name, dyn)
             carry = jax.eval_shape(lambda s, v, l, r, m=motor, d=dyn_v, o=opts: _start_program(m, d, s, v, l, r, o), s0, v0, lam0, rho0)
             label["now"] = f"N = {N} {name}"
             t0 = time.perf_counter()

@@ -240,3 +240,42 @@ def test_structured_link_row_hessian_equals_autodiff_of_the_node_rows(tmp_path):
             scale = float(jnp.max(jnp.abs(b)))
             assert scale > 0.0
             np.testing.assert_allclose(a, b, rtol=tol, atol=tol * scale)
+
+
+def test_structured_step_curvature_equals_autodiff_of_the_step(tmp_path):
+    """``compliance.step_curvature`` (forward over reverse through the RK4 substeps with the held
+    mass matrix's inverse as an input, its own curvature added from the Newton-Euler torques to
+    second order) against plain forward-over-reverse autodiff of the whole step
+    (``solver.dynamics.curvature`` with ``step_curvature = None``): the two-joint arm with two
+    cups, at random states with deflections and random costates."""
+    from test_scenario import TWO_JOINT_URDF
+
+    from jaxwaiter._xla import jit as jw_jit
+
+    (tmp_path / "arm.urdf").write_text(TWO_JOINT_URDF.format(name="arm"))
+    cup = {"mass": 0.3, "footprint_radius": 0.03, "mu0": 0.5, "height": 0.08}
+    scen = scenario_from_dict({
+        "robot": {"file": str(tmp_path / "arm.urdf"), "ee_link": "tool", "limits": {"qddd_max": [40.0, 40.0]}},
+        "tray": {"extent": [-0.15, 0.15, -0.15, 0.15]},
+        "cups": [{**cup, "position": [0.05, 0.02]}, {**cup, "position": [-0.06, -0.04], "mass": 0.2}],
+        "start": {"q": [0.0, 0.0]}, "goal": {"q": [1.0, 0.1]}, "ocp": {"N": 4, "k": 0.0},
+        "compliance": {"stiffness": [300.0, 200.0], "damping": [1.0, 0.5], "residual_acc_max": 0.5, "substeps": 3},
+    }, base_dir=str(tmp_path))
+    dyn = C.compliant_dynamics(scen)
+    assert dyn.step_curvature is C.step_curvature
+    plain = replace(dyn, step_curvature=None)
+    n, rng = 2, np.random.default_rng(5)
+    structured = jw_jit(lambda d, s, v, lam: dy.curvature(d, s, v, lam))
+    ss, vv = [], []
+    for _ in range(3):
+        te = rng.uniform(0.8, 1.5)
+        ss.append(np.concatenate([[0.3, 0.4] + rng.uniform(-0.5, 0.5, n), te * rng.uniform(-1.5, 1.5, n), te**2 * rng.uniform(-6, 6, n),
+                                  [te], rng.uniform(-0.02, 0.02, n), rng.uniform(-0.1, 0.1, n), [0.25]]))
+        vv.append(te**3 * rng.uniform(-20, 20, n))
+    s, v = jnp.asarray(np.stack(ss + ss[:1])), jnp.asarray(np.stack(vv))
+    lam = jnp.asarray(rng.uniform(-2.0, 2.0, (3, 5 * n + 2)))
+    a, b = structured(dyn, s, v, lam), structured(plain, s, v, lam)
+    for k in range(3):
+        scale = float(jnp.max(jnp.abs(b[k])))
+        assert scale > 0.0
+        np.testing.assert_allclose(a[k], b[k], rtol=1e-10, atol=1e-10 * scale)

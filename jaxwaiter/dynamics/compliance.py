@@ -126,13 +126,15 @@ def _motor_at(s, v, theta, N):
     return q + d * qp + d * d / 2 * qpp + d**3 / 6 * v, qp + d * qpp + d * d / 2 * v, qpp + d * v
 
 
-def _rhs(p: FlexParams, motor, te, x, mass):
-    """d/dtau of x = (delta, delta') for the motor state (q_m, q_m', q_m'')."""
+def _rhs(p: FlexParams, motor, te, x, solve_mass):
+    """d/dtau of x = (delta, delta') for the motor state (q_m, q_m', q_m''); ``solve_mass``
+    applies M^-1 (M held over the interval) to the spring, damper and bias torques."""
     q, qp, qpp = motor
     n = q.shape[0]
     delta, ddelta = x[:n], x[n:]
-    qdd_l = link_acceleration(p, q - delta, (qp - ddelta) / te, delta, ddelta / te, mass)
-    return jnp.concatenate([ddelta, qpp - te * te * qdd_l])
+    c = p.compliance
+    torque = c.stiffness * delta + c.damping * (ddelta / te) - bias_torques(p.robot, p.cups, q - delta, (qp - ddelta) / te)
+    return jnp.concatenate([ddelta, qpp - te * te * solve_mass(torque)])
 
 
 _RK4_NODES = (0.0, 0.5, 0.5, 1.0)
@@ -141,33 +143,134 @@ _RK4_WEIGHTS = (1.0, 2.0, 2.0, 1.0)
 """RK4 stage weights (over 6)."""
 
 
+def _substep(s, v, p: FlexParams, x, j, solve_mass):
+    """[2n] the deflection and its rate after RK4 substep j (of ``substeps``) from x [2n], the
+    motor motion of the interval from (s [5n + 2], v [n]), ``solve_mass`` applying M^-1
+    (``_rhs``)."""
+    N = p.n_intervals
+    h = 1.0 / p.compliance.substeps
+    te = s[3 * v.shape[0]]
+    node = jnp.asarray(_RK4_NODES, x.dtype)
+    weight = jnp.asarray(_RK4_WEIGHTS, x.dtype)
+
+    # the four RK4 stages as a loop over one evaluation of the right-hand side (one copy of the
+    # link dynamics in the program and its derivatives instead of four)
+    def stage(r, carry):
+        acc, k = carry
+        k = _rhs(p, _motor_at(s, v, (j + node[r]) * h, N), te, x + (node[r] * h / N) * k, solve_mass)
+        return acc + weight[r] * k, k
+
+    acc, _ = jax.lax.fori_loop(0, 4, stage, (jnp.zeros_like(x), jnp.zeros_like(x)))
+    return x + (h / (6 * N)) * acc
+
+
+def _deflection_end(s, v, p: FlexParams, solve_mass):
+    """[2n] the deflection and its rate at the end of the interval: ``substeps`` RK4 steps
+    (``_substep``) from the start's (s [5n + 2], v [n])."""
+    n = v.shape[0]
+    return jax.lax.fori_loop(0, p.compliance.substeps, lambda j, x: _substep(s, v, p, x, j, solve_mass), s[3 * n + 1 : 5 * n + 1])
+
+
+def _start_link_pose(s, n: int):
+    """[n] the link pose at the interval's start, where M is held."""
+    return s[:n] - s[3 * n + 1 : 4 * n + 1]
+
+
 def step(s, v, p: FlexParams):
     """The compliant stage step s_{k+1} = f(s_k, v_k) (module doc)."""
     n = v.shape[0]
     N = p.n_intervals
-    sub = p.compliance.substeps
-    te = s[3 * n]
-    x = s[3 * n + 1 : 5 * n + 1]
-    mass = mass_matrix(p.robot, p.cups, s[:n] - x[:n])
-    h = 1.0 / sub
-    node = jnp.asarray(_RK4_NODES, x.dtype)
-    weight = jnp.asarray(_RK4_WEIGHTS, x.dtype)
-
-    def one(j, x):
-        # the four RK4 stages as a loop over one evaluation of the right-hand side (one copy of
-        # the link dynamics in the program and its derivatives instead of four)
-        def stage(r, carry):
-            acc, k = carry
-            k = _rhs(p, _motor_at(s, v, (j + node[r]) * h, N), te, x + (node[r] * h / N) * k, mass)
-            return acc + weight[r] * k, k
-
-        acc, _ = jax.lax.fori_loop(0, 4, stage, (jnp.zeros_like(x), jnp.zeros_like(x)))
-        return x + (h / (6 * N)) * acc
-
-    x = jax.lax.fori_loop(0, sub, one, x)
+    mass = mass_matrix(p.robot, p.cups, _start_link_pose(s, n))
+    x = _deflection_end(s, v, p, lambda t: jnp.linalg.solve(mass, t))
     head = step_of_integrator(s, v, N)
     clock = s[5 * n + 1] + 1.0 / N
     return jnp.concatenate([head[: 3 * n + 1], x, clock[None]])
+
+
+def step_curvature(s, v, costate, p: FlexParams):
+    """[ns + n, ns + n] the Hessian of costate^T ``step``(s, v) in (s, v)
+    (``solver.dynamics.Nonlinear.step_curvature``) by a discrete second-order adjoint over the
+    RK4 substeps, with the held mass matrix's inverse as an input of the substeps.
+
+    Only the deflection part of the step is nonlinear (the integrator and the clock are linear):
+    x_{j+1} = Phi_j(z_j), z_j = (x_j, w, P), j < S substeps, w = (s, v), x_0 the deflection part
+    of s, P = M(q0)^-1 at the interval's start pose q0 (linear in w: dq0/dw = E, dP/dq0_k =
+    -B_k, B_k = P M_k P, M_k = dM/dq0_k). A forward sweep carries the sensitivities D_j =
+    dz_j/dw (forward mode, ns + n tangents); a backward sweep the adjoints mu_j = dL/dx_j of
+    L = lambda_x^T x_S (reverse mode through one substep) and
+
+        H = sum_j D_j^T grad^2 (mu_{j+1}^T Phi_j)(z_j) D_j + E^T (S + S^T - R) E,
+
+    the first term by forward over reverse of one substep along D_j, the second the curvature
+    of P itself with G = dL/dP: S_kl = <G, P M_l B_k>, R the Hessian in q0 of
+    <P^T G P^T, M(q0)> (forward over forward of the mass matrix, itself the Newton-Euler
+    torques' forward derivative in the accelerations). So the program
+    holds the second derivative of one substep (not of the whole loop, and not through the mass
+    matrix's solve). Equal to forward-over-reverse autodiff of the step to round-off
+    (tests/test_compliance.py)."""
+    n = v.shape[0]
+    ns = s.shape[0]
+    nw = ns + n
+    dt = s.dtype
+    sub = p.compliance.substeps
+    q0 = _start_link_pose(s, n)
+    mass_of = lambda q: mass_matrix(p.robot, p.cups, q)  # noqa: E731
+    dmass = jax.jacfwd(mass_of)(q0)  # [n, n, n]: M_k = dmass[:, :, k]
+    pinv = jnp.linalg.inv(mass_of(q0))
+    b = jnp.einsum("ia,abk,bj->ijk", pinv, dmass, pinv)  # B_k
+    eye_n = jnp.eye(n, dtype=dt)
+    e = jnp.zeros((n, nw), dt).at[:, :n].set(eye_n).at[:, 3 * n + 1 : 4 * n + 1].set(-eye_n)  # dq0/dw
+    t_p = -jnp.einsum("ijk,kw->wij", b, e)  # dP/dw, one [n, n] per tangent
+    w = jnp.concatenate([s, v])
+    eye_w = jnp.eye(nw, dtype=dt)
+
+    def phi(c, ww, pm, i):
+        # RK4 stage r = i % 4 of substep j = i // 4 on c = (x, k, acc) [6n]: the stages as one
+        # flat sequence of right-hand-side evaluations (no loop inside the differentiated map)
+        j, r = i // 4, i % 4
+        x, k, acc = c[: 2 * n], c[2 * n : 4 * n], c[4 * n :]
+        k = _rhs(p, _motor_at(ww[:ns], ww[ns:], (j + node[r]) * hs, p.n_intervals), ww[3 * n], x + (node[r] * hs / p.n_intervals) * k,
+                 lambda t: pm @ t)
+        acc = acc + weight[r] * k
+        last = (r == 3).astype(dt)
+        return jnp.concatenate([x + last * (hs / (6 * p.n_intervals)) * acc, k, (1.0 - last) * acc])
+
+    def forward(carry, i):
+        c, dc = carry  # dc [nw, 6n]: dc_i/dw, one row per tangent
+        c1, dc1 = jax.vmap(lambda a, bw, t: jax.jvp(lambda c_, w_, p_: phi(c_, w_, p_, i), (c, w, pinv), (a, bw, t)), out_axes=(None, 0))(dc, eye_w, t_p)
+        return (c1, dc1), (c, dc)
+
+    hs = 1.0 / sub
+    node = jnp.asarray(_RK4_NODES, dt)
+    weight = jnp.asarray(_RK4_WEIGHTS, dt)
+    c0 = jnp.concatenate([s[3 * n + 1 : 5 * n + 1], jnp.zeros(4 * n, dt)])
+    dc0 = jnp.concatenate([eye_w[:, 3 * n + 1 : 5 * n + 1], jnp.zeros((nw, 4 * n), dt)], axis=1)
+    stages = jnp.arange(4 * sub)
+    _, (cs, dcs) = jax.lax.scan(forward, (c0, dc0), stages)
+
+    def backward(carry, inp):
+        mu, g = carry
+        c, i = inp
+        mu0, _, g_p = jax.vjp(lambda a, bw, t: phi(a, bw, t, i), c, w, pinv)[1](mu)
+        return (mu0, g + g_p), mu
+
+    mu_end = jnp.concatenate([costate[3 * n + 1 : 5 * n + 1], jnp.zeros(4 * n, dt)])
+    (_, g_p), mus = jax.lax.scan(backward, (mu_end, jnp.zeros((n, n), dt)), (cs, stages), reverse=True)
+
+    def stage_hessian(c, dc, mu, i):
+        # D_i^T grad^2 (mu_{i+1}^T Phi_i)(z_i) D_i, forward over reverse along the tangents D_i
+        def pull(c_, w_, p_):
+            return jax.vjp(lambda a, bw, t: phi(a, bw, t, i), c_, w_, p_)[1](mu)
+
+        hc, hw, hp = jax.vmap(lambda a, bw, t: jax.jvp(pull, (c, w, pinv), (a, bw, t))[1])(dc, eye_w, t_p)
+        return dc @ hc.T + hw.T + jnp.einsum("wij,tij->wt", t_p, hp)
+
+    h = jnp.sum(jax.vmap(stage_hessian)(cs, dcs, mus, stages), axis=0)
+    s_kl = jnp.einsum("ij,ia,abl,bjk->kl", g_p, pinv, dmass, b)
+    ghat = pinv.T @ g_p @ pinv.T
+    r = jax.jacfwd(jax.jacfwd(lambda q: jnp.sum(ghat * mass_of(q))))(q0)  # forward over forward: XLA compiles it faster than over reverse
+    h = h + e.T @ (s_kl + s_kl.T - r) @ e
+    return 0.5 * (h + h.T)
 
 
 def _link_map(p: FlexParams, s, n: int):
@@ -334,7 +437,7 @@ def compliant_dynamics(scenario, compliance: Compliance | None = None):
     if compliance.substeps is None:
         raise field_error("compliance.substeps", None, "an integer in [1, 64] (solver.compliant.compliant_problem chooses one)")
     return Nonlinear(step=step, params=flex_params(scenario, compliance), n_extra=2 * n + 1,
-                     start_extra=jnp.asarray(start_extra(scenario, compliance)), node_rows=node_rows, node_derivatives=node_derivatives,
+                     start_extra=jnp.asarray(start_extra(scenario, compliance)), node_rows=node_rows, node_derivatives=node_derivatives, step_curvature=step_curvature,
                      row_names=tuple(node_row_names(scenario.cup_names)))
 
 

@@ -59,6 +59,11 @@ class Nonlinear:
     inverse dynamics affine in the accelerations), equal to their autodiff; the interior point's
     exact Newton step uses it in place of forward-over-reverse autodiff of ``node_rows``; None:
     autodiff."""
+    step_curvature: Callable | None = static_field(default=None)
+    """(s [ns], v [nv], costate [ns], params) -> [ns + nv, ns + nv] the Hessian of
+    costate^T f(s, v) in (s, v) from structure the step knows (say which of its parts are
+    linear, or a matrix held over the interval), equal to its autodiff; ``curvature`` uses it in
+    place of forward-over-reverse autodiff of the whole step; None: autodiff."""
     terminal_rows: Callable | None = static_field(default=None)
     """r(s_N [ns], params) -> [r_extra] normalised terminal conditions (== 0), appended to the
     terminal residual; None: none."""
@@ -125,8 +130,11 @@ def jacobians(dyn: Nonlinear, s, v):
 
 def curvature(dyn: Nonlinear, s, v, costate_next):
     """[N, ns+nv, ns+nv] Hessian of lambda_{k+1}^T f(s_k, v_k) in (s_k, v_k) per interval, for the
-    costates ``costate_next`` [N, ns] (forward over reverse)."""
+    costates ``costate_next`` [N, ns] (``Nonlinear.step_curvature`` where given, else forward
+    over reverse)."""
     ns = s.shape[1]
+    if dyn.step_curvature is not None:
+        return jax.vmap(lambda x, u, lam: dyn.step_curvature(x, u, lam, dyn.params))(s[:-1], v, costate_next)
 
     def one(x, u, lam):
         g = jax.grad(lambda y: jnp.dot(lam, dyn.step(y[:ns], y[ns:], dyn.params)))
