@@ -3,12 +3,14 @@ each replayed in C MuJoCo on the compliant arm (links driven through spring-damp
 planned motor motion, free cups on the link-side tray), and the rigid optimum also in the
 rigid replay. Prints a table and writes JSON plus a markdown table.
 
-    python scripts/compliance_check.py [--N 40] [--scenario paper_compliant] [--out benchmarks/compliance_cpu_DATE]
+    python scripts/compliance_check.py [--N 40] [--scenario paper_compliant] [--exact-curvature] [--out benchmarks/compliance_cpu_DATE]
 
 The compliance-aware solve (``solver.compliant.solve_compliant``, through ``jaxwaiter.solve``)
 starts from the default initial guess of the motor problem, slowed down until every link-side
 row holds strictly (a slowed rigid optimum is no start: it tilts the tray, and slowed down its
-cups slip on the tilted tray). The residual vibration is measured twice: the row's modal bound
+cups slip on the tilted tray); by default with the dynamics' curvature left out of its Newton
+step (``solver.compliant.compliant_options``), with ``--exact-curvature`` with it (the exact
+Newton step, the step's curvature from ``compliance.step_curvature``). The residual vibration is measured twice: the row's modal bound
 (undamped) and MuJoCo's largest linear acceleration of the tray origin after the stop.
 """
 
@@ -31,6 +33,7 @@ def main() -> None:
     ap.add_argument("--N", type=int, default=40)
     ap.add_argument("--scenario", default="paper_compliant")
     ap.add_argument("--out", default=f"benchmarks/compliance_cpu_{datetime.date.today().isoformat()}")
+    ap.add_argument("--exact-curvature", action="store_true", help="the compliance-aware solve with the exact Newton step (dynamics' curvature included)")
     ap.add_argument("--progress", action="store_true", help="the solver's compile phases and iterations as they run")
     args = ap.parse_args()
 
@@ -70,7 +73,7 @@ def main() -> None:
     rigid = phase("rigid solve", lambda: jw.solve(rigid_scen, options=opts))
     t_rigid_solve = timings["rigid solve"]
     print(f"  rigid: {rigid.message}, t_e {float(rigid.t_e):.5f} s, {int(rigid.inner_iterations)} iterations", flush=True)
-    res = phase("compliance-aware solve", lambda: solve_compliant(scen, compliant_options(opts)))
+    res = phase("compliance-aware solve", lambda: solve_compliant(scen, opts if args.exact_curvature else compliant_options(opts)))
     t_flex_solve = timings["compliance-aware solve"]
     sol = res.solution
     print(f"  compliance-aware: {sol.message}, t_e {res.t_e:.5f} s, {int(sol.outer_iterations)} iterations, "
@@ -115,7 +118,7 @@ def main() -> None:
                   "link_slip_row_max": float(np.max(rows_rigid[:, k : 2 * k])),
                   "residual_acc_bound": float((rows_rigid[-1, -1] + 1.0) * float(comp.residual_acc_max)),
                   "residual_acc_mujoco": residual(rep_rigid), "max_deflection_rad": rep_rigid["max_deflection"]},
-        "compliant": {"t_e": res.t_e, "status": str(sol.status), "message": sol.message, "violation": float(sol.max_violation),
+        "compliant": {"exact_curvature": bool(args.exact_curvature), "t_e": res.t_e, "status": str(sol.status), "message": sol.message, "violation": float(sol.max_violation),
                       "kkt": float(sol.kkt), "solve_s": t_flex_solve, "substeps": int(dyn.params.compliance.substeps),
                       "iterations": int(sol.outer_iterations), "reason": sol.reason,
                       "slip_mm_compliant_replay": rep_flex["slip_mm"].tolist(),

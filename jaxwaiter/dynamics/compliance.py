@@ -32,7 +32,8 @@ stay below ``residual_acc_max``.
 The exact Newton step takes the node rows' dual-weighted Hessian from their structure
 (``node_derivatives``: the inverse dynamics is affine in the link acceleration, the forward
 dynamics enters through the implicit function theorem) instead of autodiff through the mass
-matrix's solve.
+matrix's solve, and the step's costate-weighted Hessian from a discrete second-order adjoint
+over the RK4 stages (``step_curvature``) instead of autodiff through the whole step.
 """
 
 from __future__ import annotations
@@ -190,23 +191,26 @@ def step(s, v, p: FlexParams):
 def step_curvature(s, v, costate, p: FlexParams):
     """[ns + n, ns + n] the Hessian of costate^T ``step``(s, v) in (s, v)
     (``solver.dynamics.Nonlinear.step_curvature``) by a discrete second-order adjoint over the
-    RK4 substeps, with the held mass matrix's inverse as an input of the substeps.
+    RK4 stages, with the held mass matrix's inverse as an input of the stages.
 
-    Only the deflection part of the step is nonlinear (the integrator and the clock are linear):
-    x_{j+1} = Phi_j(z_j), z_j = (x_j, w, P), j < S substeps, w = (s, v), x_0 the deflection part
-    of s, P = M(q0)^-1 at the interval's start pose q0 (linear in w: dq0/dw = E, dP/dq0_k =
-    -B_k, B_k = P M_k P, M_k = dM/dq0_k). A forward sweep carries the sensitivities D_j =
-    dz_j/dw (forward mode, ns + n tangents); a backward sweep the adjoints mu_j = dL/dx_j of
-    L = lambda_x^T x_S (reverse mode through one substep) and
+    Only the deflection part of the step is nonlinear (the integrator and the clock are linear).
+    The 4 S stages of the S substeps are one flat sequence c_{i+1} = Phi_i(z_i), c = (x, k,
+    acc) [6n] (deflection and rate, the last stage's slope, the substep's weighted slope sum),
+    z_i = (c_i, w, P), w = (s, v), P = M(q0)^-1 at the interval's start pose q0 (linear in w:
+    dq0/dw = E; dP/dq0_k = -B_k, B_k = P M_k P, M_k = dM/dq0_k): one evaluation of the
+    right-hand side per map. A forward sweep carries the sensitivities D_i = dz_i/dw (forward
+    mode, ns + n tangents), a backward sweep the adjoints mu_i = dL/dc_i of L = lambda_x^T x_S
+    (reverse mode through one stage), and
 
-        H = sum_j D_j^T grad^2 (mu_{j+1}^T Phi_j)(z_j) D_j + E^T (S + S^T - R) E,
+        H = sum_i D_i^T grad^2 (mu_{i+1}^T Phi_i)(z_i) D_i + E^T (S + S^T - R) E,
 
-    the first term by forward over reverse of one substep along D_j, the second the curvature
-    of P itself with G = dL/dP: S_kl = <G, P M_l B_k>, R the Hessian in q0 of
-    <P^T G P^T, M(q0)> (forward over forward of the mass matrix, itself the Newton-Euler
-    torques' forward derivative in the accelerations). So the program
-    holds the second derivative of one substep (not of the whole loop, and not through the mass
-    matrix's solve). Equal to forward-over-reverse autodiff of the step to round-off
+    the first term forward over reverse of one stage along D_i (all stages at once, no loop
+    around it), the second the curvature of P itself with G = dL/dP: S_kl = <G, P M_l B_k>, R
+    the Hessian in q0 of <P^T G P^T, M(q0)> (forward over forward of the mass matrix, itself
+    the Newton-Euler torques' forward derivative in the accelerations; XLA:CPU compiles it
+    several times faster than forward over reverse). So the program holds the second
+    derivative of one right-hand side, not of the loops around it nor through the mass
+    matrix's solve. Equal to forward-over-reverse autodiff of the step to round-off
     (tests/test_compliance.py)."""
     n = v.shape[0]
     ns = s.shape[0]
@@ -268,7 +272,7 @@ def step_curvature(s, v, costate, p: FlexParams):
     h = jnp.sum(jax.vmap(stage_hessian)(cs, dcs, mus, stages), axis=0)
     s_kl = jnp.einsum("ij,ia,abl,bjk->kl", g_p, pinv, dmass, b)
     ghat = pinv.T @ g_p @ pinv.T
-    r = jax.jacfwd(jax.jacfwd(lambda q: jnp.sum(ghat * mass_of(q))))(q0)  # forward over forward: XLA compiles it faster than over reverse
+    r = jax.jacfwd(jax.jacfwd(lambda q: jnp.sum(ghat * mass_of(q))))(q0)
     h = h + e.T @ (s_kl + s_kl.T - r) @ e
     return 0.5 * (h + h.T)
 
