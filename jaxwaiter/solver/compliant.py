@@ -50,9 +50,10 @@ def auto_substeps(omega_max: float, t_e: float, N: int) -> int:
 
 def compliant_options(options: SolverOptions | None = None) -> SolverOptions:
     """``options`` (default ``SolverOptions()``) with the curvature of the compliant dynamics left
-    out of the Newton step (``InteriorPointOptions.dynamics_curvature = False``): an iteration
-    program that XLA:CPU compiles in minutes on a six-joint arm, where the exact one does not
-    (docs/benchmarks.md); its Newton steps converge more slowly or not at all."""
+    out of the Newton step (``InteriorPointOptions.dynamics_curvature = False``): a smaller
+    iteration program than the exact one (whose step curvature comes from
+    ``compliance.step_curvature``; compile times and memory in docs/benchmarks.md); its Newton
+    steps converge more slowly or not at all."""
     return (options or SolverOptions()).with_ip(dynamics_curvature=False)
 
 
