@@ -47,11 +47,11 @@ def test_chunked_solve_with_progress_equals_the_quiet_and_the_single_program_sol
     np.testing.assert_array_equal(np.asarray(loud.v), np.asarray(quiet.v))
     assert float(loud.kkt) == float(quiet.kkt)
     # and the whole loop compiled as one program (``driver.run``, as ``solve_jax`` runs it)
-    from jaxwaiter.solver.start import default_start
+    from jaxwaiter.solver.start import compiled_default_start
 
     opts = jw.SolverOptions()
-    s0, v0, lam0, rho0, _, _, _, _ = default_start(scen, opts)
-    st = jw.jit(lambda *a: driver.run(*a, opts))(scen, s0, v0, lam0, rho0)
+    start, _, _ = compiled_default_start(scen, opts)
+    st = jw.jit(lambda sc, w: driver.run(sc, *w, opts))(scen, start.warm)
     assert int(st.status) == int(quiet.status) and int(st.outer) == int(quiet.outer_iterations)
     np.testing.assert_allclose(float(st.s[0, -1]), float(quiet.t_e), rtol=1e-12)
     np.testing.assert_allclose(np.asarray(st.v), np.asarray(quiet.v), rtol=1e-9, atol=1e-9 * float(np.max(np.abs(st.v))))

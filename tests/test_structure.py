@@ -129,3 +129,36 @@ def test_the_interior_point_is_split_into_short_named_steps():
 def test_the_length_check_sees_a_long_function():
     body = "\n".join(f"        x{i} = {i}" for i in range(LONGEST_FUNCTION))
     assert _long_functions(f"def f():\n    def g():\n{body}\n", LONGEST_FUNCTION) == {"f": LONGEST_FUNCTION + 2, "g": LONGEST_FUNCTION + 1}
+
+
+def _functions_and_calls():
+    """(function name -> modules defining it, function name -> modules calling it) of the package."""
+    defs, calls = {}, {}
+    for m, path in _modules().items():
+        for n in ast.walk(ast.parse(open(path).read())):
+            if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                defs.setdefault(n.name, []).append(m)
+            elif isinstance(n, ast.Call):
+                f = n.func
+                name = f.attr if isinstance(f, ast.Attribute) else getattr(f, "id", None)
+                calls.setdefault(name, set()).add(m)
+    return defs, calls
+
+
+def test_every_solve_path_shares_one_start_fallback_and_final_status():
+    """One definition of the default start, the warm start, its fallback, the state without a
+    start and the final status rule (``solver.start``, ``solver.status``), used by ``solve``,
+    ``solve_jax``, the sensitivities and the case pool instead of written again."""
+    defs, calls = _functions_and_calls()
+    one = ("default_start", "warm_start", "fallback", "no_start_state", "or_no_start", "solve_start", "stopped_at_start",
+           "final_status", "no_start_status", "start_failure")
+    assert {name: defs.get(name) for name in one if len(defs.get(name, [])) != 1} == {}
+    # the initial guess and the start's multipliers are made in the default start only
+    assert calls["initial_guess"] == {"jaxwaiter.solver.start"}
+    assert calls["zero_multipliers"] == {"jaxwaiter.solver.start"}
+    # the warm-start fallback: the traced path and the host path call the one rule
+    assert {"jaxwaiter.solver.start", "jaxwaiter.solver.solve"} <= calls["fallback"]
+    assert "jaxwaiter.studies.sensitivities" in calls["solve_start"]
+    # the final status: solve_jax's pipeline and the host's report
+    assert {"jaxwaiter.solver.functional", "jaxwaiter.solver.reason"} <= calls["final_status"]
+    assert {"jaxwaiter.solver.solve", "jaxwaiter.solver.staged", "jaxwaiter.studies.pool"} <= calls["report"]

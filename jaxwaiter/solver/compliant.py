@@ -27,7 +27,7 @@ from ..errors import field_error
 from ..model.payload import lump_cups
 from .options import SolverOptions
 from .solve import solve
-from .start import default_start
+from .start import compiled_default_start
 
 STABLE_STEP = 2.5
 """The largest omega_max h of an RK4 substep allowed at the slowest start (RK4 is stable on an
@@ -99,7 +99,7 @@ def solve_compliant(scenario, options: SolverOptions | None = None, *, complianc
     opts = options or SolverOptions()
     n = scenario.robot.n_joints
     motor = motor_scenario(scenario)
-    te = float(default_start(motor, opts)[0][0, 3 * n])
+    te = float(compiled_default_start(motor, opts)[0].warm.s[0, 3 * n])
     if init is not None:
         te = max(te, float(np.asarray(init.s)[0, 3 * n]))
     motor, dyn = compliant_problem(scenario, compliance, te)

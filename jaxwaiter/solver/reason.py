@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from .options import SolverOptions
-from .status import Status
+from .status import Status, final_status
 
 
 def largest_constraint(node_margins, jerk_margins, terminal_residual, constraint_names, joint_names) -> tuple[float, str]:
@@ -46,52 +46,67 @@ def iteration_cap_reason(post: dict, constraint_names, joint_names, opts: Solver
     )
 
 
-def start_failure(constraint_names, check, opts: SolverOptions) -> tuple[int, str]:
-    """(status, reason) where the default initial guess found no start (``check``: the host copy
-    of ``feasibility.StartCheck``): INFEASIBLE only with the certificate of ``feasibility.py``
-    (a row > 0 at the start or goal, which are fixed at rest), naming that row; otherwise
-    MAX_ITERATIONS (no interior start along the default path, not a proof of infeasibility),
-    naming the blocking row."""
+def start_failure(constraint_names, check, opts: SolverOptions) -> str:
+    """The reason where the default initial guess found no start (``check``: the host copy of
+    ``feasibility.StartCheck``; its ``no_start_status`` is the status): the certificate of
+    ``feasibility.py`` (a row > 0 at the start or goal, which are fixed at rest), naming that
+    row; otherwise (no interior start along the default path, not a proof of infeasibility) the
+    blocking row."""
 
     def row_name(r) -> str:
         r = int(r)
         return constraint_names[r] if 0 <= r < len(constraint_names) else "jerk"
 
     v = check.verdict
-    if float(v.certificate) > 0.0:
+    if int(check.no_start_status()) == int(Status.INFEASIBLE):
         where = "start" if int(v.certificate_node) == 0 else "goal"
-        return int(Status.INFEASIBLE), (
+        return (
             f"infeasible (certified): at the {where}, held at rest by the problem, {row_name(v.certificate_row)} = "
             f"{float(v.certificate):+.3g} > 0; no motion changes it, so every trajectory violates a constraint by at "
             f"least {float(v.certificate):.3g} (a cup that slips or tips at rest, or a torque limit below the static load)"
         )
     if float(v.worst_rest) >= 0.0:
-        return int(Status.MAX_ITERATIONS), (
+        return (
             f"no strictly feasible start: the default path q0 -> qe held at rest violates {row_name(v.worst_rest_row)} "
             f"at node {int(v.worst_rest_node)} ({float(v.worst_rest):+.3g}); start and goal meet every constraint, "
             f"so another path may be feasible (not a certificate of infeasibility)"
         )
-    return int(Status.MAX_ITERATIONS), (
+    return (
         f"no strictly feasible start: the default path meets every constraint at rest, but run in up to 200 s its largest "
         f"constraint ({row_name(check.worst_row)}) stays at {float(check.max_constraint):+.3g} above its start margin "
         f"(init_margin {opts.init_margin:g}, init_margin_fraction {opts.init_margin_fraction:g}); not a certificate of infeasibility"
     )
 
 
-def final_status(status: int, post: dict, constraint_names, joint_names, opts: SolverOptions, reason: str = "",
-                 started: bool = True) -> tuple[int, str]:
-    """(status, reason) a solve reports from its loop's ``status`` and the post-processed last
-    iterate ``post`` (as ``iteration_cap_reason``): a CONVERGED flag with the violation above
-    ``tol_feas`` becomes MAX_ITERATIONS (never success with a constraint violated), and every
-    stop at the cap says why, after ``reason`` (what was said before, e.g. of the start);
-    ``started`` False: no start was found (``start_failure`` gave ``status`` and ``reason``)."""
-    status = int(status)
-    if status == int(Status.CONVERGED) and float(post["max_violation"]) > opts.tol_feas:
-        status, reason = int(Status.MAX_ITERATIONS), "converged flag overridden: violation above tol_feas"
-    if status == int(Status.MAX_ITERATIONS) and started:
+def final_reason(loop_status: int, status: int, post: dict, constraint_names, joint_names, opts: SolverOptions,
+                 reason: str = "", started: bool = True) -> str:
+    """The reason a solve reports with ``status`` (``status.final_status`` of its loop's
+    ``loop_status`` and the post-processed last iterate ``post``, as ``iteration_cap_reason``
+    reads it): a CONVERGED flag overridden says so, and every stop at the cap says why, after
+    ``reason`` (what was said before, e.g. of the start); ``started`` False: no start was found
+    (``start_failure`` gave ``reason``)."""
+    if int(status) != int(loop_status) and int(loop_status) == int(Status.CONVERGED):
+        reason = "converged flag overridden: violation above tol_feas"
+    if int(status) == int(Status.MAX_ITERATIONS) and started:
         detail = iteration_cap_reason(post, constraint_names, joint_names, opts)
         reason = f"{reason}; {detail}" if reason else detail
-    return status, reason
+    return reason
 
 
-__all__ = ["final_status", "iteration_cap_reason", "largest_constraint", "start_failure"]
+def report(loop_status, post: dict, constraint_names, joint_names, opts: SolverOptions, reason: str = "",
+           started: bool = True) -> tuple[int, str]:
+    """(status, reason) of a solve on the host: ``status.final_status`` and ``final_reason``."""
+    status = int(final_status(loop_status, post["max_violation"], opts))
+    return status, final_reason(int(loop_status), status, post, constraint_names, joint_names, opts, reason, started)
+
+
+FALLBACK = "the warm start is not strictly feasible here (not even slowed down): solved from the default initial guess"
+"""The note of a solve that fell back from its warm start to the default start (``start.fallback``)."""
+
+
+def with_note(reason: str, note: str) -> str:
+    """``reason`` followed by ``note``."""
+    return f"{reason}; {note}" if reason else note
+
+
+__all__ = ["FALLBACK", "final_reason", "iteration_cap_reason", "largest_constraint", "report", "start_failure", "with_note"]

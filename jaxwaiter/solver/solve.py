@@ -7,10 +7,22 @@ to JAX's persistent compilation cache (directory ``$JAXWAITER_CACHE_DIR``, defau
 ``~/.cache/jaxwaiter/jax``), so a second process neither traces nor compiles them again
 (``programs.py``).
 
-The solver runs as a host loop over one compiled program of iterations, called with the
-iteration count at which to stop (a traced number): one call up to the cap, or, with
-``SolverOptions.verbose = 1``, one call per iteration and a progress line after each
-(``jaxwaiter.progress``). Both run the same program, so they give the same iterates.
+``solve`` is the pipeline of ``functional.solve_jax`` (start -> iterations -> result ->
+post-processing and final status -> ``Solution``) with each piece an ahead-of-time compiled,
+cached program, plus host-side timings, progress and reason texts:
+
+1. the start (``start.py``): the default start as the program ``init``, or the warm start
+   from ``init``;
+2. the iterations: the program ``start`` (``driver.start``), then a host loop over the program
+   ``steps`` (``driver.iterations``), called with the iteration count at which to stop (a
+   traced number): one call up to the cap, or, with ``SolverOptions.verbose = 1``, one call per
+   iteration and a progress line after each (``jaxwaiter.progress``). Both run the same
+   program, so they give the same iterates. From a warm start the method cannot start from
+   (the loop state of ``start`` stopped, ``status.stopped_at_start``), ``start.fallback`` gives
+   the default start and the iterations run again;
+3. the result (``driver.result``; ``start.no_start_state`` where no start was found);
+4. the program ``post`` (``postprocess.postprocess``), the final status
+   (``status.final_status``, as in ``solve_jax``) and its reason (``reason.py``).
 """
 
 from __future__ import annotations
@@ -27,15 +39,15 @@ from ..problem import constraint_names, n_dof
 from ..scenario.scenario import Scenario, load_scenario
 from . import driver
 from .dynamics import Linear
-from .functional import solve_jax, warm_start_from
+from .functional import solution, solve_jax
 from .options import SolverOptions
 from .postprocess import postprocess
 from .programs import cached, enable_persistent_cache, program_options
-from .reason import final_status
+from .reason import FALLBACK, report, with_note
 from .solution import Solution
 from .staged import refuse_traced, solve_staged
-from .start import default_start
-from .status import Status, stopped_at_start
+from .start import Start, compiled_default_start, fallback, no_start_state, warm_start
+from .status import stopped_at_start
 from .types import SolverState
 
 
@@ -43,25 +55,51 @@ def _is_traced(tree) -> bool:
     return any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(tree))
 
 
-def _iterate(scen: Scenario, s0, v0, lam0, rho0, opts: SolverOptions):
-    """The solver loop from (s0, v0, lam0, rho0) as compiled pieces: (state, compile seconds,
-    solve seconds). With ``opts.verbose`` >= 1 one iteration per call and a progress line after
-    each (shown where ``progress.enabled()``); otherwise one call up to the iteration cap."""
-    popts = program_options(opts)
-    show = opts.verbose >= 1
-    cacheable = opts.verbose < 2  # verbose 2: host callbacks inside the iterations
-    start_exe, ct = cached("start", driver.start, (popts,), scen, s0, v0, lam0, rho0, show=show, cacheable=cacheable)
-    t0 = time.perf_counter()
-    carry = start_exe(scen, s0, v0, lam0, rho0)
-    solve_time = time.perf_counter() - t0
-    stop = np.asarray(driver.max_iterations(opts), np.int32)
-    steps_exe, ct2 = cached("steps", driver.iterations, (popts,), scen, carry, stop, show=show, cacheable=cacheable)
-    ct += ct2
-    t0 = time.perf_counter()
-    carry = driver.host_loop(lambda c, k: steps_exe(scen, c, k), carry, opts, show and progress.enabled())
-    solve_time += time.perf_counter() - t0
-    st = driver.result(jax.tree_util.tree_map(np.asarray, carry), opts, np)
-    return jax.tree_util.tree_map(jnp.asarray, st), ct, solve_time
+class _HostRun:
+    """The host side of one solve of ``scen``: its programs, compile and solve seconds, and the
+    reason said of its start."""
+
+    def __init__(self, scen: Scenario, opts: SolverOptions):
+        self.scen, self.opts = scen, opts
+        self.popts = program_options(opts)
+        self.show = opts.verbose >= 1
+        self.cacheable = opts.verbose < 2  # verbose 2: host callbacks inside the iterations
+        self.compile_time = self.solve_time = 0.0
+        self.reason = ""
+
+    def default(self) -> Start:
+        """``start.default_start`` (the program ``init``)."""
+        start, self.reason, ct = compiled_default_start(self.scen, self.opts)
+        self.compile_time += ct
+        return start
+
+    def iterations(self, start: Start) -> SolverState:
+        """The solver state from ``start`` (``functional.iterate`` as the programs ``start`` and
+        ``steps`` and the host loop): with ``opts.verbose`` >= 1 one iteration per call and a
+        progress line after each (shown where ``progress.enabled()``); otherwise one call up to
+        the iteration cap."""
+        if not bool(start.check.feasible):
+            return no_start_state(start)
+        scen, w = self.scen, start.warm
+        start_exe, ct = cached("start", driver.start, (self.popts,), scen, *w, show=self.show, cacheable=self.cacheable)
+        t0 = time.perf_counter()
+        carry = start_exe(scen, *w)
+        self.solve_time += time.perf_counter() - t0
+        stop = np.asarray(driver.max_iterations(self.opts), np.int32)
+        steps_exe, ct2 = cached("steps", driver.iterations, (self.popts,), scen, carry, stop, show=self.show,
+                                cacheable=self.cacheable)
+        self.compile_time += ct + ct2
+        t0 = time.perf_counter()
+        carry = driver.host_loop(lambda c, k: steps_exe(scen, c, k), carry, self.opts, self.show and progress.enabled())
+        self.solve_time += time.perf_counter() - t0
+        st = driver.result(jax.tree_util.tree_map(np.asarray, carry), self.opts, np)
+        return jax.tree_util.tree_map(jnp.asarray, st)
+
+    def post(self, st: SolverState) -> dict:
+        """``postprocess.postprocess`` (the program ``post``)."""
+        exe, ct = cached("post", postprocess, (self.opts.fine_factor,), self.scen, st, show=self.show)
+        self.compile_time += ct
+        return exe(self.scen, st)
 
 
 def solve(scenario_or_problem: Any, *, options: SolverOptions | None = None, init: Solution | None = None,
@@ -102,64 +140,27 @@ def solve(scenario_or_problem: Any, *, options: SolverOptions | None = None, ini
     opts = options or SolverOptions()
     if nonlinear:
         return solve_staged(scen, opts, init, dynamics)
-    compile_time = 0.0
-    reason = ""
-    warm_fallback = False  # init given, but the interior point could not start from it
+    run = _HostRun(scen, opts)
+    # 1. the start
     if init is not None:
         n = n_dof(scen)
         if np.shape(init.s) != (scen.N + 1, 3 * n + 1):
             raise ValueError(f"init has state shape {np.shape(init.s)}; this scenario needs {(scen.N + 1, 3 * n + 1)}")
-        # re-impose the start state and roll out: a consistent warm start
-        s0, v0, lam0, rho0 = warm_start_from(scen, init)
-        feasible, start_status = True, int(Status.INFEASIBLE)
+        start = warm_start(scen, init)  # re-impose the start state and roll out: a consistent warm start
     else:
-        s0, v0, lam0, rho0, feasible, start_status, reason, ct = default_start(scen, opts)
-        compile_time += ct
-
-    st, solve_time = SolverState(
-        s=s0, v=v0, lam=lam0, rho=rho0, reg=jnp.asarray(0.0), outer=jnp.asarray(0), inner_total=jnp.asarray(0),
-        violation=jnp.asarray(np.inf), kkt=jnp.asarray(np.inf), status=jnp.asarray(start_status),
-        done=jnp.asarray(True), stall=jnp.asarray(0), still=jnp.asarray(0),
-    ), 0.0
-    if feasible:
-        st, ct, solve_time = _iterate(scen, s0, v0, lam0, rho0, opts)
-        compile_time += ct
-        if init is not None and stopped_at_start(st.status, st.outer):
-            # the interior point found no strictly feasible start near the warm start (not even
-            # slowed down: tighter friction, say): solve from the default guess instead
-            warm_fallback = True
-            s0, v0, lam0, rho0, feasible, start_status, reason, ct = default_start(scen, opts)
-            compile_time += ct
-            st = st._replace(status=jnp.asarray(start_status))
-            if feasible:
-                st, ct, more = _iterate(scen, s0, v0, lam0, rho0, opts)
-                compile_time += ct
-                solve_time += more
-
-    exe, ct = cached("post", postprocess, (opts.fine_factor,), scen, st, show=opts.verbose >= 1)
-    compile_time += ct
-    post = exe(scen, st)
-    # never report success with violated constraints; every stop at the cap says why
-    status, reason = final_status(int(st.status), post, constraint_names(scen), scen.robot.joint_names, opts, reason,
-                                  started=feasible)
-    if warm_fallback:
-        note = "the warm start is not strictly feasible here (not even slowed down): solved from the default initial guess"
-        reason = f"{reason}; {note}" if reason else note
-    kkt = jnp.maximum(post["stationarity"], post["complementarity"])
-    return Solution(
-        status=jnp.asarray(status),
-        multipliers=st.lam,
-        kkt=kkt,
-        outer_iterations=st.outer,
-        inner_iterations=st.inner_total,
-        rho=st.rho,
-        s=st.s,
-        v=st.v,
-        compile_time=compile_time,
-        solve_time=solve_time,
-        constraint_names=tuple(constraint_names(scen)),
-        joint_names=scen.robot.joint_names,
-        cup_names=scen.cup_names,
-        reason=reason,
-        **post,
-    )
+        start = run.default()
+    # 2. the iterations and 3. their result; from a warm start the interior point cannot start
+    # from (not strictly feasible even slowed down: tighter friction, say), the default start
+    st = run.iterations(start)
+    if init is not None:
+        start = fallback(not bool(stopped_at_start(st.status, st.outer)), start, run.default)
+        if bool(start.fallback):
+            st = run.iterations(start)
+    # 4. post-processing and the final status: never success with violated constraints, and
+    # every stop at the cap says why
+    post = run.post(st)
+    status, reason = report(st.status, post, constraint_names(scen), scen.robot.joint_names, opts, run.reason,
+                            started=bool(start.check.feasible))
+    if bool(start.fallback):
+        reason = with_note(reason, FALLBACK)
+    return solution(scen, st, post, status, reason, run.compile_time, run.solve_time)

@@ -43,10 +43,10 @@ from .kkt import constraints, violation
 from .options import SolverOptions
 from .postprocess import postprocess
 from .programs import cached, program_options
-from .reason import final_status
+from .reason import report
 from .solution import Solution
-from .start import default_start
-from .status import Status
+from .start import compiled_default_start
+from .status import Status, stopped_at_start
 from .types import Multipliers, SolverState
 
 
@@ -125,7 +125,7 @@ def solve_staged(scen: Scenario, opts: SolverOptions, init: Solution | None, dyn
         return exe(scen, dyn, s0, v0, lam0, rho0)
 
     def no_start(c) -> bool:
-        return int(c.st.status) == int(Status.INFEASIBLE) and int(c.st.outer) == 0
+        return bool(stopped_at_start(c.st.status, c.st.outer))
 
     t0, ct0 = time.perf_counter(), compile_time
     carry = None
@@ -137,11 +137,11 @@ def solve_staged(scen: Scenario, opts: SolverOptions, init: Solution | None, dyn
             reason = "the warm start is not strictly feasible with the stage dynamics (not even slowed down): solved from the default initial guess"
             carry = None
     if carry is None:
-        s_g, v_g, _, _, feasible, _, why, ct = default_start(scen, opts)
+        guess, why, ct = compiled_default_start(scen, opts)
         compile_time += ct
-        if not feasible:
+        if not bool(guess.check.feasible):
             raise JaxwaiterError(f"no start for {scen.name}: {why}")
-        carry = start_from(s_g[0, 3 * n], v_g, None)
+        carry = start_from(guess.warm.s[0, 3 * n], guess.warm.v, None)
     solve_time = time.perf_counter() - t0 - (compile_time - ct0)
     stop = np.asarray(opts.ip.max_iterations, np.int32)
     steps_exe, ct = cached("steps-staged", _steps_program, (popts,), scen, dyn, carry, stop, show=show, cacheable=False)
@@ -150,7 +150,7 @@ def solve_staged(scen: Scenario, opts: SolverOptions, init: Solution | None, dyn
     carry = host_loop(lambda c, k: steps_exe(scen, dyn, c, k), carry, opts, show and progress.enabled())
     solve_time += time.perf_counter() - t0
     st = jax.tree_util.tree_map(jnp.asarray, ip_result(jax.tree_util.tree_map(np.asarray, carry), np))
-    started = not (int(st.status) == int(Status.INFEASIBLE) and int(st.outer) == 0)
+    started = not bool(stopped_at_start(st.status, st.outer))
     if not started:
         reason = "no strictly feasible start: the initial guess (slowed down up to 2x) violates a row of the stage dynamics"
     post_exe, ct = cached("post-staged", postprocess_staged, (opts.fine_factor,), scen, dyn, st, show=show, cacheable=False)
@@ -158,7 +158,7 @@ def solve_staged(scen: Scenario, opts: SolverOptions, init: Solution | None, dyn
     post = post_exe(scen, dyn, st)
     names = tuple(constraint_names(scen)) + stage_dynamics.extra_row_names(dyn, st.s)
     kkt = jnp.maximum(post["stationarity"], post["complementarity"])
-    status, reason = final_status(int(st.status), post, names, scen.robot.joint_names, opts, reason, started=started)
+    status, reason = report(int(st.status), post, names, scen.robot.joint_names, opts, reason, started=started)
     if status == int(Status.CONVERGED) and float(kkt) > opts.tol_kkt:
         status, reason = int(Status.MAX_ITERATIONS), f"converged flag overridden: KKT residual {float(kkt):.1e} above tol_kkt"
     ns0 = 3 * n + 1

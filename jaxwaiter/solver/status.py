@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import enum
 
+import jax.numpy as jnp
+
 
 class Status(enum.IntEnum):
     """Why a solve stopped."""
@@ -36,8 +38,18 @@ MESSAGES = {
 }
 
 
-def stopped_at_start(status, iterations) -> bool:
-    """Whether a (host-side) solve stopped INFEASIBLE before its first iteration: with a warm
-    start, the interior point found no strictly feasible iterate near it (not even slowed down),
-    and the callers (``solve``, ``optimal_time_gradient``) re-solve from the default guess."""
-    return int(status) == int(Status.INFEASIBLE) and int(iterations) == 0
+def stopped_at_start(status, iterations):
+    """[] bool: whether a solver state stopped INFEASIBLE before its first iteration: the
+    interior point found no strictly feasible iterate near its start (not even slowed down).
+    From a warm start the solve then falls back to the default start (``start.fallback``)."""
+    return (jnp.asarray(status) == int(Status.INFEASIBLE)) & (jnp.asarray(iterations) == 0)
+
+
+def final_status(status, max_violation, opts):
+    """[] int32: the status a solve reports from its loop's ``status`` and the largest violation
+    at the nodes of its last iterate (traced or on the host): never success with a constraint
+    violated, so CONVERGED with ``max_violation`` above ``opts.tol_feas`` becomes MAX_ITERATIONS
+    (``reason.final_reason`` says so)."""
+    status = jnp.asarray(status)
+    over = (status == int(Status.CONVERGED)) & (jnp.asarray(max_violation) > opts.tol_feas)
+    return jnp.where(over, int(Status.MAX_ITERATIONS), status).astype(jnp.int32)

@@ -38,13 +38,12 @@ from ..errors import field_error
 from ..problem import constraint_names
 from ..scenario.scenario import Scenario
 from ..solver import driver
-from ..solver.types import SolverState
-from ..solver.kkt import zero_multipliers
-from ..solver.init import initial_guess
 from ..solver.options import SolverOptions
 from ..solver.postprocess import postprocess
 from ..solver.programs import cached
-from ..solver.reason import final_status, start_failure
+from ..solver.reason import report, start_failure
+from ..solver.start import default_start, or_no_start
+from ..solver.types import SolverState
 from .chunks import batched_scenarios
 
 SUMMARY = ("t_e", "status", "max_violation", "kkt", "stationarity", "complementarity", "node_margins", "jerk_margins",
@@ -104,23 +103,12 @@ def _with_state(carry, st: SolverState, opts: SolverOptions):
 
 
 def _start_one(scen: Scenario, opts: SolverOptions):
-    """One lane's start: the default initial guess and the loop state before the first
-    iteration; where it found no start, the guess itself, stopped after no iteration with the
-    status of ``StartCheck.no_start_status`` (the state ``jaxwaiter.solve`` post-processes then)."""
-    g = initial_guess(scen, margin=opts.init_margin, margin_fraction=opts.init_margin_fraction)
-    lam0 = zero_multipliers(scen, g.s, g.v)
-    rho0 = jnp.asarray(opts.al.rho_init, g.s.dtype)
-    carry = driver.start(scen, g.s, g.v, lam0, rho0, opts)
-    st = driver.state(carry, opts)
-    raw = SolverState(
-        s=g.s, v=g.v, lam=lam0, rho=jnp.asarray(opts.al.rho_init, st.rho.dtype), reg=jnp.zeros_like(st.reg),
-        outer=jnp.zeros_like(st.outer), inner_total=jnp.zeros_like(st.inner_total),
-        violation=jnp.full_like(st.violation, jnp.inf), kkt=jnp.full_like(st.kkt, jnp.inf),
-        status=g.check.no_start_status().astype(st.status.dtype), done=jnp.ones_like(st.done),
-        stall=jnp.zeros_like(st.stall), still=jnp.zeros_like(st.still),
-    )
-    picked = jax.tree_util.tree_map(lambda a, b: jnp.where(g.feasible, a, b), st, raw)
-    return _with_state(carry, picked, opts), g.check
+    """One lane's start: the default start and the loop state before the first iteration;
+    where it found no start, the start itself, stopped after no iteration
+    (``start.no_start_state``, the state ``jaxwaiter.solve`` post-processes then)."""
+    start = default_start(scen, opts)
+    carry = driver.start(scen, *start.warm, opts)
+    return _with_state(carry, or_no_start(start, driver.state(carry, opts)), opts), start.check
 
 
 def _start(scen_b, opts: SolverOptions) -> Lanes:
@@ -224,10 +212,10 @@ class CasePool:
             reason = ""
             started = bool(out["check"].feasible[j])
             if not started:
-                _, reason = start_failure(self._cnames, jax.tree_util.tree_map(lambda a: a[j], out["check"]), self.opts)
+                reason = start_failure(self._cnames, jax.tree_util.tree_map(lambda a: a[j], out["check"]), self.opts)
             post = {f: summary[f][j] for f in SUMMARY}
-            status, reason = final_status(int(summary["status"][j]), post, self._cnames, self.scenario.robot.joint_names,
-                                          self.opts, reason, started=started)
+            status, reason = report(int(summary["status"][j]), post, self._cnames, self.scenario.robot.joint_names,
+                                    self.opts, reason, started=started)
             summary["status"][j] = status
             reasons.append(reason)
         return Harvest(np.asarray(cases), summary, np.ones(len(cases), bool), reasons)
