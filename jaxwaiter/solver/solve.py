@@ -154,13 +154,13 @@ def solve(scenario_or_problem: Any, *, options: SolverOptions | None = None, ini
     st = run.iterations(start)
     if init is not None:
         start = fallback(not bool(stopped_at_start(st.status, st.outer)), start, run.default)
-        if bool(start.fallback):
+        if bool(start.fell_back):
             st = run.iterations(start)
     # 4. post-processing and the final status: never success with violated constraints, and
     # every stop at the cap says why
     post = run.post(st)
     status, reason = report(st.status, post, constraint_names(scen), scen.robot.joint_names, opts, run.reason,
                             started=bool(start.check.feasible))
-    if bool(start.fallback):
+    if bool(start.fell_back):
         reason = with_note(reason, FALLBACK)
     return solution(scen, st, post, status, reason, run.compile_time, run.solve_time)

@@ -43,12 +43,12 @@ class WarmStart(NamedTuple):
 
 class Start(NamedTuple):
     """Where a solve begins: the iterate ``warm``; ``check``, whether a start was found and, where
-    not, why (``feasibility.StartCheck``: its ``feasible`` and ``no_start_status``); ``fallback``
+    not, why (``feasibility.StartCheck``: its ``feasible`` and ``no_start_status``); ``fell_back``
     [] bool: a warm start was given, but the method could not start from it (``fallback``)."""
 
     warm: WarmStart
     check: StartCheck
-    fallback: Any
+    fell_back: Any
 
 
 FOUND = StartCheck(True, -np.inf, -1, RestVerdict(-np.inf, 0, 0, -np.inf, 0, 0))
@@ -94,11 +94,11 @@ def warm_start_usable(scen: Scenario, warm: WarmStart, opts: SolverOptions):
 def fallback(usable, warm: Start, default: Callable[[], Start]) -> Start:
     """The start of a warm-started solve: ``warm`` where the method can start from it
     (``usable``, ``warm_start_usable`` or the host's reading of the same loop state), else the
-    default start ``default()``, marked ``fallback``. A host ``usable`` makes the default start
+    default start ``default()``, marked ``fell_back``. A host ``usable`` makes the default start
     only where it is needed; a traced one (jit, vmap) makes both and selects."""
     if not isinstance(usable, jax.core.Tracer):
-        return warm if bool(usable) else default()._replace(fallback=jnp.ones((), bool))
-    cold = default()._replace(fallback=jnp.ones((), bool))
+        return warm if bool(usable) else default()._replace(fell_back=jnp.ones((), bool))
+    cold = default()._replace(fell_back=jnp.ones((), bool))
     return jax.tree_util.tree_map(lambda w, c: jnp.where(usable, w, c).astype(jnp.result_type(c)), warm, cold)
 
 
