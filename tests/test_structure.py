@@ -157,8 +157,7 @@ def test_every_solve_path_shares_one_start_fallback_and_final_status():
     assert calls["initial_guess"] == {"jaxwaiter.solver.start"}
     assert calls["zero_multipliers"] == {"jaxwaiter.solver.start"}
     # the warm-start fallback: the traced path and the host path call the one rule
-    assert {"jaxwaiter.solver.start", "jaxwaiter.solver.solve"} <= calls["fallback"]
-    assert "jaxwaiter.studies.sensitivities" in calls["solve_start"]
+    assert {"jaxwaiter.solver.start", "jaxwaiter.solver.solve", "jaxwaiter.studies.sensitivities"} <= calls["fallback"]
     # the final status: solve_jax's pipeline and the host's report
     assert {"jaxwaiter.solver.functional", "jaxwaiter.solver.reason"} <= calls["final_status"]
     assert {"jaxwaiter.solver.solve", "jaxwaiter.solver.staged", "jaxwaiter.studies.pool"} <= calls["report"]
