@@ -47,10 +47,12 @@ def test_casadi_node_and_stage_functions_equal_jax(name, model):
         np.testing.assert_allclose(ref["g_cups"][i], cups, rtol=1e-10, atol=1e-12)
 
 
-def test_ipopt_optimum_equals_jaxwaiter():
-    # the independent check of the solver: Ipopt on the CasADi model finds the same final time
+@pytest.mark.parametrize("slacks", [None, False])
+def test_ipopt_optimum_equals_jaxwaiter(slacks):
+    # the independent check of the solver: Ipopt on the CasADi model finds the same final time,
+    # with the interior point's slack form (the default) and its strictly feasible form
     scen = jw.load_scenario("paper").replace(N=20)  # the default, coupled contact model
-    sol = jw.solve(scen)
+    sol = jw.solve(scen, options=jw.SolverOptions().with_ip(slacks=slacks))
     assert jw.Status(int(sol.status)) == jw.Status.CONVERGED
     g = jax.jit(initial_guess)(scen)
     s, v = np.asarray(g.s), np.asarray(g.v)

@@ -35,12 +35,14 @@ def spinner(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def capped(spinner):
-    """Options whose iteration cap stops the slowest solvable case (one below its count) and
-    the per-case solves under them."""
+    """Options whose iteration cap stops the slowest solvable case and the per-case solves under
+    them. A case of k Newton steps needs k + 1 iterations (the last one's stopping test takes no
+    step), so a cap of k stops the slowest case and lets every faster one converge."""
     free = [jw.solve(jw.with_params(spinner, {"mu0": m}), options=SolverOptions()) for m in MU0 if m > 0.01]
     its = sorted(int(s.inner_iterations) for s in free)
     assert all(int(s.status) == int(jw.Status.CONVERGED) for s in free)
-    opts = SolverOptions().with_ip(max_iterations=its[-1] - 1)
+    assert its[0] < its[-1]  # else the queue could not end in every way
+    opts = SolverOptions().with_ip(max_iterations=its[-1])
     refs = {float(m): jw.solve(jw.with_params(spinner, {"mu0": m}), options=opts) for m in MU0 if m > 0.0}
     return opts, refs, its
 
@@ -73,7 +75,9 @@ def test_pool_rows_equal_single_solves(pooled, capped):
     assert {"converged", "infeasible", "max_iterations"} <= seen, seen
     infeasible = [r for r in res.rows if r["status"] == "infeasible"]
     assert len(infeasible) == 1 and infeasible[0]["mu0"] == 1e-8 and infeasible[0]["iterations"] == 0
-    assert "certified" in infeasible[0]["reason"] and "slip:cup1" in infeasible[0]["reason"]
+    # mu0 = 1e-8: the cup slides and twists at rest (the certificate names the worst of those rows)
+    reason = infeasible[0]["reason"]
+    assert "certified" in reason and ("slip:cup1" in reason or "twist:cup1" in reason), reason
     cap_rows = [r for r in res.rows if r["status"] == "max_iterations"]
     assert cap_rows and all(r["iterations"] == opts.ip.max_iterations for r in cap_rows)
     assert all(r["reason"].startswith(f"limit {opts.ip.max_iterations} interior-point iterations") for r in cap_rows)

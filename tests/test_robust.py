@@ -78,12 +78,9 @@ def test_no_false_success_and_every_failure_says_why(results):
 
 
 @pytest.mark.xfail(strict=False, reason=(
-    "measured at N = 12 (seeds 1 and 2, 20 cases each): paper 20 of 20, UR5e 6 of 20 feasible cases stop at the "
-    "200-iteration cap. The barrier phase never solves its first barrier problem: mu stays at ip.mu_init = 3e-5, the "
-    "Newton steps on the slip and torque rows (slack ~1e-2 at low mu0 / tau near the static load) are cut to 1/32 by "
-    "the Armijo backtracking with the damping raised to 1-50, and the terminal residual drifts up (the terminal "
-    "multiplier updates only when a barrier problem is solved). ip.mu_init = 1e-3 or ip.hessian_nodes = 1 converge "
-    "1 of 3 paper cases (as the default does not): not a fix"))
+    "measured at N = 12 (seeds 1 and 2, 20 cases each; docs/benchmarks.md, hard instances): with the slack form and "
+    "its filter line search 6 paper and 2 UR5e cases that Ipopt solves stop at the 200-iteration cap, most within "
+    "1e-4 of Ipopt's t_e (slow final convergence: no second-order correction, no restoration phase)"))
 def test_no_false_failure(results):
     false = [(name, i, jw.Status(int(sol.status)).name, float(ref["t_e"])) for name, i, sol, ref in _rows(results)
              if int(sol.status) != jw.Status.CONVERGED and bool(ref["success"]) and float(ref["max_violation"]) <= 1e-6]

@@ -825,6 +825,33 @@ def corrector(lp: _Loop, p: _StepData, fac, stp):
     return stp, r_n, r_i
 
 
+def _slack_step(p: _StepData, ds, dv, slope):
+    """The slack form's step of the slacks dw = -(r + J d), the longest step length that keeps
+    them above 1 % of their values, and the barrier objective's slope along (d, dw) from the
+    model's slope g^T d; returns (dw_n, dw_i, alpha_max, slope)."""
+    lin, w_n, w_i = p.lin, p.lin.w_n, p.lin.w_i
+    dc_n, dc_i = _linear_change(lin.d, ds, dv)
+    dw_n, dw_i = -(lin.r_n + dc_n), -(lin.r_i + dc_i)
+    a_max = jnp.minimum(_max_step(w_n, dw_n), _max_step(w_i, dw_i))
+    sig_r_n, sig_r_i = p.z.node / w_n * lin.r_n, p.z.interval / w_i * lin.r_i
+    slope = (slope - jnp.sum(sig_r_n * dc_n) - jnp.sum(sig_r_i * dc_i)
+             + p.mu * (jnp.sum(lin.r_n / w_n) + jnp.sum(lin.r_i / w_i)))
+    return dw_n, dw_i, a_max, slope
+
+
+def _filter_test(lp: _Loop, p: _StepData, c_try: Constraints, phi, theta, al, slope):
+    """The slack form's acceptance of a trial (phi, theta) at step length al (``line_search``):
+    (accepted, whether it is an Armijo step, which leaves no filter entry)."""
+    switch = (slope < 0.0) & (al * (-slope) ** SWITCH_S_PHI > SWITCH_DELTA * p.theta0**SWITCH_S_THETA)
+    armijo_step = switch & (p.theta0 <= p.filt.theta_min)
+    armijo = phi <= p.m0 + lp.opts.armijo * al * slope
+    decrease = (theta <= (1.0 - FILTER_GAMMA_THETA) * p.theta0) | (phi <= p.m0 - FILTER_GAMMA_PHI * p.theta0)
+    ok = _filter_accepts(p.filt, theta, phi) & jnp.isfinite(phi) & jnp.where(armijo_step, armijo, decrease)
+    # no row may be violated by more than VIOLATION_CAP (or the iterate's own violation)
+    worst = jnp.maximum(jnp.max(c_try.node), jnp.max(c_try.interval))
+    return ok & (worst <= jnp.maximum(VIOLATION_CAP, p.viol0)), armijo_step
+
+
 def line_search(lp: _Loop, p: _StepData, stp):
     """Step 5c, the line search: the first trial at the fraction to the boundary of the
     linearised slacks (``ip.tau_linear``), then halving until Armijo's condition on the barrier
@@ -844,16 +871,11 @@ def line_search(lp: _Loop, p: _StepData, stp):
     dv = jnp.where(finite, stp.dv, 0.0)
     a_max = jnp.minimum(1.0, 0.3 * lin.te / jnp.maximum(jnp.abs(ds[0, 3 * n]), 1e-300))
     if lp.slacks:
-        dc_n, dc_i = _linear_change(lin.d, ds, dv)
-        dw_n, dw_i = -(lin.r_n + dc_n), -(lin.r_i + dc_i)
-        a_max = jnp.minimum(a_max, jnp.minimum(_max_step(w_n, dw_n), _max_step(w_i, dw_i)))
         # the model's slope g^T d = -d^T H d: a step along which the damped model is not convex
         # is refused (more damping), as an inertia correction would
         descent = finite & (slope < 0.0)
-        # the barrier objective's slope along (d, dw)
-        sig_r_n, sig_r_i = p.z.node / w_n * lin.r_n, p.z.interval / w_i * lin.r_i
-        slope = (slope - jnp.sum(sig_r_n * dc_n) - jnp.sum(sig_r_i * dc_i)
-                 + p.mu * (jnp.sum(lin.r_n / w_n) + jnp.sum(lin.r_i / w_i)))
+        dw_n, dw_i, a_w, slope = _slack_step(p, ds, dv, slope)
+        a_max = jnp.minimum(a_max, a_w)
     else:
         if opts.ip.tau_linear > 0.0:
             # the first trial stops where a linearised slack would fall below
@@ -876,14 +898,7 @@ def line_search(lp: _Loop, p: _StepData, stp):
         wn_try = _reset_slacks(w_n + al * dw_n, c_try.node)
         wi_try = _reset_slacks(w_i + al * dw_i, c_try.interval)
         phi, theta = _slack_measures(scen, s_try, v_try, c_try, wn_try, wi_try, p.lam_t, lp.rho_t, p.mu)
-        switch = (slope < 0.0) & (al * (-slope) ** SWITCH_S_PHI > SWITCH_DELTA * p.theta0**SWITCH_S_THETA)
-        armijo_step = switch & (p.theta0 <= p.filt.theta_min)
-        armijo = phi <= p.m0 + opts.armijo * al * slope
-        decrease = (theta <= (1.0 - FILTER_GAMMA_THETA) * p.theta0) | (phi <= p.m0 - FILTER_GAMMA_PHI * p.theta0)
-        ok = _filter_accepts(p.filt, theta, phi) & jnp.isfinite(phi) & jnp.where(armijo_step, armijo, decrease)
-        # no row may be violated by more than VIOLATION_CAP (or the iterate's own violation)
-        worst = jnp.maximum(jnp.max(c_try.node), jnp.max(c_try.interval))
-        ok = ok & (worst <= jnp.maximum(VIOLATION_CAP, p.viol0))
+        ok, armijo_step = _filter_test(lp, p, c_try, phi, theta, al, slope)
         return ok, c_try, wn_try, wi_try, armijo_step
 
     # sequential backtracking (most iterations take the first or second trial; a

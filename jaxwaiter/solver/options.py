@@ -12,6 +12,8 @@ from __future__ import annotations
 import dataclasses
 import enum
 
+import numpy as np
+
 
 class _Choice(str, enum.Enum):
     """A named choice that prints and compares as its value ('ip', 'exact', ...)."""
@@ -123,6 +125,9 @@ class InteriorPointOptions:
                 f"InteriorPointOptions.hessian_nodes = {self.hessian_nodes!r} is invalid: the fraction of the nodes whose "
                 f"Newton-Euler curvature enters the Newton step, in (0, 1] (1 = every node)"
             )
+        if self.slacks is not None and not isinstance(self.slacks, (bool, np.bool_)):
+            raise ValueError(f"InteriorPointOptions.slacks = {self.slacks!r} is invalid: True (slack form), False (strictly "
+                             f"feasible form) or None (the slack form unless the stage dynamics are nonlinear)")
         if int(self.max_iterations) < 0:
             raise ValueError(f"InteriorPointOptions.max_iterations = {self.max_iterations!r} is invalid: an integer >= 0")
 
