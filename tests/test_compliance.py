@@ -205,6 +205,21 @@ def test_cli_verify_replays_the_compliance_aware_plan_on_the_flexible_arm(spinne
     assert "--rigid-arm" in capsys.readouterr().err
 
 
+def _two_joint_compliant_arm(tmp_path, substeps: int):
+    """A two-joint arm with two cups and flexible joints (the curvature tests' scene)."""
+    from test_scenario import TWO_JOINT_URDF
+
+    (tmp_path / "arm.urdf").write_text(TWO_JOINT_URDF.format(name="arm"))
+    cup = {"mass": 0.3, "footprint_radius": 0.03, "mu0": 0.5, "height": 0.08}
+    return scenario_from_dict({
+        "robot": {"file": str(tmp_path / "arm.urdf"), "ee_link": "tool", "limits": {"qddd_max": [40.0, 40.0]}},
+        "tray": {"extent": [-0.15, 0.15, -0.15, 0.15]},
+        "cups": [{**cup, "position": [0.05, 0.02]}, {**cup, "position": [-0.06, -0.04], "mass": 0.2}],
+        "start": {"q": [0.0, 0.0]}, "goal": {"q": [1.0, 0.1]}, "ocp": {"N": 4, "k": 0.0},
+        "compliance": {"stiffness": [300.0, 200.0], "damping": [1.0, 0.5], "residual_acc_max": 0.5, "substeps": substeps},
+    }, base_dir=str(tmp_path))
+
+
 def test_structured_link_row_hessian_equals_autodiff_of_the_node_rows(tmp_path):
     """``compliance.node_derivatives`` (the link-side cup rows through the inverse dynamics,
     affine in the link acceleration, with the forward dynamics implicit) against plain
@@ -212,20 +227,10 @@ def test_structured_link_row_hessian_equals_autodiff_of_the_node_rows(tmp_path):
     matrix and the gravity torques depend on the pose) with two cups, at random states with
     deflections, at the goal node (the residual row live) and before it; any missing or
     wrongly signed term of the chain rule shows up here."""
-    from test_scenario import TWO_JOINT_URDF
-
     from jaxwaiter._xla import jit as jw_jit
     from jaxwaiter.solver.ip import _value_jac_whess
 
-    (tmp_path / "arm.urdf").write_text(TWO_JOINT_URDF.format(name="arm"))
-    cup = {"mass": 0.3, "footprint_radius": 0.03, "mu0": 0.5, "height": 0.08}
-    scen = scenario_from_dict({
-        "robot": {"file": str(tmp_path / "arm.urdf"), "ee_link": "tool", "limits": {"qddd_max": [40.0, 40.0]}},
-        "tray": {"extent": [-0.15, 0.15, -0.15, 0.15]},
-        "cups": [{**cup, "position": [0.05, 0.02]}, {**cup, "position": [-0.06, -0.04], "mass": 0.2}],
-        "start": {"q": [0.0, 0.0]}, "goal": {"q": [1.0, 0.1]}, "ocp": {"N": 4, "k": 0.0},
-        "compliance": {"stiffness": [300.0, 200.0], "damping": [1.0, 0.5], "residual_acc_max": 0.5, "substeps": 4},
-    }, base_dir=str(tmp_path))
+    scen = _two_joint_compliant_arm(tmp_path, substeps=4)
     dyn = C.compliant_dynamics(scen)
     assert dyn.node_derivatives is C.node_derivatives
     n, rng = 2, np.random.default_rng(11)
@@ -248,19 +253,9 @@ def test_structured_step_curvature_equals_autodiff_of_the_step(tmp_path):
     second order) against plain forward-over-reverse autodiff of the whole step
     (``solver.dynamics.curvature`` with ``step_curvature = None``): the two-joint arm with two
     cups, at random states with deflections and random costates."""
-    from test_scenario import TWO_JOINT_URDF
-
     from jaxwaiter._xla import jit as jw_jit
 
-    (tmp_path / "arm.urdf").write_text(TWO_JOINT_URDF.format(name="arm"))
-    cup = {"mass": 0.3, "footprint_radius": 0.03, "mu0": 0.5, "height": 0.08}
-    scen = scenario_from_dict({
-        "robot": {"file": str(tmp_path / "arm.urdf"), "ee_link": "tool", "limits": {"qddd_max": [40.0, 40.0]}},
-        "tray": {"extent": [-0.15, 0.15, -0.15, 0.15]},
-        "cups": [{**cup, "position": [0.05, 0.02]}, {**cup, "position": [-0.06, -0.04], "mass": 0.2}],
-        "start": {"q": [0.0, 0.0]}, "goal": {"q": [1.0, 0.1]}, "ocp": {"N": 4, "k": 0.0},
-        "compliance": {"stiffness": [300.0, 200.0], "damping": [1.0, 0.5], "residual_acc_max": 0.5, "substeps": 3},
-    }, base_dir=str(tmp_path))
+    scen = _two_joint_compliant_arm(tmp_path, substeps=3)
     dyn = C.compliant_dynamics(scen)
     assert dyn.step_curvature is C.step_curvature
     plain = replace(dyn, step_curvature=None)
