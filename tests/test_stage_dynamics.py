@@ -98,7 +98,9 @@ def swing(spinner):
 def test_integrator_as_a_general_step_reproduces_the_linear_path(spinner):
     g = jax.jit(initial_guess)(spinner)
     lam0 = zero_multipliers(spinner, g.s, g.v)
-    opts = SolverOptions()
+    # one form of the rows for both (by default the problem's own dynamics take the slack form,
+    # nonlinear stage dynamics the strictly feasible one)
+    opts = SolverOptions().with_ip(slacks=False)
     lin = _solve(spinner, dy.LINEAR, g.s, g.v, lam0, opts)
     gen = _solve(spinner, dy.Nonlinear(step=_integrator_step), g.s, g.v, lam0, opts)
     assert Status(int(lin.status)) == Status.CONVERGED and Status(int(gen.status)) == Status.CONVERGED
