@@ -107,13 +107,13 @@ def contact_margins(wrench_tray, cups: Cup, eps: float = 1e-6, slip_twist_coupli
     fs = cups.mass * G_REF
     ms = fs * cups.footprint_radius
     lift = -f_z / fs
-    slip = (_smooth_norm(f_t, eps * fs) + slip_twist_coupling * _smooth_norm(m_z, eps * ms) / (TWIST_FACTOR * cups.footprint_radius)
-            - cups.mu0 * f_z) / fs
+    sliding = _smooth_norm(f_t, eps * fs) - cups.mu0 * f_z  # |f_t| - mu0 f_z
+    per_twist = slip_twist_coupling / (TWIST_FACTOR * cups.footprint_radius)
+    slip = (sliding + per_twist * _smooth_norm(m_z, eps * ms)) / fs
     tip = (_smooth_norm(m_t, eps * ms) - cups.footprint_radius * f_z) / ms
     twist = (_smooth_norm(m_z, eps * ms) - TWIST_FACTOR * cups.mu0 * cups.footprint_radius * f_z) / ms
-    turn = slip_twist_coupling * m_z[..., 0] / (TWIST_FACTOR * cups.footprint_radius)
-    base = _smooth_norm(f_t, eps * fs) - cups.mu0 * f_z
-    sides = jnp.stack([(base + turn) / fs, (base - turn) / fs], axis=-1)
+    turn = per_twist * m_z[..., 0]
+    sides = jnp.stack([(sliding + turn) / fs, (sliding - turn) / fs], axis=-1)
     return ContactMargins(lift, slip, tip, twist, sides)
 
 

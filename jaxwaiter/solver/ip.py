@@ -344,8 +344,13 @@ def _slack_measures(scen: Scenario, s, v, c: Constraints, w_n, w_i, lam_t, rho_t
     safe_n, safe_i = jnp.where(w_n > 0.0, w_n, 1.0), jnp.where(w_i > 0.0, w_i, 1.0)
     val = objective(scen, s, v) - mu * (jnp.sum(jnp.log(safe_n)) + jnp.sum(jnp.log(safe_i)))
     val = val + jnp.sum(lam_t * c.terminal) + 0.5 * rho_t * jnp.sum(c.terminal * c.terminal)
-    theta = jnp.sum(jnp.abs(c.node + w_n)) + jnp.sum(jnp.abs(c.interval + w_i))
+    theta = _residual(c, w_n, w_i)
     return jnp.where(ok & jnp.isfinite(val), val, jnp.inf), jnp.where(jnp.isfinite(theta), theta, jnp.inf)
+
+
+def _residual(c: Constraints, w_n, w_i):
+    """theta = sum |c + w|: the rows' residual against their slacks (0 where w = -c)."""
+    return jnp.sum(jnp.abs(c.node + w_n)) + jnp.sum(jnp.abs(c.interval + w_i))
 
 
 class Filter(NamedTuple):
@@ -571,8 +576,7 @@ def ip_start(scen: Scenario, s0, v0, lam0: Multipliers, rho0, opts: SolverOption
         done=~interior, stall=jnp.zeros((), jnp.int32), still=jnp.zeros((), jnp.int32),
     )
     st0 = st0._replace(status=jnp.where(interior, st0.status, int(Status.INFEASIBLE)).astype(jnp.int32))
-    theta0 = jnp.sum(jnp.abs(c0.node + w0n)) + jnp.sum(jnp.abs(c0.interval + w0i))
-    scale = jnp.maximum(1.0, theta0)
+    scale = jnp.maximum(1.0, _residual(c0, w0n, w0i))
     filt = _empty_filter(FILTER_THETA_MAX * scale, FILTER_THETA_MIN * scale, dtype)
     return IPCarry(st0, mu0, st0, Slacks(w0n, w0i), filt)
 
