@@ -22,6 +22,7 @@ from __future__ import annotations
 import collections
 import gc
 import os
+import threading
 import time
 from typing import Any, Callable
 
@@ -76,6 +77,7 @@ class _Entry:
 
 
 _PROGRAMS: collections.OrderedDict[Any, _Entry] = collections.OrderedDict()
+_LOCK = threading.RLock()
 _STATS = {"compiles": 0, "dropped": 0, "largest": 0}
 
 
@@ -121,24 +123,29 @@ def release() -> None:
 
 def lookup(key) -> Any | None:
     """The program held under ``key`` (marked as used last), or None."""
-    entry = _PROGRAMS.get(key)
-    if entry is None:
-        return None
-    _PROGRAMS.move_to_end(key)
-    return entry.value
+    with _LOCK:
+        entry = _PROGRAMS.get(key)
+        if entry is None:
+            return None
+        _PROGRAMS.move_to_end(key)
+        return entry.value
 
 
 def build(key, make: Callable[[], Any]) -> Any:
     """Make room, then ``make()`` the program (compile or load it), hold it under ``key`` with
-    the mappings its making added, and return it."""
-    make_room()
+    the mappings its making added, and return it. Safe from two threads (a program compiled in
+    the background): the cache's own steps hold a lock, the compile does not (its mappings
+    then count those of a compile running beside it too)."""
+    with _LOCK:
+        make_room()
     before = map_count()
     value = make()
     after = map_count()
     maps = (after - before) if before is not None and after is not None else 0
-    _PROGRAMS[key] = _Entry(value, maps)
-    _STATS["compiles"] += 1
-    _STATS["largest"] = max(_STATS["largest"], maps)
+    with _LOCK:
+        _PROGRAMS[key] = _Entry(value, maps)
+        _STATS["compiles"] += 1
+        _STATS["largest"] = max(_STATS["largest"], maps)
     return value
 
 

@@ -14,7 +14,7 @@ from test_verification import one_joint_scenario
 import jaxwaiter as jw
 from dataclasses import replace
 from jaxwaiter.dynamics.inverse_dynamics import rigid_body_torques
-from jaxwaiter.dynamics.newton_euler import rnea_with_cups
+from jaxwaiter.dynamics.newton_euler import rnea_with_cups, weighted_hessian
 
 
 def _reference(robot, cups, q, qd, qdd):
@@ -62,6 +62,12 @@ def test_component_newton_euler_derivatives_equal_the_array_routines():
     h_new = jax.hessian(lambda pp: jnp.dot(w, new(pp)))(p)
     h_old = jax.hessian(lambda pp: jnp.dot(w, old(pp)))(p)
     np.testing.assert_allclose(h_new, h_old, rtol=1e-10, atol=1e-9)
+    # the solver's curvature: central differences of the exact gradient (weighted_hessian),
+    # against autodiff of the array routines; a wrong block, step or sign shows up far above 1e-8
+    h_fd = weighted_hessian(new, p, w, n)
+    scale = float(jnp.max(jnp.abs(h_old)))
+    np.testing.assert_allclose(h_fd, h_old, rtol=0.0, atol=1e-8 * scale)
+    assert float(jnp.max(jnp.abs(h_old[2 * n :, 2 * n :]))) == 0.0  # affine in qdd: the block left zero is zero
 
 
 def test_slide_joint_and_offset_hinge(tmp_path):

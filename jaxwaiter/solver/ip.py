@@ -120,6 +120,8 @@ VIOLATION_CAP = 1e-2
 the iterate does."""
 SWITCH_S_THETA, SWITCH_S_PHI, SWITCH_DELTA = 1.1, 2.3, 1.0
 """The switching condition: alpha (-slope)^s_phi > delta theta^s_theta alpha^s_phi."""
+DAMPING_DECREASE = 3.0
+"""The damping of the next iteration after a step accepted at its first damping: this much lower."""
 FRACTION_TO_BOUNDARY = 0.99
 """A step keeps every slack -c and every dual z above 1 - this of its value."""
 KAPPA_SIGMA = 1e10
@@ -155,8 +157,8 @@ def node_derivatives(scen: Scenario, x, z):
     """(c, J, Hessian of z^T c) of the node constraints at node state x [ns], exploiting that
     the torques and cup wrenches Y = [tau, wrench] are linear in qdd (Newton-Euler: M(q) qdd +
     h(q, qd); friction depends on qd only): the Hessian of ybar^T Y in p = (q, qd, qdd) has zero
-    (qd, qdd) and (qdd, qdd) blocks, so forward-over-reverse needs 2n tangents instead of 3n + 1,
-    and the cheap rest (limits, contact margins) is differentiated separately. The chain rule
+    (qd, qdd) and (qdd, qdd) blocks, so it needs derivatives along q and qd only (central
+    differences of the exact gradient, ``newton_euler.weighted_hessian``), and the cheap rest (limits, contact margins) is differentiated separately. The chain rule
     through p(x) = (q, q' / t_e, q'' / t_e^2):
 
         grad^2 (z^T c) = T^T H_u T + P^T H_p P + grad^2 (g_p^T p(x)),   T = [I; J_Y P]
@@ -203,8 +205,8 @@ def _newton_euler_outputs(scen: Scenario, p):
 
 
 def _newton_euler_hessian(scen: Scenario, p, ybar):
-    """H_p [3n, 3n]: the Hessian of ybar^T Y in p = (q, qd, qdd), from 2n forward-over-reverse
-    tangents along q and qd (Y is linear in qdd)."""
+    """H_p [3n, 3n]: the Hessian of ybar^T Y in p = (q, qd, qdd), from differences of the exact
+    gradient along q and qd (Y is linear in qdd; ``newton_euler.weighted_hessian``)."""
     return weighted_hessian(lambda pp: _newton_euler_outputs(scen, pp), p, ybar, scen.robot.n_joints)
 
 
@@ -1007,7 +1009,7 @@ def update_damping(lp: _Loop, step: _Step):
     step was found (``damped_step``), lowered after every step accepted at the first damping
     (short steps come from the boundary, not the model)."""
     acc, k, reg = step.accepted, step.tries, step.reg
-    reg_new = jnp.where(acc & (k <= 1), reg / 3.0, jnp.where(acc, reg, reg * 10.0))
+    reg_new = jnp.where(acc & (k <= 1), reg / DAMPING_DECREASE, jnp.where(acc, reg, reg * 10.0))
     return jnp.clip(reg_new, lp.opts.ip.reg_min, 1e12)
 
 

@@ -17,11 +17,13 @@ never stores them in its persistent cache.
 
 from __future__ import annotations
 
+import concurrent.futures
 import dataclasses
 import hashlib
 import os
 import pickle
 import threading
+import time
 from typing import Callable
 
 import jax
@@ -37,6 +39,11 @@ _SOURCE_DIGEST: list[str] = []
 _CACHE_EVENTS = {"hits": 0, "misses": 0}
 _LISTENING: list[bool] = []
 _LOCK = threading.Lock()
+_PENDING: dict = {}
+"""Programs ``prefetch`` is making: key -> (future of (program, seconds, note), 'loading' or
+'compiling')."""
+_POOL: list = []
+"""The one background thread that makes them (created on first use)."""
 FORMAT = 1
 """Version of the on-disk program format (part of the key)."""
 
@@ -129,25 +136,65 @@ def _write(path: str, blob: bytes, out_tree) -> None:
     os.replace(tmp, path)
 
 
+def _program_key(name: str, args, static: tuple):
+    leaves, tree = jax.tree_util.tree_flatten(args)
+    return ("program", name, tree, _avals(leaves), static), leaves, tree
+
+
 def compiled(name: str, fn: Callable, static: tuple, *args, cache_dir: str | None = None, label: str | None = None,
              show: bool = False, cacheable: bool = True):
     """``fn(*args, *static)`` compiled for the structure of ``args``; returns (program, seconds).
 
     ``cache_dir``: the persistent cache's directory (None or 'off': levels 1 only); ``label``:
     the program's name in progress output; ``show``: print the phases (``progress``);
-    ``cacheable``: False for programs with host callbacks (compiled directly, never stored)."""
-    leaves, tree = jax.tree_util.tree_flatten(args)
-    avals = _avals(leaves)
-    key = ("program", name, tree, avals, static)
+    ``cacheable``: False for programs with host callbacks (compiled directly, never stored).
+    Where ``prefetch`` started the same program in the background, waits for it instead."""
+    key, leaves, tree = _program_key(name, args, static)
+    with _LOCK:
+        pending = _PENDING.pop(key, None)
+    if pending is not None:  # made in the background (its phase is recorded there): wait for it
+        future, verb = pending
+        t0 = time.perf_counter()
+        prog, seconds, note = future.result()
+        progress.update(f"{verb} {label or name}: {seconds:.1f} s ({note})", show=show)
+        return prog, time.perf_counter() - t0
     held = _cache.lookup(key)
     if held is not None:
         return held, 0.0
-    label = label or name
+    prog, seconds, _ = _compile_now(name, fn, static, key, leaves, tree, args, cache_dir, label or name, show, cacheable)
+    return prog, seconds
+
+
+def prefetch(name: str, fn: Callable, static: tuple, *args, cache_dir: str | None = None, cacheable: bool = True) -> None:
+    """Start compiling (or loading) the program ``compiled`` would make for these arguments in a
+    background thread: XLA compiles outside Python's lock, so a program needed later (the
+    post-processing) compiles while this thread compiles and runs the next one. A later
+    ``compiled`` call of the same program waits for it; its phases are not shown."""
+    key, leaves, tree = _program_key(name, args, static)
+    with _LOCK:
+        if key in _PENDING or _cache.lookup(key) is not None:
+            return
+        if not _POOL:
+            _POOL.append(concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="jaxwaiter-compile"))
+        stored = (cacheable and cache_dir not in (None, "off")
+                  and os.path.exists(_store_path(cache_dir, name, tree, leaves, static)))
+        future = _POOL[0].submit(_compile_now, name, fn, static, key, leaves, tree, args, cache_dir, name, False, cacheable)
+        _PENDING[key] = (future, "loading" if stored else "compiling")
+
+
+def _store_path(cache_dir: str, name: str, tree, leaves, static: tuple) -> str:
+    """The program store's file of a program."""
+    return os.path.join(cache_dir, "jaxwaiter-programs", f"{name}-{disk_key(name, tree, _avals(leaves), static)}.jaxprog")
+
+
+def _compile_now(name, fn, static, key, leaves, tree, args, cache_dir, label, show, cacheable):
+    """(program, seconds, note) of ``compiled``: traced or read from the program store, then
+    compiled or loaded from the persistent cache."""
     total = 0.0
     _listen()
     exportable = cacheable and cache_dir not in (None, "off")
     if exportable:
-        path = os.path.join(cache_dir, "jaxwaiter-programs", f"{name}-{disk_key(name, tree, avals, static)}.jaxprog")
+        path = _store_path(cache_dir, name, tree, leaves, static)
         found = _read(path) if os.path.exists(path) else None
         if found is None:
             with progress.phase(f"tracing {label}", kind="trace", show=show) as ph:
@@ -165,7 +212,7 @@ def compiled(name: str, fn: Callable, static: tuple, *args, cache_dir: str | Non
             hits0, misses0 = _CACHE_EVENTS["hits"], _CACHE_EVENTS["misses"]
             prog = _cache.build(key, lambda: Program(xla_jit(lambda *a: fn(*a, *static)).lower(*args).compile()))
             ph.note = "from the cache" if _CACHE_EVENTS["hits"] > hits0 and _CACHE_EVENTS["misses"] == misses0 else "compiled"
-        return prog, total + ph.seconds
+        return prog, total + ph.seconds, ph.note
     with progress.phase(f"{'loading' if found is not None else 'compiling'} {label}", kind="compile", show=show) as ph:
         hits0, misses0 = _CACHE_EVENTS["hits"], _CACHE_EVENTS["misses"]
         exported = jax.export.deserialize(bytearray(blob))
@@ -174,7 +221,7 @@ def compiled(name: str, fn: Callable, static: tuple, *args, cache_dir: str | Non
         hit = _CACHE_EVENTS["hits"] > hits0 and _CACHE_EVENTS["misses"] == misses0
         ph.note = "from the cache" if hit else "compiled"
     total += ph.seconds
-    return prog, total
+    return prog, total, ph.note
 
 _CACHE_SET = False
 
@@ -206,6 +253,11 @@ def program_options(opts: SolverOptions) -> SolverOptions:
     return dataclasses.replace(opts, verbose=0) if opts.verbose < 2 else opts
 
 
+def prefetch_cached(name: str, fn, static: tuple, *args, cacheable: bool = True) -> None:
+    """``prefetch`` with the persistent cache's directory (``enable_persistent_cache``)."""
+    prefetch(name, fn, static, *args, cache_dir=enable_persistent_cache(), cacheable=cacheable)
+
+
 def cached(name: str, fn, static: tuple, *args, show: bool = False, cacheable: bool = True):
     """``compiled`` with the persistent cache's directory (``enable_persistent_cache``) and the
     progress label of the solver's programs; returns (program, compile seconds)."""
@@ -213,4 +265,4 @@ def cached(name: str, fn, static: tuple, *args, show: bool = False, cacheable: b
                     show=show, cacheable=cacheable)
 
 
-__all__ = ["FORMAT", "Program", "compiled", "disk_key", "source_digest"]
+__all__ = ["FORMAT", "Program", "compiled", "disk_key", "prefetch", "prefetch_cached", "source_digest"]

@@ -42,7 +42,7 @@ from .dynamics import Linear
 from .functional import solution, solve_jax
 from .options import SolverOptions
 from .postprocess import postprocess
-from .programs import cached, enable_persistent_cache, program_options
+from .programs import cached, enable_persistent_cache, prefetch_cached, program_options
 from .reason import FALLBACK, report, with_note
 from .solution import Solution
 from .staged import refuse_traced, solve_staged
@@ -85,6 +85,9 @@ class _HostRun:
         t0 = time.perf_counter()
         carry = start_exe(scen, *w)
         self.solve_time += time.perf_counter() - t0
+        # the post-processing compiles in the background while the iterations compile and run:
+        # its argument has the structure of the start's result
+        self.prefetch_post(driver.result(jax.tree_util.tree_map(np.asarray, carry), self.opts, np))
         stop = np.asarray(driver.max_iterations(self.opts), np.int32)
         steps_exe, ct2 = cached("steps", driver.iterations, (self.popts,), scen, carry, stop, show=self.show,
                                 cacheable=self.cacheable)
@@ -94,6 +97,10 @@ class _HostRun:
         self.solve_time += time.perf_counter() - t0
         st = driver.result(jax.tree_util.tree_map(np.asarray, carry), self.opts, np)
         return jax.tree_util.tree_map(jnp.asarray, st)
+
+    def prefetch_post(self, st: SolverState) -> None:
+        """Start the program ``post`` for states of the structure of ``st`` in the background."""
+        prefetch_cached("post", postprocess, (self.opts.fine_factor,), self.scen, jax.tree_util.tree_map(jnp.asarray, st))
 
     def post(self, st: SolverState) -> dict:
         """``postprocess.postprocess`` (the program ``post``)."""
