@@ -182,6 +182,25 @@ def prefetch(name: str, fn: Callable, static: tuple, *args, cache_dir: str | Non
         _PENDING[key] = (future, "loading" if stored else "compiling")
 
 
+def stored_outputs(name: str, static: tuple, *args, cache_dir: str | None = None):
+    """The output structure (``jax.ShapeDtypeStruct`` leaves) of the stored program ``name`` for
+    these arguments, read from the program store without compiling it; None where it is not
+    stored. Lets a caller prefetch the program that takes these outputs before they exist."""
+    if cache_dir in (None, "off"):
+        return None
+    _, leaves, tree = _program_key(name, args, static)
+    path = _store_path(cache_dir, name, tree, leaves, static)
+    found = _read(path) if os.path.exists(path) else None
+    if found is None:
+        return None
+    exported = jax.export.deserialize(bytearray(found[0]))
+    # placed like the outputs the program will return (committed to the default device): the
+    # prefetched program then lowers, and hits the persistent cache, as the real call's does
+    device = jax.sharding.SingleDeviceSharding(jax.devices()[0])
+    outs = [jax.ShapeDtypeStruct(a.shape, a.dtype, weak_type=a.weak_type, sharding=device) for a in exported.out_avals]
+    return jax.tree_util.tree_unflatten(found[1], outs)
+
+
 def _store_path(cache_dir: str, name: str, tree, leaves, static: tuple) -> str:
     """The program store's file of a program."""
     return os.path.join(cache_dir, "jaxwaiter-programs", f"{name}-{disk_key(name, tree, _avals(leaves), static)}.jaxprog")
@@ -258,6 +277,11 @@ def prefetch_cached(name: str, fn, static: tuple, *args, cacheable: bool = True)
     prefetch(name, fn, static, *args, cache_dir=enable_persistent_cache(), cacheable=cacheable)
 
 
+def stored_outputs_cached(name: str, static: tuple, *args):
+    """``stored_outputs`` in the persistent cache's directory (``enable_persistent_cache``)."""
+    return stored_outputs(name, static, *args, cache_dir=enable_persistent_cache())
+
+
 def cached(name: str, fn, static: tuple, *args, show: bool = False, cacheable: bool = True):
     """``compiled`` with the persistent cache's directory (``enable_persistent_cache``) and the
     progress label of the solver's programs; returns (program, compile seconds)."""
@@ -265,4 +289,5 @@ def cached(name: str, fn, static: tuple, *args, show: bool = False, cacheable: b
                     show=show, cacheable=cacheable)
 
 
-__all__ = ["FORMAT", "Program", "compiled", "disk_key", "prefetch", "prefetch_cached", "source_digest"]
+__all__ = ["FORMAT", "Program", "compiled", "disk_key", "prefetch", "prefetch_cached", "source_digest", "stored_outputs",
+           "stored_outputs_cached"]

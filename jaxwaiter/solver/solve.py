@@ -42,7 +42,7 @@ from .dynamics import Linear
 from .functional import solution, solve_jax
 from .options import SolverOptions
 from .postprocess import postprocess
-from .programs import cached, enable_persistent_cache, prefetch_cached, program_options
+from .programs import cached, enable_persistent_cache, prefetch_cached, program_options, stored_outputs_cached
 from .reason import FALLBACK, report, with_note
 from .solution import Solution
 from .staged import refuse_traced, solve_staged
@@ -81,6 +81,13 @@ class _HostRun:
         if not bool(start.check.feasible):
             return no_start_state(start)
         scen, w = self.scen, start.warm
+        if self.cacheable:
+            # where the start program is stored, its output structure is known before it runs:
+            # the iteration program loads in the background meanwhile
+            carry_like = stored_outputs_cached("start", (self.popts,), scen, *w)
+            if carry_like is not None:
+                prefetch_cached("steps", driver.iterations, (self.popts,), scen, carry_like,
+                                np.asarray(driver.max_iterations(self.opts), np.int32))
         start_exe, ct = cached("start", driver.start, (self.popts,), scen, *w, show=self.show, cacheable=self.cacheable)
         t0 = time.perf_counter()
         carry = start_exe(scen, *w)
