@@ -62,11 +62,11 @@ def test_component_newton_euler_derivatives_equal_the_array_routines():
     h_new = jax.hessian(lambda pp: jnp.dot(w, new(pp)))(p)
     h_old = jax.hessian(lambda pp: jnp.dot(w, old(pp)))(p)
     np.testing.assert_allclose(h_new, h_old, rtol=1e-10, atol=1e-9)
-    # the solver's curvature: the complex step on the exact gradient (weighted_hessian), against
-    # autodiff of the array routines; a wrong block, step, sign or conjugate shows up far above 1e-10
+    # the solver's curvature: central differences of the exact gradient (weighted_hessian),
+    # against autodiff of the array routines; a wrong block, step or sign shows up far above 1e-8
     h_fd = weighted_hessian(new, p, w, n)
     scale = float(jnp.max(jnp.abs(h_old)))
-    np.testing.assert_allclose(h_fd, h_old, rtol=0.0, atol=1e-10 * scale)
+    np.testing.assert_allclose(h_fd, h_old, rtol=0.0, atol=1e-8 * scale)
     assert float(jnp.max(jnp.abs(h_old[2 * n :, 2 * n :]))) == 0.0  # affine in qdd: the block left zero is zero
 
 

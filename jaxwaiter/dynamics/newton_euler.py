@@ -228,35 +228,30 @@ def rnea_with_cups(robot: Robot, cups: Cup | None, q, qd, qdd, base_acc=None):
     return tau, wrench
 
 
-COMPLEX_STEP = 1e-30
-"""Imaginary step of ``weighted_hessian``'s complex-step differentiation (any tiny step: there
-is no subtraction, so no round-off from it)."""
+DIFFERENCE_STEP = 1e-7
+"""Relative step of ``weighted_hessian``'s central differences: h_i = this (1 + |p_i|)."""
 
 
 def weighted_hessian(y_fun, p, ybar, n: int):
     """[3n, 3n] the Hessian of ybar^T Y(p) in p = (q, qd, qdd) for outputs Y of the inverse
-    dynamics (torques, cup wrenches: affine in qdd, so the (qdd, qdd) block is zero), by the
-    complex step on the exact gradient g(p) = J_Y(p)^T ybar (one reverse-mode pass): Y is built
-    of sums, products, sine and cosine, so g extends analytically to complex p and column j of
-    the Hessian is Im g(p + i h e_j) / h, exact to round-off for a tiny h (no difference is
-    taken), along q and qd: 2n complex gradients at once. Against the autodiff Hessian on 76
-    random states of the paper robot: median 1e-14, worst 2e-12 of each state's largest entry,
-    at 40 % of its compile time (tests/test_newton_euler.py). ``y_fun`` must be such a function
-    (no abs, max, where or comparisons on p)."""
+    dynamics (torques, cup wrenches: affine in qdd, so the (qdd, qdd) block is zero), by central
+    differences of the exact gradient along q and qd: column j is (g(p + h_j e_j) - g(p - h_j
+    e_j)) / (2 h_j) with g = grad(ybar^T Y), 4n gradients (reverse mode) at once. Against the
+    autodiff Hessian on 76 random states of the paper robot: median 1.4e-9, worst 5e-8 of each
+    state's largest entry (tests/test_newton_euler.py), at a fifth of its compile time and less
+    run time than forward-over-reverse tangents. Exact alternatives measured and not used:
+    fourth-order differences and the complex step, each about 15 ms more per solver iteration."""
+    gfun = jax.grad(lambda pp: jnp.dot(ybar, y_fun(pp)))
     m = 2 * n
-    cdtype = jnp.result_type(p.dtype, jnp.complex64)
-
-    def gfun(pc):
-        _, pull = jax.vjp(y_fun, pc)
-        return pull(ybar.astype(cdtype))[0]
-
-    e = (1j * COMPLEX_STEP) * jnp.eye(3 * n, dtype=cdtype)[:m]
-    cols = jnp.imag(jax.vmap(gfun)(p.astype(cdtype)[None, :] + e)) / COMPLEX_STEP  # [m, 3n]: d g / d p_j, j < 2n
-    cols = cols.astype(p.dtype)
+    h = DIFFERENCE_STEP * (1.0 + jnp.abs(p[:m]))
+    h = (p[:m] + h) - p[:m]  # a step the floating-point numbers represent exactly
+    e = jnp.eye(3 * n, dtype=p.dtype)[:m] * h[:, None]
+    g = jax.vmap(gfun)(jnp.concatenate([p[None, :] + e, p[None, :] - e]))  # [2m, 3n]
+    cols = (g[:m] - g[m:]) / (2.0 * h[:, None])  # [m, 3n]: d g / d p_j for j < 2n
     hqq = cols[:, :m]
     hqq = 0.5 * (hqq + hqq.T)
     return (jnp.zeros((3 * n, 3 * n), p.dtype).at[:m, :m].set(hqq).at[m:, :m].set(cols[:, m:].T)
             .at[:m, m:].set(cols[:, m:]))
 
 
-__all__ = ["COMPLEX_STEP", "rnea_with_cups", "weighted_hessian"]
+__all__ = ["DIFFERENCE_STEP", "rnea_with_cups", "weighted_hessian"]

@@ -157,8 +157,8 @@ def node_derivatives(scen: Scenario, x, z):
     """(c, J, Hessian of z^T c) of the node constraints at node state x [ns], exploiting that
     the torques and cup wrenches Y = [tau, wrench] are linear in qdd (Newton-Euler: M(q) qdd +
     h(q, qd); friction depends on qd only): the Hessian of ybar^T Y in p = (q, qd, qdd) has zero
-    (qd, qdd) and (qdd, qdd) blocks, so it needs derivatives along q and qd only (the complex
-    step on the exact gradient, ``newton_euler.weighted_hessian``), and the cheap rest (limits, contact margins) is differentiated separately. The chain rule
+    (qd, qdd) and (qdd, qdd) blocks, so it needs derivatives along q and qd only (central
+    differences of the exact gradient, ``newton_euler.weighted_hessian``), and the cheap rest (limits, contact margins) is differentiated separately. The chain rule
     through p(x) = (q, q' / t_e, q'' / t_e^2):
 
         grad^2 (z^T c) = T^T H_u T + P^T H_p P + grad^2 (g_p^T p(x)),   T = [I; J_Y P]
@@ -205,7 +205,7 @@ def _newton_euler_outputs(scen: Scenario, p):
 
 
 def _newton_euler_hessian(scen: Scenario, p, ybar):
-    """H_p [3n, 3n]: the Hessian of ybar^T Y in p = (q, qd, qdd), from the complex step on the exact
+    """H_p [3n, 3n]: the Hessian of ybar^T Y in p = (q, qd, qdd), from differences of the exact
     gradient along q and qd (Y is linear in qdd; ``newton_euler.weighted_hessian``)."""
     return weighted_hessian(lambda pp: _newton_euler_outputs(scen, pp), p, ybar, scen.robot.n_joints)
 
