@@ -349,7 +349,8 @@ def node_derivatives(s, z, p: FlexParams):
         X^T (J_W^T H_m J_W + H_x) X + grad^2_s (g_ab^T (a, b)(s) + lambda^T u(s)),
 
     H_m the Hessian of z^T m in W, H_x that of ybar^T Y in x (``newton_euler.weighted_hessian``:
-    central differences of the exact gradient along q and qd, its (qdd, qdd) block zero), g_ab = J_Y^T ybar in (a, b).
+    central differences of the exact gradient along q and qd, its (qdd, qdd) block zero),
+    g_ab = J_Y^T ybar in (a, b).
     The inverse dynamics is differentiated once forward (3n tangents) and once to second order
     (2n), where autodiff of ``node_rows`` takes 5n + 2 forward-over-reverse tangents through
     the mass matrix, its solve and the inverse dynamics. The residual row by autodiff (no

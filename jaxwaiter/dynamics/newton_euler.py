@@ -238,8 +238,8 @@ def weighted_hessian(y_fun, p, ybar, n: int):
     differences of the exact gradient along q and qd: column j is (g(p + h_j e_j) - g(p - h_j
     e_j)) / (2 h_j) with g = grad(ybar^T Y), 4n gradients (reverse mode) at once. Against the
     autodiff Hessian on 76 random states of the paper robot: median 1.4e-9, worst 5e-8 of each
-    state's largest entry (tests/test_newton_euler.py), at a fifth of its compile time and less
-    run time than forward-over-reverse tangents. Exact alternatives measured and not used:
+    state's largest entry, at a fifth of its compile time and less run time than
+    forward-over-reverse tangents (docs/benchmarks.md; tests/test_newton_euler.py checks 1e-8). Exact alternatives measured and not used:
     fourth-order differences and the complex step, each about 15 ms more per solver iteration."""
     gfun = jax.grad(lambda pp: jnp.dot(ybar, y_fun(pp)))
     m = 2 * n

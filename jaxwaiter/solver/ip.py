@@ -158,8 +158,8 @@ def node_derivatives(scen: Scenario, x, z):
     the torques and cup wrenches Y = [tau, wrench] are linear in qdd (Newton-Euler: M(q) qdd +
     h(q, qd); friction depends on qd only): the Hessian of ybar^T Y in p = (q, qd, qdd) has zero
     (qd, qdd) and (qdd, qdd) blocks, so it needs derivatives along q and qd only (central
-    differences of the exact gradient, ``newton_euler.weighted_hessian``), and the cheap rest (limits, contact margins) is differentiated separately. The chain rule
-    through p(x) = (q, q' / t_e, q'' / t_e^2):
+    differences of the exact gradient, ``newton_euler.weighted_hessian``), and the cheap rest
+    (limits, contact margins) is differentiated separately. The chain rule through p(x) = (q, q' / t_e, q'' / t_e^2):
 
         grad^2 (z^T c) = T^T H_u T + P^T H_p P + grad^2 (g_p^T p(x)),   T = [I; J_Y P]
 

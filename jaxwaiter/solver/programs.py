@@ -137,6 +137,7 @@ def _write(path: str, blob: bytes, out_tree) -> None:
 
 
 def _program_key(name: str, args, static: tuple):
+    """(in-memory key, flat arguments, their tree) of program ``name`` for these arguments."""
     leaves, tree = jax.tree_util.tree_flatten(args)
     return ("program", name, tree, _avals(leaves), static), leaves, tree
 

@@ -81,33 +81,37 @@ class _HostRun:
         if not bool(start.check.feasible):
             return no_start_state(start)
         scen, w = self.scen, start.warm
+        stop = np.asarray(driver.max_iterations(self.opts), np.int32)
         if self.cacheable:
             # where the start program is stored, its output structure is known before it runs:
             # the iteration program loads in the background meanwhile
             carry_like = stored_outputs_cached("start", (self.popts,), scen, *w)
             if carry_like is not None:
-                prefetch_cached("steps", driver.iterations, (self.popts,), scen, carry_like,
-                                np.asarray(driver.max_iterations(self.opts), np.int32))
+                prefetch_cached("steps", driver.iterations, (self.popts,), scen, carry_like, stop)
         start_exe, ct = cached("start", driver.start, (self.popts,), scen, *w, show=self.show, cacheable=self.cacheable)
         t0 = time.perf_counter()
         carry = start_exe(scen, *w)
         self.solve_time += time.perf_counter() - t0
         # the post-processing compiles in the background while the iterations compile and run:
         # its argument has the structure of the start's result
-        self.prefetch_post(driver.result(jax.tree_util.tree_map(np.asarray, carry), self.opts, np))
-        stop = np.asarray(driver.max_iterations(self.opts), np.int32)
+        self.prefetch_post(self.result(carry))
         steps_exe, ct2 = cached("steps", driver.iterations, (self.popts,), scen, carry, stop, show=self.show,
                                 cacheable=self.cacheable)
         self.compile_time += ct + ct2
         t0 = time.perf_counter()
         carry = driver.host_loop(lambda c, k: steps_exe(scen, c, k), carry, self.opts, self.show and progress.enabled())
         self.solve_time += time.perf_counter() - t0
+        return self.result(carry)
+
+    def result(self, carry) -> SolverState:
+        """The solver state of a loop state (``driver.result`` on the host), as the arrays the
+        program ``post`` takes."""
         st = driver.result(jax.tree_util.tree_map(np.asarray, carry), self.opts, np)
         return jax.tree_util.tree_map(jnp.asarray, st)
 
     def prefetch_post(self, st: SolverState) -> None:
         """Start the program ``post`` for states of the structure of ``st`` in the background."""
-        prefetch_cached("post", postprocess, (self.opts.fine_factor,), self.scen, jax.tree_util.tree_map(jnp.asarray, st))
+        prefetch_cached("post", postprocess, (self.opts.fine_factor,), self.scen, st)
 
     def post(self, st: SolverState) -> dict:
         """``postprocess.postprocess`` (the program ``post``)."""
