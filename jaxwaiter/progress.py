@@ -113,7 +113,32 @@ def phase(name: str, kind: str = "", show: bool = True):
     Yields the ``Phase`` (set its ``note``)."""
     ph = Phase(name=name, kind=kind)
     show = show and enabled()
-    live = show and _is_tty()
+    try:
+        with _ticking(name, show and _is_tty()) as seconds:
+            try:
+                yield ph
+            finally:
+                ph.seconds = seconds()
+    finally:
+        _HISTORY.append(ph)
+        if show:
+            with _LOCK:
+                _clear_live()
+                _write(f"{name}: {ph.seconds:.1f} s" + (f" ({ph.note})" if ph.note else "") + "\n")
+
+
+@contextmanager
+def waiting(name: str, show: bool = True):
+    """The live ticker of ``phase`` alone, for waiting on work recorded elsewhere (a program
+    made in the background): no final line, nothing recorded."""
+    with _ticking(name, show and enabled() and _is_tty()):
+        yield
+
+
+@contextmanager
+def _ticking(name: str, live: bool):
+    """While the block runs, rewrite '<name> ... <s> s' on the terminal every ``TICK_SECONDS``
+    (where ``live``); yields a function giving the seconds since the block began."""
     t0 = time.perf_counter()
     stop = threading.Event()
     ticker = None
@@ -130,17 +155,14 @@ def phase(name: str, kind: str = "", show: bool = True):
         ticker = threading.Thread(target=tick, name="jaxwaiter-progress", daemon=True)
         ticker.start()
     try:
-        yield ph
+        yield lambda: time.perf_counter() - t0
     finally:
-        ph.seconds = time.perf_counter() - t0
         stop.set()
         if ticker is not None:
             ticker.join()
-        _HISTORY.append(ph)
-        if show:
+        if live:
             with _LOCK:
                 _clear_live()
-                _write(f"{name}: {ph.seconds:.1f} s" + (f" ({ph.note})" if ph.note else "") + "\n")
 
 
 class Counter:
@@ -193,4 +215,4 @@ def summary(kind: str, label: str) -> str:
     return f"{label}: {len(phases)} in {sum(p.seconds for p in phases):.1f} s" + (f" ({detail})" if detail else "")
 
 
-__all__ = ["Counter", "Phase", "configure", "enabled", "history", "phase", "reset", "summary", "update"]
+__all__ = ["Counter", "Phase", "configure", "enabled", "history", "phase", "reset", "summary", "update", "waiting"]

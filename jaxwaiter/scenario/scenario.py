@@ -15,10 +15,12 @@ import tomllib
 from importlib import resources
 from typing import Any
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
 from .._pytree import pytree_dataclass, static_field
+from .._xla import compiler_options
 from ..errors import JaxwaiterError, ScenarioError, field_error
 from ..model.cup import Cup, cylinder_inertia, make_cup, stack_cups
 from ..model.loader import BUILTIN_ROBOTS, load_robot, resolve_robot_path
@@ -501,19 +503,40 @@ def check_static_clearance(scenario: Scenario) -> None:
 
 def static_margins(scenario: Scenario, q) -> dict[str, np.ndarray]:
     """The four contact margins [k] of every cup at rest at joint values q."""
+    return {key: v[0] for key, v in _rest_margins(scenario, [q]).items()}
+
+
+def _rest_margins(scenario: Scenario, qs) -> dict[str, np.ndarray]:
+    """``static_margins`` [len(qs), k] at several joint configurations, in one compiled program
+    (evaluated op by op, the Newton-Euler pass would dispatch about 80 small programs)."""
+    opts = compiler_options()
+    if jax.default_backend() == "cpu":
+        opts["xla_backend_optimization_level"] = 0  # evaluated once: the quickest compile (0.4 s)
+    key = tuple(sorted(opts.items()))
+    if key not in _REST_PROGRAMS:
+        _REST_PROGRAMS[key] = jax.jit(_rest_margins_of, compiler_options=opts)
+    m = _REST_PROGRAMS[key](scenario, jnp.asarray(np.asarray(qs, dtype=float)))
+    return {key: np.asarray(getattr(m, key)) for key in ("lift", "slip", "tip", "twist")}
+
+
+_REST_PROGRAMS: dict = {}
+"""``_rest_margins``' compiled function per set of compiler options."""
+
+
+def _rest_margins_of(scenario: Scenario, qs):
     from ..dynamics.contact import margins_at
 
-    z = jnp.zeros(scenario.robot.n_joints)
-    m = margins_at(scenario.robot, scenario.cups, jnp.asarray(q), z, z, slip_twist_coupling=scenario.slip_twist_coupling)
-    return {key: np.asarray(getattr(m, key)) for key in ("lift", "slip", "tip", "twist")}
+    z = jnp.zeros(qs.shape[1], qs.dtype)
+    return jax.vmap(lambda q: margins_at(scenario.robot, scenario.cups, q, z, z,
+                                         slip_twist_coupling=scenario.slip_twist_coupling))(qs)
 
 
 def check_static_margins(scenario: Scenario) -> None:
     """Raise if a cup already lifts, slips, tips or twists at rest at the start or goal."""
-    for where, q in (("start", scenario.q0), ("goal", scenario.qe)):
-        margins = static_margins(scenario, q)
+    margins = _rest_margins(scenario, [scenario.q0, scenario.qe])
+    for j, (where, q) in enumerate((("start", scenario.q0), ("goal", scenario.qe))):
         for cond, vals in margins.items():
-            for i, v in enumerate(vals):
+            for i, v in enumerate(vals[j]):
                 if v > 0:
                     raise field_error(
                         f"{where} (cup {scenario.cup_names[i]})",

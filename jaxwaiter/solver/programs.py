@@ -43,7 +43,11 @@ _PENDING: dict = {}
 """Programs ``prefetch`` is making: key -> (future of (program, seconds, note), 'loading' or
 'compiling')."""
 _POOL: list = []
-"""The one background thread that makes them (created on first use)."""
+"""The background threads that make them (created on first use)."""
+POOL_THREADS = 2
+"""Background threads: the iteration program and the post-processing compile side by side."""
+_TRACED: set = set()
+"""Program-store files this process traced and wrote (``outputs``) and has not compiled yet."""
 FORMAT = 1
 """Version of the on-disk program format (part of the key)."""
 
@@ -156,7 +160,8 @@ def compiled(name: str, fn: Callable, static: tuple, *args, cache_dir: str | Non
     if pending is not None:  # made in the background (its phase is recorded there): wait for it
         future, verb = pending
         t0 = time.perf_counter()
-        prog, seconds, note = future.result()
+        with progress.waiting(f"{verb} {label or name}", show=show):
+            prog, seconds, note = future.result()
         progress.update(f"{verb} {label or name}: {seconds:.1f} s ({note})", show=show)
         return prog, time.perf_counter() - t0
     held = _cache.lookup(key)
@@ -176,9 +181,9 @@ def prefetch(name: str, fn: Callable, static: tuple, *args, cache_dir: str | Non
         if key in _PENDING or _cache.lookup(key) is not None:
             return
         if not _POOL:
-            _POOL.append(concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="jaxwaiter-compile"))
-        stored = (cacheable and cache_dir not in (None, "off")
-                  and os.path.exists(_store_path(cache_dir, name, tree, leaves, static)))
+            _POOL.append(concurrent.futures.ThreadPoolExecutor(max_workers=POOL_THREADS, thread_name_prefix="jaxwaiter-compile"))
+        path = _store_path(cache_dir, name, tree, leaves, static) if cacheable and cache_dir not in (None, "off") else ""
+        stored = bool(path) and os.path.exists(path) and path not in _TRACED
         future = _POOL[0].submit(_compile_now, name, fn, static, key, leaves, tree, args, cache_dir, name, False, cacheable)
         _PENDING[key] = (future, "loading" if stored else "compiling")
 
@@ -200,6 +205,30 @@ def stored_outputs(name: str, static: tuple, *args, cache_dir: str | None = None
     device = jax.sharding.SingleDeviceSharding(jax.devices()[0])
     outs = [jax.ShapeDtypeStruct(a.shape, a.dtype, weak_type=a.weak_type, sharding=device) for a in exported.out_avals]
     return jax.tree_util.tree_unflatten(found[1], outs)
+
+
+def outputs(name: str, fn: Callable, static: tuple, *args, cache_dir: str | None = None, label: str | None = None,
+            show: bool = False):
+    """The output structure of program ``name`` for these arguments (as ``stored_outputs``),
+    tracing and storing the program first where it is not stored yet (phase 'tracing <label>');
+    its later compile then reads it from the store instead of tracing again. Lets a caller
+    start the programs that take these outputs (``prefetch``) before this one has compiled or
+    run. None without a program store."""
+    if cache_dir in (None, "off"):
+        return None
+    key, leaves, tree = _program_key(name, args, static)
+    path = _store_path(cache_dir, name, tree, leaves, static)
+    with _LOCK:
+        made = key in _PENDING or _cache.lookup(key) is not None
+    if not made and not os.path.exists(path):
+        with progress.phase(f"tracing {label or name}", kind="trace", show=show):
+            try:
+                blob, out_tree = _export(fn, static, tree, leaves)
+            except ImportError:  # jax.export's serialization needs the flatbuffers package
+                return None
+            _write(path, blob, out_tree)
+            _TRACED.add(path)
+    return stored_outputs(name, static, *args, cache_dir=cache_dir)
 
 
 def _store_path(cache_dir: str, name: str, tree, leaves, static: tuple) -> str:
@@ -233,13 +262,15 @@ def _compile_now(name, fn, static, key, leaves, tree, args, cache_dir, label, sh
             prog = _cache.build(key, lambda: Program(xla_jit(lambda *a: fn(*a, *static)).lower(*args).compile()))
             ph.note = "from the cache" if _CACHE_EVENTS["hits"] > hits0 and _CACHE_EVENTS["misses"] == misses0 else "compiled"
         return prog, total + ph.seconds, ph.note
-    with progress.phase(f"{'loading' if found is not None else 'compiling'} {label}", kind="compile", show=show) as ph:
+    traced_here = found is None or path in _TRACED
+    with progress.phase(f"{'compiling' if traced_here else 'loading'} {label}", kind="compile", show=show) as ph:
         hits0, misses0 = _CACHE_EVENTS["hits"], _CACHE_EVENTS["misses"]
         exported = jax.export.deserialize(bytearray(blob))
         prog = _cache.build(key, lambda: Program(
             jax.jit(exported.call, compiler_options=compiler_options()).lower(*leaves).compile(), out_tree))
         hit = _CACHE_EVENTS["hits"] > hits0 and _CACHE_EVENTS["misses"] == misses0
         ph.note = "from the cache" if hit else "compiled"
+    _TRACED.discard(path)
     total += ph.seconds
     return prog, total, ph.note
 
@@ -278,6 +309,11 @@ def prefetch_cached(name: str, fn, static: tuple, *args, cacheable: bool = True)
     prefetch(name, fn, static, *args, cache_dir=enable_persistent_cache(), cacheable=cacheable)
 
 
+def outputs_cached(name: str, fn, static: tuple, *args, show: bool = False):
+    """``outputs`` in the persistent cache's directory with the solver's progress labels."""
+    return outputs(name, fn, static, *args, cache_dir=enable_persistent_cache(), label=LABELS.get(name, name), show=show)
+
+
 def stored_outputs_cached(name: str, static: tuple, *args):
     """``stored_outputs`` in the persistent cache's directory (``enable_persistent_cache``)."""
     return stored_outputs(name, static, *args, cache_dir=enable_persistent_cache())
@@ -290,5 +326,5 @@ def cached(name: str, fn, static: tuple, *args, show: bool = False, cacheable: b
                     show=show, cacheable=cacheable)
 
 
-__all__ = ["FORMAT", "Program", "compiled", "disk_key", "prefetch", "prefetch_cached", "source_digest", "stored_outputs",
-           "stored_outputs_cached"]
+__all__ = ["FORMAT", "POOL_THREADS", "Program", "compiled", "disk_key", "outputs", "outputs_cached", "prefetch",
+           "prefetch_cached", "source_digest", "stored_outputs", "stored_outputs_cached"]

@@ -42,11 +42,11 @@ from .dynamics import Linear
 from .functional import solution, solve_jax
 from .options import SolverOptions
 from .postprocess import postprocess
-from .programs import cached, enable_persistent_cache, prefetch_cached, program_options, stored_outputs_cached
+from .programs import cached, enable_persistent_cache, outputs_cached, prefetch_cached, program_options
 from .reason import FALLBACK, report, with_note
 from .solution import Solution
 from .staged import refuse_traced, solve_staged
-from .start import Start, compiled_default_start, fallback, no_start_state, warm_start
+from .start import Start, compiled_default_start, default_start, fallback, no_start_state, start_options, warm_start
 from .status import stopped_at_start
 from .types import SolverState
 
@@ -66,9 +66,16 @@ class _HostRun:
         self.cacheable = opts.verbose < 2  # verbose 2: host callbacks inside the iterations
         self.compile_time = self.solve_time = 0.0
         self.reason = ""
+        self.stop = np.asarray(driver.max_iterations(opts), np.int32)  # the steps program's iteration cap
 
     def default(self) -> Start:
-        """``start.default_start`` (the program ``init``)."""
+        """``start.default_start`` (the program ``init``). Its output structure is known once it
+        is traced (or read from the program store): the programs of the iterations start in the
+        background before it compiles."""
+        if self.cacheable:
+            start_like = outputs_cached("init", default_start, (start_options(self.opts),), self.scen, show=self.show)
+            if start_like is not None:
+                self.prefetch_iterations(start_like.warm)
         start, self.reason, ct = compiled_default_start(self.scen, self.opts)
         self.compile_time += ct
         return start
@@ -80,14 +87,9 @@ class _HostRun:
         the iteration cap."""
         if not bool(start.check.feasible):
             return no_start_state(start)
-        scen, w = self.scen, start.warm
-        stop = np.asarray(driver.max_iterations(self.opts), np.int32)
+        scen, w, stop = self.scen, start.warm, self.stop
         if self.cacheable:
-            # where the start program is stored, its output structure is known before it runs:
-            # the iteration program loads in the background meanwhile
-            carry_like = stored_outputs_cached("start", (self.popts,), scen, *w)
-            if carry_like is not None:
-                prefetch_cached("steps", driver.iterations, (self.popts,), scen, carry_like, stop)
+            self.prefetch_iterations(w)
         start_exe, ct = cached("start", driver.start, (self.popts,), scen, *w, show=self.show, cacheable=self.cacheable)
         t0 = time.perf_counter()
         carry = start_exe(scen, *w)
@@ -102,6 +104,14 @@ class _HostRun:
         carry = driver.host_loop(lambda c, k: steps_exe(scen, c, k), carry, self.opts, self.show and progress.enabled())
         self.solve_time += time.perf_counter() - t0
         return self.result(carry)
+
+    def prefetch_iterations(self, w) -> None:
+        """Trace (or read from the program store) the program ``start`` for the warm start ``w``
+        (arrays or their structure) and make the program ``steps`` for its output structure in
+        the background, compiled or loaded while the start compiles and runs."""
+        carry_like = outputs_cached("start", driver.start, (self.popts,), self.scen, *w, show=self.show)
+        if carry_like is not None:
+            prefetch_cached("steps", driver.iterations, (self.popts,), self.scen, carry_like, self.stop)
 
     def result(self, carry) -> SolverState:
         """The solver state of a loop state (``driver.result`` on the host), as the arrays the
