@@ -32,7 +32,6 @@ import numpy as np
 from .. import _cache, progress
 from .._version import __version__
 from .._xla import compiler_options
-from .._xla import jit as xla_jit
 from .options import SolverOptions
 
 _SOURCE_DIGEST: list[str] = []
@@ -88,11 +87,27 @@ def _avals(leaves) -> tuple:
     return tuple((tuple(np.shape(x)), str(np.result_type(x)), bool(getattr(x, "weak_type", False))) for x in leaves)
 
 
+RUN_ONCE = ("init", "start", "post", "rollout-staged", "start-staged", "post-staged")
+"""Programs that run once per solve: on the CPU compiled at XLA's backend optimisation level 0,
+quicker to compile and slower to run (paper scenario, N = 150: the post-processing compiles in
+5.7 s instead of 8.5 s and runs in 8.8 ms instead of 2.9 ms; a warm solve takes as long as
+before; docs/benchmarks.md)."""
+
+
+def program_compiler_options(name: str) -> dict:
+    """The XLA compiler options of program ``name`` (``jaxwaiter.compiler_options``, at
+    optimisation level 0 for the ``RUN_ONCE`` programs on the CPU)."""
+    opts = compiler_options()
+    if name in RUN_ONCE and jax.default_backend() == "cpu":
+        opts["xla_backend_optimization_level"] = 0
+    return opts
+
+
 def disk_key(name: str, tree, avals: tuple, static: tuple) -> str:
     """Hex digest naming a program's file on disk (structure, shapes, options, versions)."""
     parts = (
         FORMAT, name, str(tree), avals, repr(static), __version__, source_digest(), jax.__version__,
-        jax.default_backend(), bool(jax.config.jax_enable_x64), sorted(compiler_options().items()),
+        jax.default_backend(), bool(jax.config.jax_enable_x64), sorted(program_compiler_options(name).items()),
     )
     return hashlib.sha256(repr(parts).encode()).hexdigest()[:32]
 
@@ -259,7 +274,8 @@ def _compile_now(name, fn, static, key, leaves, tree, args, cache_dir, label, sh
         # traced and compiled here (the persistent cache still serves a cacheable program)
         with progress.phase(f"compiling {label}", kind="compile", show=show) as ph:
             hits0, misses0 = _CACHE_EVENTS["hits"], _CACHE_EVENTS["misses"]
-            prog = _cache.build(key, lambda: Program(xla_jit(lambda *a: fn(*a, *static)).lower(*args).compile()))
+            prog = _cache.build(key, lambda: Program(jax.jit(lambda *a: fn(*a, *static), compiler_options=program_compiler_options(name))
+                                                     .lower(*args).compile()))
             ph.note = "from the cache" if _CACHE_EVENTS["hits"] > hits0 and _CACHE_EVENTS["misses"] == misses0 else "compiled"
         return prog, total + ph.seconds, ph.note
     traced_here = found is None or path in _TRACED
@@ -267,7 +283,7 @@ def _compile_now(name, fn, static, key, leaves, tree, args, cache_dir, label, sh
         hits0, misses0 = _CACHE_EVENTS["hits"], _CACHE_EVENTS["misses"]
         exported = jax.export.deserialize(bytearray(blob))
         prog = _cache.build(key, lambda: Program(
-            jax.jit(exported.call, compiler_options=compiler_options()).lower(*leaves).compile(), out_tree))
+            jax.jit(exported.call, compiler_options=program_compiler_options(name)).lower(*leaves).compile(), out_tree))
         hit = _CACHE_EVENTS["hits"] > hits0 and _CACHE_EVENTS["misses"] == misses0
         ph.note = "from the cache" if hit else "compiled"
     _TRACED.discard(path)
@@ -326,5 +342,5 @@ def cached(name: str, fn, static: tuple, *args, show: bool = False, cacheable: b
                     show=show, cacheable=cacheable)
 
 
-__all__ = ["FORMAT", "POOL_THREADS", "Program", "compiled", "disk_key", "outputs", "outputs_cached", "prefetch",
-           "prefetch_cached", "source_digest", "stored_outputs", "stored_outputs_cached"]
+__all__ = ["FORMAT", "POOL_THREADS", "Program", "RUN_ONCE", "compiled", "disk_key", "outputs", "outputs_cached", "prefetch",
+           "prefetch_cached", "program_compiler_options", "source_digest", "stored_outputs", "stored_outputs_cached"]
