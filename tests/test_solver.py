@@ -11,6 +11,7 @@ from jaxwaiter.scenario.scenario import scenario_from_dict
 from jaxwaiter.solver.types import Multipliers
 from jaxwaiter.solver.kkt import constraints, lagrangian
 from jaxwaiter.solver.init import initial_guess
+from jaxwaiter.solver.reason import iteration_cap_reason
 from jaxwaiter.solver.integrator import rollout
 from jaxwaiter.problem import start_state
 
@@ -110,9 +111,18 @@ def test_a_cup_that_slips_at_rest_is_infeasible_with_a_reason(tmp_path):
 @pytest.mark.parametrize("method", ["ip", "al"])
 def test_iteration_cap_reports_max_iterations_not_success(tmp_path, method):
     scen = _spinner(tmp_path, q_goal=2.0, N=48)
-    sol = jw.solve(scen, options=jw.SolverOptions(method=method).with_al(max_outer=1, polish_steps=0).with_ip(max_iterations=2))
+    opts = jw.SolverOptions(method=method).with_al(max_outer=1, polish_steps=0).with_ip(max_iterations=2)
+    sol = jw.solve(scen, options=opts)
     assert int(sol.status) == jw.Status.MAX_ITERATIONS and not sol.success
     assert int(sol.outer_iterations) <= 2
+    if method == "ip":
+        # the reason tells a stop at the cap from a stop before it (no acceptable step)
+        assert int(sol.outer_iterations) == 2 and sol.reason.startswith("limit 2 interior-point iterations; last iterate")
+        post = {f: getattr(sol, f) for f in ("max_violation", "stationarity", "complementarity", "node_margins",
+                                             "jerk_margins", "terminal_residual")}
+        stuck = iteration_cap_reason(post, sol.constraint_names, sol.joint_names, opts, iterations=1)
+        assert stuck.startswith("stopped after 1 of at most 2 interior-point iterations: no step was accepted"), stuck
+        assert stuck.split("; ", 1)[1] == sol.reason.split("; ", 1)[1]
 
 
 def test_active_set_polish_reaches_the_kkt_point_of_the_augmented_lagrangian_iterate(tmp_path):

@@ -91,7 +91,8 @@ RUN_ONCE = ("init", "start", "post", "rollout-staged", "start-staged", "post-sta
 """Programs that run once per solve: on the CPU compiled at XLA's backend optimisation level 0,
 quicker to compile and slower to run (paper scenario, N = 150: the post-processing compiles in
 5.7 s instead of 8.5 s and runs in 8.8 ms instead of 2.9 ms; a warm solve takes as long as
-before; docs/benchmarks.md)."""
+before). Another level rounds the start's last digits differently, which moves a few hard
+instances from converged to capped and others back (docs/benchmarks.md)."""
 
 
 def program_compiler_options(name: str) -> dict:

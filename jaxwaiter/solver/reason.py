@@ -33,15 +33,21 @@ def largest_constraint(node_margins, jerk_margins, terminal_residual, constraint
     return max(found, key=lambda f: -np.inf if np.isnan(f[0]) else f[0])
 
 
-def iteration_cap_reason(post: dict, constraint_names, joint_names, opts: SolverOptions) -> str:
+def iteration_cap_reason(post: dict, constraint_names, joint_names, opts: SolverOptions, iterations=None) -> str:
     """The reason of a MAX_ITERATIONS stop, from the post-processed last iterate (``post`` holds
-    max_violation, stationarity, complementarity, node_margins, jerk_margins, terminal_residual)."""
+    max_violation, stationarity, complementarity, node_margins, jerk_margins, terminal_residual).
+    ``iterations``: the iterations run, where known; an interior point that stopped before its
+    limit found no acceptable step even at its largest damping, and the reason says so."""
     cap = f"{opts.ip.max_iterations} interior-point iterations" if opts.method == "ip" else f"{opts.al.max_outer} outer iterations"
     viol = float(post["max_violation"])
     kkt = max(float(post["stationarity"]), float(post["complementarity"]))
     value, name = largest_constraint(post["node_margins"], post["jerk_margins"], post["terminal_residual"], constraint_names, joint_names)
+    stop = f"limit {cap}"
+    if opts.method == "ip" and iterations is not None and int(iterations) < opts.ip.max_iterations:
+        stop = (f"stopped after {int(iterations)} of at most {cap}: no step was accepted even at the largest "
+                f"damping (a point where the line search makes no progress, not an optimum)")
     return (
-        f"limit {cap}; last iterate: violation {viol:.2e} (tol_feas {opts.tol_feas:g}), KKT {kkt:.2e} "
+        f"{stop}; last iterate: violation {viol:.2e} (tol_feas {opts.tol_feas:g}), KKT {kkt:.2e} "
         f"(tol_kkt {opts.tol_kkt:g}), largest constraint {name} = {value:+.2e}"
     )
 
@@ -79,25 +85,26 @@ def start_failure(constraint_names, check, opts: SolverOptions) -> str:
 
 
 def final_reason(loop_status: int, status: int, post: dict, constraint_names, joint_names, opts: SolverOptions,
-                 reason: str = "", started: bool = True) -> str:
+                 reason: str = "", started: bool = True, iterations=None) -> str:
     """The reason a solve reports with ``status`` (``status.final_status`` of its loop's
     ``loop_status`` and the post-processed last iterate ``post``, as ``iteration_cap_reason``
     reads it): a CONVERGED flag overridden says so, and every stop at the cap says why, after
     ``reason`` (what was said before, e.g. of the start); ``started`` False: no start was found
-    (``start_failure`` gave ``reason``)."""
+    (``start_failure`` gave ``reason``); ``iterations``: as ``iteration_cap_reason``."""
     if int(status) != int(loop_status) and int(loop_status) == int(Status.CONVERGED):
         reason = "converged flag overridden: violation above tol_feas"
     if int(status) == int(Status.MAX_ITERATIONS) and started:
-        detail = iteration_cap_reason(post, constraint_names, joint_names, opts)
+        detail = iteration_cap_reason(post, constraint_names, joint_names, opts, iterations)
         reason = f"{reason}; {detail}" if reason else detail
     return reason
 
 
 def report(loop_status, post: dict, constraint_names, joint_names, opts: SolverOptions, reason: str = "",
-           started: bool = True) -> tuple[int, str]:
+           started: bool = True, iterations=None) -> tuple[int, str]:
     """(status, reason) of a solve on the host: ``status.final_status`` and ``final_reason``."""
     status = int(final_status(loop_status, post["max_violation"], opts))
-    return status, final_reason(int(loop_status), status, post, constraint_names, joint_names, opts, reason, started)
+    return status, final_reason(int(loop_status), status, post, constraint_names, joint_names, opts, reason, started,
+                                iterations)
 
 
 FALLBACK = "the warm start is not strictly feasible here (not even slowed down): solved from the default initial guess"

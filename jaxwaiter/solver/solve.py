@@ -188,7 +188,7 @@ def solve(scenario_or_problem: Any, *, options: SolverOptions | None = None, ini
     # every stop at the cap says why
     post = run.post(st)
     status, reason = report(st.status, post, constraint_names(scen), scen.robot.joint_names, opts, run.reason,
-                            started=bool(start.check.feasible))
+                            started=bool(start.check.feasible), iterations=int(st.outer))
     if bool(start.fell_back):
         reason = with_note(reason, FALLBACK)
     return solution(scen, st, post, status, reason, run.compile_time, run.solve_time)

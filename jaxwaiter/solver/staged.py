@@ -158,7 +158,8 @@ def solve_staged(scen: Scenario, opts: SolverOptions, init: Solution | None, dyn
     post = post_exe(scen, dyn, st)
     names = tuple(constraint_names(scen)) + stage_dynamics.extra_row_names(dyn, st.s)
     kkt = jnp.maximum(post["stationarity"], post["complementarity"])
-    status, reason = report(int(st.status), post, names, scen.robot.joint_names, opts, reason, started=started)
+    status, reason = report(int(st.status), post, names, scen.robot.joint_names, opts, reason, started=started,
+                            iterations=int(st.outer))
     if status == int(Status.CONVERGED) and float(kkt) > opts.tol_kkt:
         status, reason = int(Status.MAX_ITERATIONS), f"converged flag overridden: KKT residual {float(kkt):.1e} above tol_kkt"
     ns0 = 3 * n + 1

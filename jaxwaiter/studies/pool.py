@@ -215,7 +215,7 @@ class CasePool:
                 reason = start_failure(self._cnames, jax.tree_util.tree_map(lambda a: a[j], out["check"]), self.opts)
             post = {f: summary[f][j] for f in SUMMARY}
             status, reason = report(int(summary["status"][j]), post, self._cnames, self.scenario.robot.joint_names,
-                                    self.opts, reason, started=started)
+                                    self.opts, reason, started=started, iterations=int(summary["iterations"][j]))
             summary["status"][j] = status
             reasons.append(reason)
         return Harvest(np.asarray(cases), summary, np.ones(len(cases), bool), reasons)
