@@ -20,6 +20,11 @@ cached program, plus host-side timings, progress and reason texts:
    program, so they give the same iterates. From a warm start the method cannot start from
    (the loop state of ``start`` stopped, ``status.stopped_at_start``), ``start.fallback`` gives
    the default start and the iterations run again;
+   The programs ``start`` and ``steps`` need only the structure of the start: once ``init``
+   is traced (or read from the program store), ``start`` is traced too and ``steps`` compiles
+   (or loads) in a background thread while ``init`` and ``start`` compile and run
+   (``programs.outputs`` / ``programs.prefetch``); where no start is found, that compile goes
+   on in the background and serves the next solve of the structure;
 3. the result (``driver.result``; ``start.no_start_state`` where no start was found);
 4. the program ``post`` (``postprocess.postprocess``), the final status
    (``status.final_status``, as in ``solve_jax``) and its reason (``reason.py``).
