@@ -39,6 +39,17 @@ def compiler_options() -> dict:
     return opts
 
 
+def run_once_options() -> dict:
+    """``compiler_options()`` for a program evaluated once (a solve's start and post-processing,
+    the scenario loader's rest check): on the CPU at XLA's backend optimisation level 0, quicker
+    to compile and slower to run (paper scenario, N = 150: the post-processing compiles in 5.7 s
+    instead of 8.5 s and runs in 8.8 ms instead of 2.9 ms; docs/benchmarks.md)."""
+    opts = compiler_options()
+    if jax.default_backend() == "cpu":
+        opts["xla_backend_optimization_level"] = 0
+    return opts
+
+
 def jit(fn, **kwargs):
     """``jax.jit`` with ``compiler_options()``: use it (``jaxwaiter.jit``) instead of ``jax.jit``
     around your own calls of ``solve`` / ``solve_jax`` on traced numbers (jit, vmap, grad

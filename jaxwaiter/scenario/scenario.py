@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._pytree import pytree_dataclass, static_field
-from .._xla import compiler_options
+from .._xla import run_once_options
 from ..errors import JaxwaiterError, ScenarioError, field_error
 from ..model.cup import Cup, cylinder_inertia, make_cup, stack_cups
 from ..model.loader import BUILTIN_ROBOTS, load_robot, resolve_robot_path
@@ -509,9 +509,7 @@ def static_margins(scenario: Scenario, q) -> dict[str, np.ndarray]:
 def _rest_margins(scenario: Scenario, qs) -> dict[str, np.ndarray]:
     """``static_margins`` [len(qs), k] at several joint configurations, in one compiled program
     (evaluated op by op, the Newton-Euler pass would dispatch about 80 small programs)."""
-    opts = compiler_options()
-    if jax.default_backend() == "cpu":
-        opts["xla_backend_optimization_level"] = 0  # evaluated once: the quickest compile (0.4 s)
+    opts = run_once_options()  # evaluated once: the quickest compile (0.4 s)
     key = tuple(sorted(opts.items()))
     if key not in _REST_PROGRAMS:
         _REST_PROGRAMS[key] = jax.jit(_rest_margins_of, compiler_options=opts)

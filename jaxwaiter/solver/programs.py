@@ -31,7 +31,7 @@ import numpy as np
 
 from .. import _cache, progress
 from .._version import __version__
-from .._xla import compiler_options
+from .._xla import compiler_options, run_once_options
 from .options import SolverOptions
 
 _SOURCE_DIGEST: list[str] = []
@@ -88,20 +88,15 @@ def _avals(leaves) -> tuple:
 
 
 RUN_ONCE = ("init", "start", "post", "rollout-staged", "start-staged", "post-staged")
-"""Programs that run once per solve: on the CPU compiled at XLA's backend optimisation level 0,
-quicker to compile and slower to run (paper scenario, N = 150: the post-processing compiles in
-5.7 s instead of 8.5 s and runs in 8.8 ms instead of 2.9 ms; a warm solve takes as long as
-before). Another level rounds the start's last digits differently, which moves a few hard
-instances from converged to capped and others back (docs/benchmarks.md)."""
+"""Programs that run once per solve, compiled with ``_xla.run_once_options`` (a warm solve takes
+as long as with the default level). Another level rounds the start's last digits differently,
+which moves a few hard instances from converged to capped and others back (docs/benchmarks.md)."""
 
 
 def program_compiler_options(name: str) -> dict:
-    """The XLA compiler options of program ``name`` (``jaxwaiter.compiler_options``, at
-    optimisation level 0 for the ``RUN_ONCE`` programs on the CPU)."""
-    opts = compiler_options()
-    if name in RUN_ONCE and jax.default_backend() == "cpu":
-        opts["xla_backend_optimization_level"] = 0
-    return opts
+    """The XLA compiler options of program ``name``: ``run_once_options`` for the ``RUN_ONCE``
+    programs, ``compiler_options`` for the others."""
+    return run_once_options() if name in RUN_ONCE else compiler_options()
 
 
 def disk_key(name: str, tree, avals: tuple, static: tuple) -> str:
@@ -331,11 +326,6 @@ def outputs_cached(name: str, fn, static: tuple, *args, show: bool = False):
     return outputs(name, fn, static, *args, cache_dir=enable_persistent_cache(), label=LABELS.get(name, name), show=show)
 
 
-def stored_outputs_cached(name: str, static: tuple, *args):
-    """``stored_outputs`` in the persistent cache's directory (``enable_persistent_cache``)."""
-    return stored_outputs(name, static, *args, cache_dir=enable_persistent_cache())
-
-
 def cached(name: str, fn, static: tuple, *args, show: bool = False, cacheable: bool = True):
     """``compiled`` with the persistent cache's directory (``enable_persistent_cache``) and the
     progress label of the solver's programs; returns (program, compile seconds)."""
@@ -344,4 +334,4 @@ def cached(name: str, fn, static: tuple, *args, show: bool = False, cacheable: b
 
 
 __all__ = ["FORMAT", "POOL_THREADS", "Program", "RUN_ONCE", "compiled", "disk_key", "outputs", "outputs_cached", "prefetch",
-           "prefetch_cached", "program_compiler_options", "source_digest", "stored_outputs", "stored_outputs_cached"]
+           "prefetch_cached", "program_compiler_options", "source_digest", "stored_outputs"]
