@@ -291,7 +291,7 @@ def _torque_rows(scenario, ph, tau, wrench):
 
 def _cup_rows(scenario, ph, tau, wrench):
     m = contact_margins(wrench, scenario.cups, slip_twist_coupling=scenario.slip_twist_coupling)
-    return m.lift, jnp.concatenate([m.slip_sides[:, 0], m.slip_sides[:, 1]]), m.tip, m.twist
+    return m.lift, jnp.concatenate([m.slip_sides[:, 0], m.slip_sides[:, 1]]), m.tip_smooth, m.twist
 
 
 def _cup_members(scenario):

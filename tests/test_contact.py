@@ -142,11 +142,53 @@ def test_coupled_slip_condition_in_a_closed_form_spin(gantry, coupling):
     np.testing.assert_allclose(m.slip[0], expect, atol=1e-5)
     np.testing.assert_allclose(m.twist[0], contact_margins(w, cups).twist[0], atol=1e-15)
     # the two smooth rows the optimiser uses: this spin twists counter-clockwise (M_z > 0), so
-    # the first row is the coupled condition and the second has the twist term reversed
-    other = (mass * alpha * R - coupling * izz * alpha / (2 / 3 * r0) - mu0 * mass * G) / (mass * G)
-    np.testing.assert_allclose(m.slip_sides[0], [expect, other], atol=1e-5)
+    # the first row's friction budget is the coupled condition's and the second has the twist
+    # term reversed; each row is (|f_t|^2 - budget^2) / (2 mu0 (m g)^2)
+    f_t, turn = mass * alpha * R, coupling * izz * alpha / (2 / 3 * r0)
+    budgets = np.array([mu0 * mass * G - turn, mu0 * mass * G + turn])
+    rows = (f_t**2 - budgets**2) / (2 * mu0 * (mass * G) ** 2)
+    np.testing.assert_allclose(m.slip_sides[0], rows, rtol=1e-6, atol=1e-9)
+    assert np.sign(m.slip_sides[0, 0]) == np.sign(expect)  # the first row holds where the condition does
     spun_back = contact_margins(w * jnp.asarray([[1.0, 1.0, 1.0, 1.0, 1.0, -1.0]]), cups, slip_twist_coupling=coupling)
-    np.testing.assert_allclose(spun_back.slip_sides[0], [other, expect], atol=1e-5)
+    np.testing.assert_allclose(spun_back.slip_sides[0], rows[::-1], rtol=1e-6, atol=1e-9)
+
+
+def test_optimiser_rows_are_smooth_at_rest_and_agree_with_the_margins():
+    """The optimiser's slip and tip rows have no kink where a cup rests on a level tray (no
+    tangential force, no tipping moment): a one-sided difference quotient there matches the
+    derivative (the norms' margins differ from theirs by the norm's slope, 1); at random wrenches
+    each row has the sign of its condition's exact margin, and near the limit (f_z = m g) the same
+    value to first order."""
+    from jaxwaiter.dynamics.contact import contact_margins
+
+    mass, r0, mu0 = 0.3, 0.04, 0.05
+    cups = _cup(position=(0.0, 0.0), mass=mass, r0=r0, mu0=mu0)
+    fs, ms = mass * G, mass * G * r0
+    rest = jnp.asarray([[0.0, 0.0, fs, 0.0, 0.0, 0.0]])
+
+    def rows(t, axis):
+        m = contact_margins(rest.at[0, axis].add(t), cups)
+        return jnp.concatenate([m.slip_sides[0], m.tip_smooth, m.slip, m.tip])
+
+    for axis, scale, kinked in ((0, fs, 3), (3, ms, 4)):  # a tangential force (slip), a tipping moment (tip)
+        h = 1e-4 * scale
+        slope = jax.jvp(lambda t: rows(t, axis), (0.0,), (1.0,))[1]
+        quotient = (rows(h, axis) - rows(0.0, axis)) / h
+        np.testing.assert_allclose(quotient[:3], slope[:3], atol=0.01 / scale)  # the optimiser's rows
+        assert abs(float(quotient[kinked] - slope[kinked])) > 0.5 / scale  # the norm's kink: slope 1 / scale
+    w = jax.random.uniform(jax.random.PRNGKey(3), (400, 6), minval=-1.0, maxval=1.0) * jnp.asarray([[0.1, 0.1, 1.0, 0.05 * r0, 0.05 * r0, 0.05 * r0]]) * fs
+    w = w.at[:, 2].add(fs)
+    m = jax.vmap(lambda x: contact_margins(x[None], cups, eps=0.0))(w)
+    held = np.asarray(m.twist[:, 0]) <= 0.0  # the slip rows' equivalence assumes the twist condition
+    assert 50 < held.sum() < 400
+    slip_rows = np.max(np.asarray(m.slip_sides[:, 0]), axis=-1)
+    np.testing.assert_array_equal(np.sign(slip_rows[held]), np.sign(np.asarray(m.slip[held, 0])))
+    np.testing.assert_array_equal(np.sign(np.asarray(m.tip_smooth[:, 0])), np.sign(np.asarray(m.tip[:, 0])))
+    near = jnp.asarray([[mu0 * fs * (1 + 1e-4), 0.0, fs, 0.0, 0.0, 0.0]])
+    mn = contact_margins(near, cups, eps=0.0)
+    np.testing.assert_allclose(mn.slip_sides[0], [mn.slip[0], mn.slip[0]], rtol=1e-3)
+    mt = contact_margins(jnp.asarray([[0.0, 0.0, fs, ms * (1 + 1e-4), 0.0, 0.0]]), cups, eps=0.0)
+    np.testing.assert_allclose(mt.tip_smooth, mt.tip, rtol=1e-3)
 
 
 def test_contact_model_is_named_in_the_scenario_and_coupled_by_default():

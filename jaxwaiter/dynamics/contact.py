@@ -74,11 +74,19 @@ class ContactMargins(NamedTuple):
     twist: Any
     """(|M_z| - (2/3) mu0 r0 f_z) / (m g r0): non-twisting."""
     slip_sides: Any
-    """[..., k, 2] the slip condition as two smooth rows, one per sense of the twist:
-    (|f_t| + c M_z / ((2/3) r0) - mu0 f_z) / (m g) and (|f_t| - c M_z / ((2/3) r0) - mu0 f_z) / (m g);
-    both hold exactly where ``slip`` (without its eps) does. The optimiser uses these: |M_z| has a
-    kink at M_z = 0, where the coupled slip condition can be active, and a row with a kink
-    there stalls Newton's method."""
+    """[..., k, 2] the slip condition as two smooth rows, one per sense of the twist, with the
+    friction budgets b+- = mu0 f_z -+ c M_z / ((2/3) r0): (|f_t|^2 - b+-^2) / (2 mu0 (m g)^2),
+    equal to (|f_t| - b+-) / (m g) to first order where b+- = mu0 m g. Both hold exactly where
+    ``slip`` (without its eps) does, given the twist condition (which keeps b+- >= 0 for c <= 1).
+    The optimiser uses these: |M_z| has a kink at M_z = 0, where the coupled slip condition can
+    be active, and |f_t| has one at f_t = 0, where a cup at rest on a level tray sits, a few
+    percent from its limit when friction is low; a Newton step that crosses a kink is
+    mispredicted to first order (the squares are smooth)."""
+    tip_smooth: Any
+    """[..., k] the tip condition as a smooth row: (|M_t|^2 - (r0 f_z)^2) / (2 (m g r0)^2), equal
+    to ``tip`` to first order at the limit where f_z = m g; holds exactly where ``tip`` (without
+    its eps) does, given the lift condition (f_z >= 0). |M_t| has a kink at rest (M_t = 0),
+    where a tall or heavy cup starts close to its limit."""
 
 
 def contact_wrenches_tray(robot: Robot, cups: Cup, q, qd, qdd):
@@ -112,9 +120,15 @@ def contact_margins(wrench_tray, cups: Cup, eps: float = 1e-6, slip_twist_coupli
     slip = (sliding + per_twist * _smooth_norm(m_z, eps * ms)) / fs
     tip = (_smooth_norm(m_t, eps * ms) - cups.footprint_radius * f_z) / ms
     twist = (_smooth_norm(m_z, eps * ms) - TWIST_FACTOR * cups.mu0 * cups.footprint_radius * f_z) / ms
+    # the optimiser's rows: squares instead of the norms' kinks (``ContactMargins.slip_sides``)
     turn = per_twist * m_z[..., 0]
-    sides = jnp.stack([(sliding + turn) / fs, (sliding - turn) / fs], axis=-1)
-    return ContactMargins(lift, slip, tip, twist, sides)
+    f_t2 = jnp.sum(f_t * f_t, axis=-1)
+    budget_ccw, budget_cw = cups.mu0 * f_z - turn, cups.mu0 * f_z + turn
+    slip_scale = 2.0 * cups.mu0 * fs * fs
+    sides = jnp.stack([(f_t2 - budget_ccw * budget_ccw) / slip_scale, (f_t2 - budget_cw * budget_cw) / slip_scale], axis=-1)
+    tip_reach = cups.footprint_radius * f_z
+    tip_smooth = (jnp.sum(m_t * m_t, axis=-1) - tip_reach * tip_reach) / (2.0 * ms * ms)
+    return ContactMargins(lift, slip, tip, twist, sides, tip_smooth)
 
 
 def margins_at(robot: Robot, cups: Cup, q, qd, qdd, eps: float = 1e-6, slip_twist_coupling=1.0) -> ContactMargins:
