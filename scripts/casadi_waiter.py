@@ -7,8 +7,9 @@ and exact (multiple shooting with linear defects); the objective is
 t_e + (k / N) sum |v_k|^2 / t_e^5 (= t_e + k sum h u^T u). Constraints: joint positions as
 variable bounds, start and goal at rest as fixed variables, speed, acceleration and motor
 torque as two-sided rows |x / x_max| <= 1 at every node, jerk |u / u_max| <= 1 on every
-interval, and the four cup conditions of ``jaxwaiter.dynamics.contact.contact_margins`` (same
-smoothing eps, same slip-twist coupling). Rows of infinite limits are left out.
+interval, and the four cup conditions as jaxwaiter's rows (``jaxwaiter.dynamics.contact``: slip
+and tip as smooth squares, the twist's |M_z| with the same smoothing eps, same slip-twist
+coupling). Rows of infinite limits are left out.
 
 The Newton-Euler pass (motor torques with armature, viscous and tanh Coulomb friction, and the
 cup wrenches in the tray frame, from the arrays of ``Robot``) is one SX Function of one node,
@@ -159,16 +160,17 @@ def stage_function(scen) -> ca.Function:
         m, r0, mu = float(cups.mass[c]), float(cups.footprint_radius[c]), float(cups.mu0[c])
         fs, ms = m * G_REF, m * G_REF * r0
         w = wr[6 * c : 6 * c + 6]
-        e_f, e_m = SMOOTHING_EPS * fs, SMOOTHING_EPS * ms
-        f_t = ca.sqrt(w[0] ** 2 + w[1] ** 2 + e_f**2)
-        m_t = ca.sqrt(w[3] ** 2 + w[4] ** 2 + e_m**2)
+        e_m = SMOOTHING_EPS * ms
         m_z = ca.sqrt(w[5] ** 2 + e_m**2)
         turn = coupling * w[5] / (TWIST_FACTOR * r0)  # the coupled slip row, one per sense of M_z
+        f_t2 = w[0] ** 2 + w[1] ** 2
+        # slip and tip as smooth squares (no kink of |f_t|, |M_t| at rest): the friction budget
+        # mu f_z -+ turn and the tipping reach r0 f_z squared
         margins += [
             -w[2] / fs,
-            (f_t + turn - mu * w[2]) / fs,
-            (f_t - turn - mu * w[2]) / fs,
-            (m_t - r0 * w[2]) / ms,
+            (f_t2 - (mu * w[2] - turn) ** 2) / (2.0 * mu * fs * fs),
+            (f_t2 - (mu * w[2] + turn) ** 2) / (2.0 * mu * fs * fs),
+            (w[3] ** 2 + w[4] ** 2 - (r0 * w[2]) ** 2) / (2.0 * ms * ms),
             (m_z - TWIST_FACTOR * mu * r0 * w[2]) / ms,
         ]
     outs = [ca.vertcat(*rates), ca.vertcat(*ratios(tau, r.tau_max)), ca.vertcat(*margins)]

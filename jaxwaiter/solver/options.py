@@ -99,6 +99,12 @@ class InteriorPointOptions:
     torques and cup wrenches) enters the Newton step: those with the largest duals of the
     torque and cup rows; 1 = every node (exact Newton). The stopping test is exact whatever
     this is."""
+    exact_retry: bool = True
+    """Where a solve with ``hessian_nodes`` < 1 stops without converging (at the iteration cap,
+    or where no step is accepted), ``jaxwaiter.solve`` solves again from the same start with the
+    curvature at every node (a second program, compiled on first use) and keeps that result if
+    it converged; the solution's reason says so. The vectorised paths (``solve_jax`` under
+    ``jax.vmap``, sweeps, pools) and nonlinear stage dynamics do not retry."""
     dynamics_curvature: bool = True
     """With ``hessian = 'exact'``, the curvature of nonlinear stage dynamics in the Newton step
     (its step's costate-weighted Hessian and its node rows' dual-weighted Hessian); False:

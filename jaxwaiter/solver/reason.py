@@ -111,9 +111,19 @@ FALLBACK = "the warm start is not strictly feasible here (not even slowed down):
 """The note of a solve that fell back from its warm start to the default start (``start.fallback``)."""
 
 
+def exact_retry_note(first_iterations: int, converged: bool) -> str:
+    """The note of a solve that ran again with the Newton-Euler curvature at every node
+    (``InteriorPointOptions.exact_retry``)."""
+    first = (f"the first attempt, with the Newton-Euler curvature at part of the nodes "
+             f"(ip.hessian_nodes), stopped after {first_iterations} iterations without converging")
+    if converged:
+        return f"converged on a second attempt with the curvature at every node ({first}; both counted)"
+    return f"{first}; a second attempt with the curvature at every node did not converge either (its last iterate is reported)"
+
+
 def with_note(reason: str, note: str) -> str:
     """``reason`` followed by ``note``."""
     return f"{reason}; {note}" if reason else note
 
 
-__all__ = ["FALLBACK", "final_reason", "iteration_cap_reason", "largest_constraint", "report", "start_failure", "with_note"]
+__all__ = ["FALLBACK", "exact_retry_note", "final_reason", "iteration_cap_reason", "largest_constraint", "report", "start_failure", "with_note"]

@@ -28,6 +28,11 @@ cached program, plus host-side timings, progress and reason texts:
 3. the result (``driver.result``; ``start.no_start_state`` where no start was found);
 4. the program ``post`` (``postprocess.postprocess``), the final status
    (``status.final_status``, as in ``solve_jax``) and its reason (``reason.py``).
+
+Between 3 and 4, an interior point with the Newton-Euler curvature at part of the nodes
+(``ip.hessian_nodes`` < 1) that stopped without converging runs again from the same start with
+it at every node (``ip.exact_retry``; the programs of those options), and its result is kept if
+it converged.
 """
 
 from __future__ import annotations
@@ -45,14 +50,14 @@ from ..scenario.scenario import Scenario, load_scenario
 from . import driver
 from .dynamics import Linear
 from .functional import solution, solve_jax
-from .options import SolverOptions
+from .options import Hessian, Method, SolverOptions
 from .postprocess import postprocess
 from .programs import cached, enable_persistent_cache, outputs_cached, prefetch_cached, program_options
-from .reason import FALLBACK, report, with_note
+from .reason import FALLBACK, exact_retry_note, report, with_note
 from .solution import Solution
 from .staged import refuse_traced, solve_staged
 from .start import Start, compiled_default_start, default_start, fallback, no_start_state, start_options, warm_start
-from .status import stopped_at_start
+from .status import Status, stopped_at_start
 from .types import SolverState
 
 
@@ -189,6 +194,8 @@ def solve(scenario_or_problem: Any, *, options: SolverOptions | None = None, ini
         start = fallback(not bool(stopped_at_start(st.status, st.outer)), start, run.default)
         if bool(start.fell_back):
             st = run.iterations(start)
+    # the inexact Newton step stopped short: once more with the curvature at every node
+    st, retry_note = _exact_retry(run, start, st)
     # 4. post-processing and the final status: never success with violated constraints, and
     # every stop at the cap says why
     post = run.post(st)
@@ -196,4 +203,30 @@ def solve(scenario_or_problem: Any, *, options: SolverOptions | None = None, ini
                             started=bool(start.check.feasible), iterations=int(st.outer))
     if bool(start.fell_back):
         reason = with_note(reason, FALLBACK)
+    if retry_note:
+        reason = with_note(reason, retry_note)
     return solution(scen, st, post, status, reason, run.compile_time, run.solve_time)
+
+
+def _exact_retry(run: _HostRun, start: Start, st: SolverState) -> tuple[SolverState, str]:
+    """(state, note): where the interior point with the Newton-Euler curvature at part of the
+    nodes stopped without converging from a feasible start (``ip.exact_retry``), the iterations
+    again from ``start`` with it at every node; their state (iterations of both attempts
+    counted) if they converged, else the first state; the note says what happened ("" where
+    nothing was retried). ``run`` takes the second attempt's seconds."""
+    opts = run.opts
+    if (opts.method != Method.INTERIOR_POINT or opts.hessian != Hessian.EXACT or not opts.ip.exact_retry
+            or opts.ip.hessian_nodes >= 1.0 or not bool(start.check.feasible)
+            or int(st.status) != int(Status.MAX_ITERATIONS)):
+        return st, ""
+    second = _HostRun(run.scen, opts.with_ip(hessian_nodes=1.0))
+    if run.show:
+        progress.update("  solving again with the Newton-Euler curvature at every node", run.show)
+    st2 = second.iterations(start)
+    run.compile_time += second.compile_time
+    run.solve_time += second.solve_time
+    converged = int(st2.status) == int(Status.CONVERGED)
+    note = exact_retry_note(int(st.outer), converged)
+    if not converged:
+        return st, note
+    return st2._replace(outer=st2.outer + st.outer, inner_total=st2.inner_total + st.inner_total), note
