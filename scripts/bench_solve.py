@@ -1,6 +1,8 @@
 """Benchmark: jaxwaiter's solver against CasADi + Ipopt (``casadi_waiter.py``: the same problem,
 exact Hessian, MUMPS) on several built-in scenarios, in one run, both from jaxwaiter's initial
-guess. Prints a table and writes JSON (date, commit, hardware, per-scenario results).
+guess. Ipopt runs with the slip and tip rows in both forms of the model (squares, jaxwaiter's;
+norms): the faster is the baseline of the ratios. Prints a table and writes JSON (date, commit,
+hardware, per-scenario results).
 
     python scripts/bench_solve.py [--scenarios paper,ur5e] [--N 150] [--warm 5] [--ipopt-runs 3]
                                   [--out benchmarks/bench_solve_<date>.json]
@@ -128,7 +130,10 @@ def main() -> None:
         if args.contact_model:
             scen = scen.replace(contact_model=args.contact_model)
         jwr, _ = bench_jaxwaiter(scen, args.warm)
-        ipr = bench_ipopt(scen, args.ipopt_runs, tol=args.ipopt_tol, mu_strategy=args.mu_strategy)
+        # the baseline is Ipopt's faster form of the cup rows (the same feasible set)
+        forms = {rows: bench_ipopt(scen, args.ipopt_runs, tol=args.ipopt_tol, mu_strategy=args.mu_strategy, cup_rows=rows)
+                 for rows in ("squares", "norms")}
+        ipr = min(forms.values(), key=lambda r: r["solve_median_s"] if r["success"] else np.inf)
         res["scenarios"][name] = {
             "N": int(scen.N),
             "n_joints": int(scen.robot.n_joints),
@@ -136,6 +141,7 @@ def main() -> None:
             "contact_model": scen.contact_model,
             "jaxwaiter": jwr,
             "ipopt": ipr,
+            "ipopt_by_cup_rows": forms,
             "t_e_relative_difference": (jwr["t_e"] - ipr["t_e"]) / ipr["t_e"],
             "speed_ratio_ipopt_over_jaxwaiter": ipr["solve_median_s"] / jwr["warm_median_s"],
             "per_iteration_ratio": ipr["per_iteration_s"] / jwr["per_iteration_s"],
@@ -148,9 +154,12 @@ def main() -> None:
     for name, r in res["scenarios"].items():
         j, i = r["jaxwaiter"], r["ipopt"]
         print(f"{name:10s}{'jaxwaiter':12s}{j['t_e']:14.9f}{j['warm_median_s']:11.3f}{j['iterations']:7d}{j['per_iteration_s']:9.4f}{j['compile_s']:19.1f}{j['status']:>18s}")
-        print(f"{'':10s}{'Ipopt':12s}{i['t_e']:14.9f}{i['solve_median_s']:11.3f}{i['iterations']:7d}{i['per_iteration_s']:9.4f}{i['build_s']:19.1f}{i['return_status'][:17]:>18s}")
+        for rows, f in r["ipopt_by_cup_rows"].items():
+            tag = f"Ipopt {rows[0]}" + ("*" if f is i else "")
+            print(f"{'':10s}{tag:12s}{f['t_e']:14.9f}{f['solve_median_s']:11.3f}{f['iterations']:7d}{f['per_iteration_s']:9.4f}{f['build_s']:19.1f}{f['return_status'][:17]:>18s}")
         print(f"{'':10s}t_e rel. diff {r['t_e_relative_difference']:+.1e}; Ipopt / jaxwaiter: solve {r['speed_ratio_ipopt_over_jaxwaiter']:.1f}x, "
               f"per iteration {r['per_iteration_ratio']:.1f}x")
+    print("Ipopt s / n: slip and tip rows as squares (jaxwaiter's) / as norms; * the baseline (the faster)")
     with open(out, "w") as fh:
         json.dump(res, fh, indent=2)
     print(f"wrote {out}")

@@ -137,11 +137,19 @@ def _finite(x) -> np.ndarray:
     return np.isfinite(np.asarray(x, dtype=float))
 
 
-def stage_function(scen) -> ca.Function:
+CUP_ROWS = ("squares", "norms")
+"""How the slip and tip rows are written: 'squares' (jaxwaiter's rows, smooth at rest) or 'norms'
+((|f_t| -+ turn - mu f_z) / (m g), (|M_t| - r0 f_z) / (m g r0), with the smoothing eps): the same
+feasible set; Ipopt's iteration count depends on the form, so the benchmark tries both."""
+
+
+def stage_function(scen, cup_rows: str = "squares") -> ca.Function:
     """SX Function (y [3n], t_e) -> (g_rates, g_tau, g_cups) of one node: the finite speed and
     acceleration ratios x / x_max, the finite torque ratios tau / tau_max (each bounded by
     [-1, 1]) and the normalised cup conditions per cup (lift, slip with the twist counter-clockwise
-    and clockwise, tip, twist; <= 0)."""
+    and clockwise, tip, twist; <= 0), slip and tip written as ``cup_rows`` (``CUP_ROWS``)."""
+    if cup_rows not in CUP_ROWS:
+        raise ValueError(f"cup_rows={cup_rows!r}: expected one of {CUP_ROWS}")
     r = scen.robot
     n = r.n_joints
     y, te = ca.SX.sym("y", 3 * n), ca.SX.sym("t_e")
@@ -163,16 +171,18 @@ def stage_function(scen) -> ca.Function:
         e_m = SMOOTHING_EPS * ms
         m_z = ca.sqrt(w[5] ** 2 + e_m**2)
         turn = coupling * w[5] / (TWIST_FACTOR * r0)  # the coupled slip row, one per sense of M_z
-        f_t2 = w[0] ** 2 + w[1] ** 2
-        # slip and tip as smooth squares (no kink of |f_t|, |M_t| at rest): the friction budget
-        # mu f_z -+ turn and the tipping reach r0 f_z squared
-        margins += [
-            -w[2] / fs,
-            (f_t2 - (mu * w[2] - turn) ** 2) / (2.0 * mu * fs * fs),
-            (f_t2 - (mu * w[2] + turn) ** 2) / (2.0 * mu * fs * fs),
-            (w[3] ** 2 + w[4] ** 2 - (r0 * w[2]) ** 2) / (2.0 * ms * ms),
-            (m_z - TWIST_FACTOR * mu * r0 * w[2]) / ms,
-        ]
+        if cup_rows == "squares":
+            # slip and tip as smooth squares (no kink of |f_t|, |M_t| at rest): the friction
+            # budget mu f_z -+ turn and the tipping reach r0 f_z squared
+            f_t2 = w[0] ** 2 + w[1] ** 2
+            slip_tip = [(f_t2 - (mu * w[2] - turn) ** 2) / (2.0 * mu * fs * fs),
+                        (f_t2 - (mu * w[2] + turn) ** 2) / (2.0 * mu * fs * fs),
+                        (w[3] ** 2 + w[4] ** 2 - (r0 * w[2]) ** 2) / (2.0 * ms * ms)]
+        else:
+            f_t = ca.sqrt(w[0] ** 2 + w[1] ** 2 + (SMOOTHING_EPS * fs) ** 2)
+            m_t = ca.sqrt(w[3] ** 2 + w[4] ** 2 + e_m**2)
+            slip_tip = [(f_t + turn - mu * w[2]) / fs, (f_t - turn - mu * w[2]) / fs, (m_t - r0 * w[2]) / ms]
+        margins += [-w[2] / fs, *slip_tip, (m_z - TWIST_FACTOR * mu * r0 * w[2]) / ms]
     outs = [ca.vertcat(*rates), ca.vertcat(*ratios(tau, r.tau_max)), ca.vertcat(*margins)]
     return ca.Function("stage", [y, te], outs, ["y", "t_e"], ["g_rates", "g_tau", "g_cups"])
 
@@ -217,7 +227,7 @@ def _layout(n: int, N: int):
 
 def build(scen, t_ref: float, tol: float = 1e-8, mu_strategy: str = "adaptive", limit_form: str = "product",
           scaled: bool = True, map_mode: str = "serial", expand: bool = True, jit: bool = False, print_level: int = 0,
-          max_iter: int = 3000, ipopt_options: dict | None = None) -> IpoptModel:
+          max_iter: int = 3000, ipopt_options: dict | None = None, cup_rows: str = "squares") -> IpoptModel:
     """The NLP of ``scen`` and its Ipopt solver. ``t_ref`` [s]: final time that sets the variable
     scaling (the initial guess's). ``limit_form``: speed, acceleration and jerk limits as
     ratios |x^(p) / t_e^p / x_max| <= 1 ('ratio', as jaxwaiter) or multiplied through by
@@ -227,7 +237,7 @@ def build(scen, t_ref: float, tol: float = 1e-8, mu_strategy: str = "adaptive", 
     one SX graph of all nodes (True) or an MX graph calling the mapped node function and its
     derivatives (False); ``jit``: compile the NLP's functions with the system C compiler (for
     ``expand=False``: the expanded graph is too large to compile); ``ipopt_options``: further
-    Ipopt options."""
+    Ipopt options; ``cup_rows``: the form of the slip and tip rows (``CUP_ROWS``)."""
     if limit_form not in ("ratio", "product"):
         raise ValueError(f"limit_form={limit_form!r}: expected 'ratio' or 'product'")
     t0 = time.perf_counter()
@@ -256,7 +266,7 @@ def build(scen, t_ref: float, tol: float = 1e-8, mu_strategy: str = "adaptive", 
     a[-1, -1] = 1.0  # t_e constant
     b = np.vstack([b, np.zeros((1, n))])
     defects = (S[:, 1:] - (ca.DM(a) @ S[:, :-1] + ca.DM(b) @ V)) / ca.repmat(ca.DM(dy), 1, N)
-    stage = stage_function(scen).map(N + 1, map_mode)
+    stage = stage_function(scen, cup_rows).map(N + 1, map_mode)
     g_rate, g_tau, g_cup = stage(Y, TE)
     two_sided = [ca.vec(g_tau)]
     if limit_form == "ratio":
