@@ -78,10 +78,10 @@ def test_no_false_success_and_every_failure_says_why(results):
 
 
 @pytest.mark.xfail(strict=False, reason=(
-    "measured at N = 12 (seeds 1 and 2, 20 cases each; docs/benchmarks.md, hard instances): with the slack form and "
-    "its filter line search 6 paper and 3 UR5e cases that Ipopt solves stop without converging, at the 200-iteration "
-    "cap (most within 1e-4 of Ipopt's t_e: slow final convergence) or before it with no acceptable step; the counts "
-    "move by about one with round-off; a second-order correction did not help; no restoration phase"))
+    "measured at N = 12 (seeds 1 and 2, 20 cases each; docs/benchmarks.md, hard instances: smooth cup rows): with the "
+    "squared slip and tip rows and the retry with the curvature at every node, 3 paper cases and 1 UR5e case that "
+    "Ipopt solves stop without converging (all within 0.15 % of Ipopt's t_e), at the 200-iteration cap or before it "
+    "with no acceptable step; the counts move by about one with round-off; no restoration phase"))
 def test_no_false_failure(results):
     false = [(name, i, jw.Status(int(sol.status)).name, float(ref["t_e"])) for name, i, sol, ref in _rows(results)
              if int(sol.status) != jw.Status.CONVERGED and bool(ref["success"]) and float(ref["max_violation"]) <= 1e-6]

@@ -125,6 +125,24 @@ def test_iteration_cap_reports_max_iterations_not_success(tmp_path, method):
         assert stuck.split("; ", 1)[1] == sol.reason.split("; ", 1)[1]
 
 
+def test_an_inexact_newton_solve_that_stops_short_is_retried_with_the_exact_step():
+    """With the Newton-Euler curvature at half of the nodes (the default), a solve that stops
+    without converging runs again with it at every node (``ip.exact_retry``): here both stop at
+    a cap of 2 iterations, the reason says so and the first attempt's state is kept; without the
+    retry the reason is the cap's alone."""
+    scen = jw.load_scenario("paper").replace(N=8)
+    opts = jw.SolverOptions().with_ip(max_iterations=2)
+    sol = jw.solve(scen, options=opts)
+    assert int(sol.status) == jw.Status.MAX_ITERATIONS and int(sol.outer_iterations) == 2
+    assert sol.reason.startswith("limit 2 interior-point iterations; last iterate"), sol.reason
+    assert sol.reason.endswith("the first attempt, with the Newton-Euler curvature at part of the nodes (ip.hessian_nodes), "
+                               "stopped after 2 iterations without converging; a second attempt with the curvature at "
+                               "every node did not converge either (its last iterate is reported)"), sol.reason
+    plain = jw.solve(scen, options=opts.with_ip(exact_retry=False))
+    assert "second attempt" not in plain.reason and plain.reason.startswith("limit 2 interior-point iterations")
+    np.testing.assert_allclose(plain.t_e, sol.t_e, rtol=1e-12)  # the first attempt's state
+
+
 def test_active_set_polish_reaches_the_kkt_point_of_the_augmented_lagrangian_iterate(tmp_path):
     cup = {"position": [0.0, 0.0], "mass": 0.2, "footprint_radius": 0.03, "mu0": 0.4, "height": 0.05}
     scen = _spinner(tmp_path, radius=0.2, vel=50.0, jerk=5000.0, cups=[cup], q_goal=1.5, N=24)

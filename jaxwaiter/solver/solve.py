@@ -214,12 +214,13 @@ def _exact_retry(run: _HostRun, start: Start, st: SolverState) -> tuple[SolverSt
     again from ``start`` with it at every node; their state (iterations of both attempts
     counted) if they converged, else the first state; the note says what happened ("" where
     nothing was retried). ``run`` takes the second attempt's seconds."""
-    opts = run.opts
+    opts, scen = run.opts, run.scen
+    selects_nodes = scen.robot.n_joints > 1 and not scen.path_following  # where hessian_nodes acts
     if (opts.method != Method.INTERIOR_POINT or opts.hessian != Hessian.EXACT or not opts.ip.exact_retry
-            or opts.ip.hessian_nodes >= 1.0 or not bool(start.check.feasible)
+            or opts.ip.hessian_nodes >= 1.0 or not selects_nodes or not bool(start.check.feasible)
             or int(st.status) != int(Status.MAX_ITERATIONS)):
         return st, ""
-    second = _HostRun(run.scen, opts.with_ip(hessian_nodes=1.0))
+    second = _HostRun(scen, opts.with_ip(hessian_nodes=1.0))
     if run.show:
         progress.update("  solving again with the Newton-Euler curvature at every node", run.show)
     st2 = second.iterations(start)
