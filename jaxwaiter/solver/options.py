@@ -98,7 +98,7 @@ class InteriorPointOptions:
     """Fraction of the nodes whose Newton-Euler curvature (the Hessian of the duals' weighted
     torques and cup wrenches) enters the Newton step: those with the largest duals of the
     torque and cup rows; 1 = every node (exact Newton). The stopping test is exact whatever
-    this is."""
+    this is; a solve that stops short with it below 1 is retried at 1 (``exact_retry``)."""
     exact_retry: bool = True
     """Where a solve with ``hessian_nodes`` < 1 stops without converging (at the iteration cap,
     or where no step is accepted), ``jaxwaiter.solve`` solves again from the same start with the
