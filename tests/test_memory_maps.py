@@ -182,7 +182,8 @@ def test_sweep_reports_an_invalid_case_and_solves_the_others(paper):
 
 
 def test_a_stop_at_the_iteration_cap_names_violation_kkt_and_the_largest_constraint(paper):
-    opts = jw.SolverOptions().with_ip(max_iterations=3)
+    # (no retry with the exact step: the sweep below does not retry, and its row must match)
+    opts = jw.SolverOptions().with_ip(max_iterations=3, exact_retry=False)
     sol = jw.solve(paper, options=opts)
     assert int(sol.status) == int(jw.Status.MAX_ITERATIONS)
     assert sol.reason and sol.reason in sol.message

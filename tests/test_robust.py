@@ -25,7 +25,8 @@ N = 12
 CASES = (("paper", 1, 1), ("ur5e", 2, 5))
 """(scenario, seed, cases): the first cases of each seed's sequence (``robust_cases.make_cases``);
 a case stopped at the iteration cap costs 200 iterations (about 9 s for the paper scenario at
-N = 12 on the 2-core CPU), which bounds how many fit the suite's time budget."""
+N = 12 on the 2-core CPU), and as many again with the retry at every node (``ip.exact_retry``,
+whose programs compile on first use), which bounds how many fit the suite's time budget."""
 
 
 @pytest.fixture(scope="module")
@@ -77,12 +78,10 @@ def test_no_false_success_and_every_failure_says_why(results):
     assert n == sum(c[2] for c in CASES)
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "measured at N = 12 (seeds 1 and 2, 20 cases each; docs/benchmarks.md, hard instances: smooth cup rows): with the "
-    "squared slip and tip rows and the retry with the curvature at every node, 3 paper cases and 1 UR5e case that "
-    "Ipopt solves stop without converging (all within 0.15 % of Ipopt's t_e), at the 200-iteration cap or before it "
-    "with no acceptable step; the counts move by about one with round-off; no restoration phase"))
 def test_no_false_failure(results):
+    """Every case of the suite's selection that Ipopt solves also converges here. On the full 40
+    cases at N = 12 (docs/benchmarks.md, hard instances: smooth cup rows) 3 paper cases and 1
+    UR5e case still stop without converging, all within 0.15 % of Ipopt's t_e."""
     false = [(name, i, jw.Status(int(sol.status)).name, float(ref["t_e"])) for name, i, sol, ref in _rows(results)
              if int(sol.status) != jw.Status.CONVERGED and bool(ref["success"]) and float(ref["max_violation"]) <= 1e-6]
     assert not false, false
