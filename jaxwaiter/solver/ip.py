@@ -226,13 +226,19 @@ def node_derivatives_batch(scen: Scenario, s, z, hessian_nodes: float = 1.0):
     return c, j, 0.5 * (h + jnp.swapaxes(h, 1, 2))
 
 
+def structured_node_curvature(scen: Scenario) -> bool:
+    """Whether the node rows' curvature comes from their structure (``node_derivatives_batch``:
+    point to point with several joints), the case where ``ip.hessian_nodes`` selects nodes."""
+    return not scen.path_following and scen.robot.n_joints > 1
+
+
 def _derivatives(scen: Scenario, s, v, z_node, z_int, exact: bool, hessian_nodes: float = 1.0, dyn=None, extra_curvature: bool = True) -> _Derivs:
     n = n_dof(scen)
     ns = s.shape[1]  # 3n + 1, and the extra states of a ``dynamics.Nonlinear``
     m_extra = _n_extra_node_rows(dyn, s)
     if m_extra:
         z_node, z_extra = z_node[:, :-m_extra], z_node[:, -m_extra:]
-    if exact and not scen.path_following and scen.robot.n_joints > 1:
+    if exact and structured_node_curvature(scen):
         c_n, j_n, h_n = node_derivatives_batch(scen, s, z_node, hessian_nodes)
     else:
         c_n, j_n, h_n = jax.vmap(lambda x, z: _value_jac_whess(lambda y: node_constraints(scen, y), x, z, exact))(s, z_node)
@@ -1105,4 +1111,4 @@ def ip_result(carry: IPCarry, xp=jnp) -> SolverState:
     return jax.tree_util.tree_map(lambda a_, b_: xp.where(use_best, a_, b_), best._replace(**keep), st)
 
 
-__all__ = ["IPCarry", "barrier_merit", "stage_constraints", "stage_costates", "stage_terminal", "interior_point", "ip_iterations", "ip_result", "ip_start", "interior_start", "interior_start_constraints", "strictly_inside"]
+__all__ = ["IPCarry", "barrier_merit", "stage_constraints", "structured_node_curvature", "stage_costates", "stage_terminal", "interior_point", "ip_iterations", "ip_result", "ip_start", "interior_start", "interior_start_constraints", "strictly_inside"]

@@ -50,6 +50,7 @@ from ..scenario.scenario import Scenario, load_scenario
 from . import driver
 from .dynamics import Linear
 from .functional import solution, solve_jax
+from .ip import structured_node_curvature
 from .options import Hessian, Method, SolverOptions
 from .postprocess import postprocess
 from .programs import cached, enable_persistent_cache, outputs_cached, prefetch_cached, program_options
@@ -215,9 +216,8 @@ def _exact_retry(run: _HostRun, start: Start, st: SolverState) -> tuple[SolverSt
     counted) if they converged, else the first state; the note says what happened ("" where
     nothing was retried). ``run`` takes the second attempt's seconds."""
     opts, scen = run.opts, run.scen
-    selects_nodes = scen.robot.n_joints > 1 and not scen.path_following  # where hessian_nodes acts
     if (opts.method != Method.INTERIOR_POINT or opts.hessian != Hessian.EXACT or not opts.ip.exact_retry
-            or opts.ip.hessian_nodes >= 1.0 or not selects_nodes or not bool(start.check.feasible)
+            or opts.ip.hessian_nodes >= 1.0 or not structured_node_curvature(scen) or not bool(start.check.feasible)
             or int(st.status) != int(Status.MAX_ITERATIONS)):
         return st, ""
     second = _HostRun(scen, opts.with_ip(hessian_nodes=1.0))
