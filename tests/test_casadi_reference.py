@@ -11,6 +11,7 @@ import pytest
 from isolated import run_oracle
 
 import jaxwaiter as jw
+from jaxwaiter.dynamics.contact import contact_margins
 from jaxwaiter.problem import constraint_layout, node_constraints, torques_and_wrenches
 from jaxwaiter.solver.init import initial_guess
 
@@ -45,6 +46,14 @@ def test_casadi_node_and_stage_functions_equal_jax(name, model):
         cups = np.concatenate([[c[lay.row(g, m)] for g, m in (("lift", nm), ("slip", nm), ("slip", f"{nm}/cw"), ("tip", nm), ("twist", nm))]
                                for nm in scen.cup_names])
         np.testing.assert_allclose(ref["g_cups"][i], cups, rtol=1e-10, atol=1e-12)
+        # the model's other form of the slip and tip rows (norms, a benchmark baseline) against
+        # jaxwaiter's margins: the larger slip row is the coupled slip margin (|M_z| exact there,
+        # smoothed in the margin: within the eps), the tip row the tip margin
+        m = contact_margins(w_j, scen.cups, slip_twist_coupling=scen.slip_twist_coupling)
+        norms = ref["g_cups_norms"][i].reshape(k, 5)
+        np.testing.assert_allclose(norms[:, [0, 4]], cups.reshape(k, 5)[:, [0, 4]], rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(np.max(norms[:, 1:3], axis=1), np.asarray(m.slip), rtol=0, atol=1e-5)
+        np.testing.assert_allclose(norms[:, 3], np.asarray(m.tip), rtol=1e-10, atol=1e-12)
 
 
 @pytest.mark.parametrize("slacks", [None, False])

@@ -2,7 +2,7 @@
 
 inputs.npz: scenario (str), contact_model (str), N (int), q, qd, qdd [B, n], s [B, 3n+1] (normalised node states),
 and optionally solve (int, nonzero: solve the OCP with Ipopt from s0 [N+1, 3n+1], v0 [N, n]).
-outputs.npz: tau [B, n], wrench [B, 6k] of the node function; g_rates, g_tau, g_cups [B, .]
+outputs.npz: tau [B, n], wrench [B, 6k] of the node function; g_rates, g_tau, g_cups, g_cups_norms [B, .]
 of the stage function at s; with solve: t_e, success, max_violation of the Ipopt optimum.
 """
 
@@ -23,12 +23,13 @@ def main(tmp: str) -> None:
         inp = {k: f[k] for k in f.files}
     scen = jw.load_scenario(str(inp["scenario"])).replace(N=int(inp["N"]), contact_model=str(inp["contact_model"]))
     n = scen.robot.n_joints
-    fn, st = cw.node_function(scen), cw.stage_function(scen)
-    out = {k: [] for k in ("tau", "wrench", "g_rates", "g_tau", "g_cups")}
+    fn, st, st_norms = cw.node_function(scen), cw.stage_function(scen), cw.stage_function(scen, "norms")
+    out = {k: [] for k in ("tau", "wrench", "g_rates", "g_tau", "g_cups", "g_cups_norms")}
     for i in range(inp["q"].shape[0]):
         tau, w = fn(inp["q"][i], inp["qd"][i], inp["qdd"][i])
         gr, gt, gc = st(inp["s"][i, : 3 * n], inp["s"][i, 3 * n])
-        for k, val in zip(out, (tau, w, gr, gt, gc)):
+        gc_norms = st_norms(inp["s"][i, : 3 * n], inp["s"][i, 3 * n])[2]
+        for k, val in zip(out, (tau, w, gr, gt, gc, gc_norms)):
             out[k].append(np.asarray(val).ravel())
     res = {k: np.stack(v) for k, v in out.items()}
     if int(inp.get("solve", 0)):
