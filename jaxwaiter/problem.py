@@ -30,7 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .dynamics.clearance import CLEARANCE_SCALE, clearance_names, node_clearance_rows
-from .dynamics.contact import contact_margins
+from .dynamics.contact import contact_margins, optimiser_rows
 from .dynamics.inverse_dynamics import _link_spatial_inertias, backward_pass, cup_wrenches_from_motion, motor_torques
 from .dynamics.kinematics import link_motion
 from .dynamics.newton_euler import rnea_with_cups
@@ -290,8 +290,7 @@ def _torque_rows(scenario, ph, tau, wrench):
 
 
 def _cup_rows(scenario, ph, tau, wrench):
-    m = contact_margins(wrench, scenario.cups, slip_twist_coupling=scenario.slip_twist_coupling)
-    return m.lift, jnp.concatenate([m.slip_sides[:, 0], m.slip_sides[:, 1]]), m.tip_smooth, m.twist
+    return optimiser_rows(contact_margins(wrench, scenario.cups, slip_twist_coupling=scenario.slip_twist_coupling))
 
 
 def _cup_members(scenario):

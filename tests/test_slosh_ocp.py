@@ -25,6 +25,7 @@ from jaxwaiter.problem import (
     torques_and_wrenches,
 )
 from jaxwaiter.scenario.scenario import scenario_from_dict
+from jaxwaiter.solver import dynamics as stage_dynamics
 from jaxwaiter.solver.options import SolverOptions
 from jaxwaiter.solver.status import Status
 
@@ -93,7 +94,7 @@ def _band():
 
 
 def _plain_rows(scen_filled, models, s, v):
-    """(node [N+1, 8 + 6 M], interval [N, 2], terminal [3], slosh states [M, N+1, 4]) written out."""
+    """(node [N+1, 8 + 7 M], interval [N, 2], terminal [3], slosh states [M, N+1, 4]) written out."""
     q, qp, qpp, te = s[:, 0], s[:, 1], s[:, 2], s[0, 3]
     qd, qdd, u = qp / te, qpp / te**2, v[:, 0] / te**3
     drive = _specific_force(q, qd, qdd, None)
@@ -107,12 +108,19 @@ def _plain_rows(scen_filled, models, s, v):
         z = simulate(model, drive, te / N, substeps=SUB)
         wrench = wrench_rigid[:, 0] + jax.vmap(lambda zz, dd, md=model: slosh_wrench(md, zz, dd))(z, drive)
         m = jax.vmap(lambda w: contact_margins(w[None], scen_filled.cups, slip_twist_coupling=scen_filled.slip_twist_coupling))(wrench)
+        # the optimiser's smooth contact rows, written out: slip as (|f_t|^2 - b^2) / (2 mu0 (m g)^2)
+        # for both friction budgets b = mu0 f_z -+ c M_z / ((2/3) r0), tip as (|M_t|^2 - (r0 f_z)^2) / (2 (m g r0)^2)
+        cup = scen_filled.cups
+        mg, r0, mu0, c = cup.mass[0] * 9.81, cup.footprint_radius[0], cup.mu0[0], scen_filled.slip_twist_coupling
+        ft2, fz, mt2, mz = jnp.sum(wrench[:, :2] ** 2, axis=1), wrench[:, 2], jnp.sum(wrench[:, 3:5] ** 2, axis=1), wrench[:, 5]
+        slip = [(ft2 - (mu0 * fz - sg * c * mz / (2.0 / 3.0 * r0)) ** 2) / (2 * mu0 * mg**2) for sg in (1.0, -1.0)]
+        tip = (mt2 - (r0 * fz) ** 2) / (2 * (mg * r0) ** 2)
         span = model.h_cup - model.fill
         rim = (rim_height(model, z) + MARGIN - model.h_cup) / span
         w = model.omega
         amp = jnp.sqrt(jnp.sum(z[-1, :2] ** 2) + jnp.sum(z[-1, 2:] ** 2) / w**2 + 1e-12)
         after = jnp.full(N + 1, -1.0).at[-1].set((model.fill + model.rim_gain * amp + MARGIN - model.h_cup) / span)
-        cols += [m.lift[:, 0], m.slip[:, 0], m.tip[:, 0], m.twist[:, 0], rim, after]
+        cols += [m.lift[:, 0], slip[0], slip[1], tip, m.twist[:, 0], rim, after]
         zs.append(z)
     node = jnp.stack(cols, axis=1)
     interval = jnp.stack([u / J_MAX - 1.0, -u / J_MAX - 1.0], axis=1)
@@ -203,8 +211,28 @@ def test_kkt_of_a_plain_lagrangian_at_the_slosh_aware_optimum(solved):
     stat = max(float(jnp.max(jnp.abs(g_v))) * float(te) ** 3 * J_MAX, abs(float(g_te)) * float(te)) / max(1.0, float(te))
     assert stat <= 1e-6, stat
     assert float(jnp.max(jnp.abs(z.node * node))) <= 1e-6 and float(jnp.max(jnp.abs(z.interval * interval))) <= 1e-6
-    rim_cols = [8 + 6 * j + k for j in range(len(models)) for k in (4, 5)]
+    rim_cols = [8 + 7 * j + k for j in range(len(models)) for k in (5, 6)]
     assert float(jnp.max(z.node[:, rim_cols])) > 1e-3  # the surface limit carries a multiplier
+
+
+def test_structured_step_curvature_equals_autodiff(turntable):
+    """``slosh_step_curvature`` (the Hessian of lambda^T f from the step's structure) against
+    forward-over-reverse autodiff of the whole step, at random states (slosh states, carried
+    drive, the arm moving), controls and costates."""
+    prob = so.slosh_problem(turntable, FILL, margin=MARGIN, substeps=SUB)
+    dyn = prob.dynamics
+    assert dyn.step_curvature is not None
+    plain = replace(dyn, step_curvature=None)
+    ns = 4 + so.n_extra(len(SloshOptions().omega_scales))
+    k = jax.random.split(jax.random.PRNGKey(3), 3)
+    s = jax.random.normal(k[0], (N + 1, ns)) * 0.3
+    s = s.at[:, 3].set(1.2 + 0.1 * jnp.abs(s[:, 3]))  # t_e > 0
+    v = jax.random.normal(k[1], (N, 1)) * 5.0
+    lam = jax.random.normal(k[2], (N, ns))
+    h_ref = jax.jit(lambda: stage_dynamics.curvature(plain, s, v, lam))()
+    h = jax.jit(lambda: stage_dynamics.curvature(dyn, s, v, lam))()
+    assert float(jnp.max(jnp.abs(h_ref))) > 1e-3
+    np.testing.assert_allclose(h, h_ref, rtol=0, atol=1e-11 * float(jnp.max(jnp.abs(h_ref))))
 
 
 def test_lumped_cup_gives_the_filled_scenarios_torques(solved):

@@ -131,6 +131,15 @@ def contact_margins(wrench_tray, cups: Cup, eps: float = 1e-6, slip_twist_coupli
     return ContactMargins(lift, slip, tip, twist, sides, tip_smooth)
 
 
+def optimiser_rows(m: ContactMargins) -> tuple:
+    """The rows an optimiser holds <= 0 for the four conditions, smooth where the margins have
+    kinks (``ContactMargins.slip_sides``, ``tip_smooth``), group by group: (lift [..., k], slip
+    [..., 2k] (every cup's first sense of the twist, then every cup's second), tip [..., k],
+    twist [..., k])."""
+    slip = jnp.concatenate([m.slip_sides[..., 0], m.slip_sides[..., 1]], axis=-1)
+    return m.lift, slip, m.tip_smooth, m.twist
+
+
 def margins_at(robot: Robot, cups: Cup, q, qd, qdd, eps: float = 1e-6, slip_twist_coupling=1.0) -> ContactMargins:
     """Contact margins of every cup at one state."""
     return contact_margins(contact_wrenches_tray(robot, cups, q, qd, qdd), cups, eps, slip_twist_coupling)

@@ -23,8 +23,9 @@ The slosh states start at rest (zeros), the specific force at the start pose's. 
     (cup and liquid as one rigid body at its rest centre of mass, ``filled_scenario``) is
     lumped into the EE link (``model.payload.mount_on_ee``), so the torques carry it exactly
     and its rigid contact rows are not among the rigid rows (the other cups' are);
-  - the filled cup's four contact margins (lift, slip, tip, twist) from the tray's wrench on
-    the rigid filled cup plus the slosh reaction (``slosh_model.slosh_wrench``);
+  - the filled cup's contact conditions (lift, slip, tip, twist) from the tray's wrench on
+    the rigid filled cup plus the slosh reaction (``slosh_model.slosh_wrench``), in the smooth
+    form of the rigid problem's rows (``ROW_KINDS``: slip as two squared rows, tip squared);
   - the free surface at the wall below the rim minus ``margin``: (h + G |xs| + margin - h_cup)
     / (h_cup - h), at every node;
   - at the last node (tau = 1), the rim level of the free oscillation left after the stop,
@@ -49,19 +50,24 @@ import jax
 import jax.numpy as jnp
 
 from .._pytree import pytree_dataclass, replace
-from ..dynamics.contact import contact_margins
+from ..dynamics.contact import contact_margins, optimiser_rows
 from ..dynamics.newton_euler import rnea_with_cups
 from ..model.cup import Cup
 from ..model.payload import lump_cups
-from ..problem import CUP_GROUPS, constraint_layout, physical
+from ..problem import CUP_GROUPS, constraint_layout, integrator_matrices, physical
 from ..solver.dynamics import Nonlinear, step_of_integrator
 from .geometry import PAPER_CUP, ConicalCup
 from .slosh_model import SloshModel, cup_model, rim_height, rk4_interval, slosh_wrench
 from .slosh_options import SloshOptions
 from .trajectory import specific_force
 
-ROW_KINDS = tuple(f"{g}:slosh" for g in CUP_GROUPS) + ("rim:slosh", "rim_after_stop:slosh")
-"""The slosh node rows of one model (``row_names`` adds the model's frequency scale)."""
+ROW_KINDS = ("lift:slosh", "slip:slosh", "slip:slosh/cw", "tip:slosh", "twist:slosh", "rim:slosh", "rim_after_stop:slosh")
+"""The slosh node rows of one model, as the optimiser sees them (``row_names`` adds the model's
+frequency scale): the contact rows in the smooth form of the rigid problem (slip as two squared
+rows, one per sense of the twist, tip squared: ``ContactMargins.slip_sides``, ``tip_smooth``)."""
+REPORT_KINDS = tuple(f"{g}:slosh" for g in CUP_GROUPS) + ("rim:slosh", "rim_after_stop:slosh")
+"""The slosh rows of one model as reported (``slosh_rows_at(..., smooth=False)``): the exact
+contact margins (lift, slip, tip, twist, in the units of the rigid margins), then the surface rows."""
 
 
 def n_extra(n_models: int) -> int:
@@ -181,6 +187,77 @@ def slosh_step(N: int, substeps: int):
     return step
 
 
+@functools.lru_cache(maxsize=None)
+def slosh_step_curvature(N: int, substeps: int):
+    """The ``Nonlinear.step_curvature`` of ``slosh_step(N, substeps)``: the Hessian
+    [ns + nv, ns + nv] of lambda^T f(s, v) for the costate lambda [ns], from the step's structure
+    instead of forward-over-reverse autodiff of the whole step (41 tangents through every
+    model's RK4 and the arm's kinematics on the paper's arm). The step is linear in (s, v) apart
+    from psi(y) = lambda_z^T e(z1) + lambda_b^T s_b / g, a function of y = (e [4 M] the scaled
+    slosh states, s_a [3] the carried drive, s_b [3] the drive at the interval's end, t_e), with
+    s_b = h(x) the specific force at the end node x = A s + B v (the exact integrator step) and
+    each model's z1 depending on its own 4 states and the 7 shared numbers only. So
+        d2(lambda^T f) = L^T (K^T d2psi K + sum_i (dpsi / ds_b,i) d2h_i) L,
+    L the constant map (s, v) -> (e, s_a / g, x), K = d y / d(e, s_a / g, x): per model an
+    11 x 11 Hessian (11 tangents through its RK4) and one 19-tangent Hessian of the weighted
+    drive through the kinematics. Equal to the autodiff Hessian (tests/test_slosh_ocp.py)."""
+
+    def curvature(s, v, lam, p: SloshParams):
+        n = v.shape[-1]
+        M = p.models.omega.shape[0]
+        nh, ns, nv = 3 * n + 1, s.shape[0], v.shape[0]
+        g = p.models.g[0]
+        ez_idx = jnp.arange(nh, nh + 4 * M)
+        sa_idx = jnp.arange(nh + 4 * M, nh + 4 * M + 3)
+        a, b = integrator_matrices(n, N, dtype=s.dtype)
+        x = a @ s[:nh] + b @ v
+        lam_z = lam[nh : nh + 4 * M].reshape(M, 4)
+        lam_b = lam[nh + 4 * M : nh + 4 * M + 3]
+        ez = s[ez_idx].reshape(M, 4)
+        sa = s[sa_idx] * g
+        sb = _drive(x, n, p)
+        te = x[3 * n]
+
+        def psi_model(md, lz, y):
+            # one model's share of psi, y = (e_j [4], s_a [3], s_b [3], t_e)
+            w = md.omega
+            z = jnp.concatenate([y[:2] * p.length, y[2:4] * (w * p.length)])
+            z1 = rk4_interval(md, z, y[4:7], y[7:10], y[10] / N, substeps)
+            e1 = jnp.concatenate([z1[:2] / p.length, z1[2:] / (w * p.length)])
+            return jnp.dot(lz, e1)
+
+        ys = jax.vmap(lambda e: jnp.concatenate([e, sa, sb, te[None]]))(ez)
+        grads = jax.vmap(lambda md, lz, y: jax.grad(lambda yy: psi_model(md, lz, yy))(y))(p.models, lam_z, ys)
+        hess = jax.vmap(lambda md, lz, y: jax.hessian(lambda yy: psi_model(md, lz, yy))(y))(p.models, lam_z, ys)
+        w_b = jnp.sum(grads[:, 7:10], axis=0) + lam_b / g  # dpsi / ds_b
+        # the drive's Jacobian and its curvature weighted by dpsi / ds_b, in the end node x [nh]
+        j_h = jax.jacfwd(lambda xx: _drive(xx, n, p))(x)  # [3, nh]
+        h_wh = jax.hessian(lambda xx: jnp.dot(w_b, _drive(xx, n, p)))(x)  # [nh, nh]
+        # K: d y_j / d(e [4 M], s_a / g [3], x [nh]) per model, [M, 11, 4 M + 3 + nh]
+        nq = 4 * M + 3 + nh
+        e_x = jnp.zeros((nh,), s.dtype).at[3 * n].set(1.0)
+
+        def k_model(j):
+            rows_e = jnp.zeros((4, nq), s.dtype).at[:, 4 * j : 4 * j + 4].set(jnp.eye(4, dtype=s.dtype))
+            rows_a = jnp.zeros((3, nq), s.dtype).at[:, 4 * M : 4 * M + 3].set(g * jnp.eye(3, dtype=s.dtype))
+            rows_b = jnp.zeros((3, nq), s.dtype).at[:, 4 * M + 3 :].set(j_h)
+            row_t = jnp.zeros((1, nq), s.dtype).at[0, 4 * M + 3 :].set(e_x)
+            return jnp.concatenate([rows_e, rows_a, rows_b, row_t])
+
+        ks = jnp.stack([k_model(j) for j in range(M)])
+        h_q = jnp.einsum("mik,mij,mjl->kl", ks, hess, ks)
+        h_q = h_q.at[4 * M + 3 :, 4 * M + 3 :].add(h_wh)
+        # L: (s, v) -> (e, s_a / g, x), [nq, ns + nv]
+        l_map = jnp.zeros((nq, ns + nv), s.dtype)
+        l_map = l_map.at[: 4 * M, ez_idx].set(jnp.eye(4 * M, dtype=s.dtype))
+        l_map = l_map.at[4 * M : 4 * M + 3, sa_idx].set(jnp.eye(3, dtype=s.dtype))
+        l_map = l_map.at[4 * M + 3 :, :nh].set(a).at[4 * M + 3 :, ns:].set(b)
+        h = l_map.T @ h_q @ l_map
+        return 0.5 * (h + h.T)
+
+    return curvature
+
+
 def residual_amplitude_rim(model: SloshModel, z_end):
     """Highest rim level of the free oscillation left after the stop (m)."""
     w = model.omega
@@ -188,10 +265,11 @@ def residual_amplitude_rim(model: SloshModel, z_end):
     return model.fill + model.rim_gain * amp
 
 
-def slosh_rows_at(p: SloshParams, q, qd, qdd, z, last, drive=None):
-    """[6 M] the slosh rows (``row_names``) at one node from the joint motion, the slosh states
-    z [M, 4] (physical), whether it is the last node and the specific force ``drive`` [3] at the
-    slosh mass (None: from the joint motion)."""
+def slosh_rows_at(p: SloshParams, q, qd, qdd, z, last, drive=None, smooth: bool = True):
+    """The slosh rows at one node from the joint motion, the slosh states z [M, 4] (physical),
+    whether it is the last node and the specific force ``drive`` [3] at the slosh mass (None:
+    from the joint motion): [7 M] the optimiser's (``ROW_KINDS``, ``smooth``), or [6 M] with
+    the exact contact margins (``REPORT_KINDS``, ``smooth=False``)."""
     _, wrench = rnea_with_cups(p.robot, p.cup, q, qd, qdd)
     drive = specific_force(p.robot, q, qd, qdd, p.r_slosh) if drive is None else drive
 
@@ -200,13 +278,14 @@ def slosh_rows_at(p: SloshParams, q, qd, qdd, z, last, drive=None):
         span = md.h_cup - md.fill
         rim = (rim_height(md, zj) + p.margin - md.h_cup) / span
         after = (residual_amplitude_rim(md, zj) + p.margin - md.h_cup) / span
-        return jnp.concatenate([m.lift, m.slip, m.tip, m.twist, rim[None], jnp.where(last, after, -1.0)[None]])
+        contact = list(optimiser_rows(m)) if smooth else [m.lift, m.slip, m.tip, m.twist]
+        return jnp.concatenate(contact + [rim[None], jnp.where(last, after, -1.0)[None]])
 
     return jax.vmap(one)(p.models, z).reshape(-1)
 
 
 def slosh_node_rows(s, p: SloshParams):
-    """The ``Nonlinear`` node rows g(s, params) [6 M] of the filled cup (module doc)."""
+    """The ``Nonlinear`` node rows g(s, params) [7 M] (``ROW_KINDS``) of the filled cup (module doc)."""
     M = p.models.omega.shape[0]
     n = (s.shape[0] - 1 - n_extra(M)) // 3
     ph = physical(s, n)
@@ -258,7 +337,8 @@ def slosh_problem(scen, fill: float, *, cup_index: int | None = None, cup: Conic
     drive0 = specific_force(ls.robot, jnp.asarray(scen.q0, jnp.float64), zero, zero, r_p) / model.g
     start = jnp.concatenate([jnp.zeros(4 * M), drive0, jnp.zeros(1)])
     dyn = Nonlinear(step=slosh_step(int(scen.N), substeps), params=params, n_extra=n_extra(M), start_extra=start,
-                    node_rows=slosh_node_rows, row_names=row_names(opts.omega_scales))
+                    node_rows=slosh_node_rows, row_names=row_names(opts.omega_scales),
+                    step_curvature=slosh_step_curvature(int(scen.N), substeps))
     return SloshProblem(fs, ls, dyn, model, ci, models, opts)
 
 
@@ -298,12 +378,15 @@ def solve_slosh_aware(scen, fill: float, init=None, *, cup_index: int | None = N
     solver (``jaxwaiter.solve`` with the slosh dynamics of every model of ``slosh``), from
     ``init`` (a rigid ``Solution`` at the same N: its controls and final time, slowed down where
     the slosh rows need it; None: the default initial guess); ``options``: the ``SolverOptions``
-    (its iteration cap replaced by ``slosh.max_iterations``)."""
+    (its iteration cap replaced by ``slosh.max_iterations``; the interior point's slack form
+    unless ``options.ip.slacks`` says otherwise)."""
     from ..solver.options import SolverOptions
     from ..solver.solve import solve
 
     prob = slosh_problem(scen, fill, cup_index=cup_index, cup=cup, margin=margin, substeps=substeps, slosh=slosh)
     opts = (options or SolverOptions()).with_ip(max_iterations=prob.options.max_iterations)
+    if opts.ip.slacks is None:  # the slack form: the rows are smooth (``ROW_KINDS``)
+        opts = opts.with_ip(slacks=True)
     sol = solve(prob.lumped, options=opts, init=init, dynamics=prob.dynamics)
     z = jnp.moveaxis(slosh_states(jnp.asarray(sol.extra_states), prob.dynamics.params), 1, 0)
     rim = band_rim_max(prob.models, z)
@@ -343,9 +426,9 @@ def as_solution(scen, fill: float, res: SloshAwareResult, cup_index: int | None 
         N = fs.N
         last = jnp.arange(N + 1) == N
         z_nodes = jnp.moveaxis(jnp.asarray(res.z), 0, 1)  # [N+1, M, 4]
-        rows = jax.jit(jax.vmap(lambda q, qd, qdd, z, l: slosh_rows_at(p, q, qd, qdd, z, l)))(
+        rows = jax.jit(jax.vmap(lambda q, qd, qdd, z, l: slosh_rows_at(p, q, qd, qdd, z, l, smooth=False)))(
             post["q"], post["qd"], post["qdd"], z_nodes, last)
-        contact = jnp.max(rows.reshape(N + 1, -1, len(ROW_KINDS))[:, :, :4], axis=1)
+        contact = jnp.max(rows.reshape(N + 1, -1, len(REPORT_KINDS))[:, :, :4], axis=1)
         layout = constraint_layout(fs)
         cols = jnp.asarray([layout.row(g, fs.cup_names[ci]) for g in CUP_GROUPS] + [layout.row("slip", f"{fs.cup_names[ci]}/cw")])
         node = post["node_margins"].at[:, cols].set(jnp.concatenate([contact, contact[:, 1:2]], axis=1))  # both slip rows

@@ -238,10 +238,16 @@ def _derivatives(scen: Scenario, s, v, z_node, z_int, exact: bool, hessian_nodes
     m_extra = _n_extra_node_rows(dyn, s)
     if m_extra:
         z_node, z_extra = z_node[:, :-m_extra], z_node[:, -m_extra:]
+    # the problem's node rows read the joint part (q, q', q'', t_e) only: differentiate in it,
+    # and pad with the zero derivatives in the extra states of a ``dynamics.Nonlinear``
+    s_joint = s[:, : 3 * n + 1]
     if exact and structured_node_curvature(scen):
-        c_n, j_n, h_n = node_derivatives_batch(scen, s, z_node, hessian_nodes)
+        c_n, j_n, h_n = node_derivatives_batch(scen, s_joint, z_node, hessian_nodes)
     else:
-        c_n, j_n, h_n = jax.vmap(lambda x, z: _value_jac_whess(lambda y: node_constraints(scen, y), x, z, exact))(s, z_node)
+        c_n, j_n, h_n = jax.vmap(lambda x, z: _value_jac_whess(lambda y: node_constraints(scen, y), x, z, exact))(s_joint, z_node)
+    if ns > 3 * n + 1:
+        pad = ns - 3 * n - 1
+        j_n, h_n = jnp.pad(j_n, ((0, 0), (0, 0), (0, pad))), jnp.pad(h_n, ((0, 0), (0, pad), (0, pad)))
     if m_extra:
         if exact and extra_curvature and dyn.node_derivatives is not None:
             c_e, j_e, h_e = jax.vmap(lambda x, z: dyn.node_derivatives(x, z, dyn.params))(s, z_extra)

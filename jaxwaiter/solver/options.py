@@ -122,8 +122,9 @@ class InteriorPointOptions:
     search on (barrier objective, residual |c + w|) accepts the steps. False: the slacks are -c,
     every iterate stays strictly inside the rows, and the line search is Armijo's on the barrier
     merit. None: the slack form for the problem's own dynamics, the strictly feasible form with
-    nonlinear stage dynamics (whose cup rows keep |M_z|, a kink that the slack form does not
-    take)."""
+    general nonlinear stage dynamics, whose rows may have kinks (say the norms of
+    ``ContactMargins``) that the slack form's steps cross badly; the slosh-aware solve, whose
+    rows are smooth, asks for the slack form."""
 
     def __post_init__(self):
         if not 0.0 < self.hessian_nodes <= 1.0:
