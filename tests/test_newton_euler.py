@@ -14,7 +14,8 @@ from test_verification import one_joint_scenario
 import jaxwaiter as jw
 from dataclasses import replace
 from jaxwaiter.dynamics.inverse_dynamics import rigid_body_torques
-from jaxwaiter.dynamics.newton_euler import rnea_with_cups, weighted_hessian
+from jaxwaiter.dynamics.newton_euler import rnea_with_cups, tray_point_specific_force, weighted_hessian
+from jaxwaiter.liquid.trajectory import specific_force
 
 
 def _reference(robot, cups, q, qd, qdd):
@@ -38,6 +39,10 @@ def test_component_newton_euler_matches_mujoco_and_the_array_routines(robot_case
         tau_a, wrench_a = _reference(robot, cups, q, qd, qdd)
         np.testing.assert_allclose(tau, tau_a, rtol=1e-11, atol=1e-10)
         np.testing.assert_allclose(wrench, wrench_a, rtol=1e-11, atol=1e-12)
+        # the slosh model's drive from the forward pass alone, against the array kinematics
+        r_e = jnp.asarray([0.04, -0.03, 0.05])
+        np.testing.assert_allclose(jax.jit(tray_point_specific_force)(robot, q, qd, qdd, r_e),
+                                   specific_force(robot, q, qd, qdd, r_e), rtol=1e-11, atol=1e-11)
 
 
 def test_component_newton_euler_derivatives_equal_the_array_routines():

@@ -140,15 +140,10 @@ def _joint_rotation(axis, qi):
     )
 
 
-def rnea_with_cups(robot: Robot, cups: Cup | None, q, qd, qdd, base_acc=None):
-    """Motor torques [n] of the rigid bodies with the cups moving rigidly with the tray (no
-    friction or armature) and the cup wrenches [k, 6] (f_x, f_y, f_z, M_x, M_y, M_z): force and
-    moment the tray exerts on each cup at its footprint centre P, tray frame E.
-
-    ``base_acc`` [3]: acceleration of the base (default -gravity, so accelerations are a - g).
-    Use under ``vmap`` for many states; q, qd, qdd are [n]."""
+def _forward(robot: Robot, q, qd, qdd, acc0):
+    """The forward pass in components: (joint origins o_i in their link frames, rotations R_i,
+    offsets r_i, and omega_i, alpha_i, a_i of every link, link axes about o_i; module doc)."""
     n = robot.n_joints
-    acc0 = -robot.gravity if base_acc is None else base_acc
     zero3 = (0.0, 0.0, 0.0)
     origin = []  # joint origin of each link in its own link frame
     for i in range(n):
@@ -180,6 +175,34 @@ def rnea_with_cups(robot: Robot, cups: Cup | None, q, qd, qdd, base_acc=None):
         om.append(w)
         al.append(a)
         ac.append(acc_o)
+    return origin, rots, rs, om, al, ac
+
+
+def tray_point_specific_force(robot: Robot, q, qd, qdd, r_E):
+    """[3] the specific force s = R_E^T (a_P - g) at the point r_E [3] fixed in tray frame E, in
+    tray axes (the force per unit mass the tray exerts on a point mass there), from the
+    forward pass alone; equal to ``liquid.trajectory.specific_force`` (tests/test_newton_euler.py)."""
+    n = robot.n_joints
+    origin, _, _, om, al, ac = _forward(robot, q, qd, qdd, -robot.gravity)
+    last = n - 1
+    rt = mat(robot.ee_rot @ robot.tray_rot)  # tray axes in the last link
+    pt = vsub(vec(robot.ee_pos + robot.ee_rot @ robot.tray_pos), origin[last])
+    r = vadd(pt, mv(rt, (r_E[0], r_E[1], r_E[2])))
+    w, a = om[last], al[last]
+    acc = vadd(ac[last], cross(a, r), cross(w, cross(w, r)))
+    return jnp.stack([jnp.asarray(x, dtype=jnp.result_type(q)) for x in mtv(rt, acc)])
+
+
+def rnea_with_cups(robot: Robot, cups: Cup | None, q, qd, qdd, base_acc=None):
+    """Motor torques [n] of the rigid bodies with the cups moving rigidly with the tray (no
+    friction or armature) and the cup wrenches [k, 6] (f_x, f_y, f_z, M_x, M_y, M_z): force and
+    moment the tray exerts on each cup at its footprint centre P, tray frame E.
+
+    ``base_acc`` [3]: acceleration of the base (default -gravity, so accelerations are a - g).
+    Use under ``vmap`` for many states; q, qd, qdd are [n]."""
+    n = robot.n_joints
+    acc0 = -robot.gravity if base_acc is None else base_acc
+    origin, rots, rs, om, al, ac = _forward(robot, q, qd, qdd, acc0)
 
     def body(i, mass, com, inertia):
         """(F, N about the centre of mass) of a body of link i, centre of mass ``com`` about o_i."""
@@ -254,4 +277,4 @@ def weighted_hessian(y_fun, p, ybar, n: int):
             .at[:m, m:].set(cols[:, m:]))
 
 
-__all__ = ["DIFFERENCE_STEP", "rnea_with_cups", "weighted_hessian"]
+__all__ = ["DIFFERENCE_STEP", "rnea_with_cups", "tray_point_specific_force", "weighted_hessian"]

@@ -138,7 +138,7 @@ def rk4_interval(model: SloshModel, z, s_a, s_b, dt, substeps: int = 1):
         k4 = slosh_rhs(model, z + h * k3, sb)
         return z + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4), None
 
-    z, _ = jax.lax.scan(sub, z, jnp.arange(substeps))
+    z, _ = jax.lax.scan(sub, z, jnp.arange(substeps), unroll=True)  # a few steps: unrolled, XLA fuses them
     return z
 
 

@@ -51,7 +51,7 @@ import jax.numpy as jnp
 
 from .._pytree import pytree_dataclass, replace
 from ..dynamics.contact import contact_margins, optimiser_rows
-from ..dynamics.newton_euler import rnea_with_cups
+from ..dynamics.newton_euler import rnea_with_cups, tray_point_specific_force
 from ..model.cup import Cup
 from ..model.payload import lump_cups
 from ..problem import CUP_GROUPS, constraint_layout, integrator_matrices, physical
@@ -159,8 +159,10 @@ def _scaled(z, p: SloshParams):
 
 
 def _drive(s, n: int, p: SloshParams):
+    """[3] the specific force (m/s^2) at the slosh mass at node state s (component Newton-Euler
+    forward pass, ``newton_euler.tray_point_specific_force``)."""
     ph = physical(s, n)
-    return specific_force(p.robot, ph.q, ph.qd, ph.qdd, p.r_slosh)
+    return tray_point_specific_force(p.robot, ph.q, ph.qd, ph.qdd, p.r_slosh)
 
 
 def _drive_state(s, n: int, M: int, p: SloshParams):
@@ -231,8 +233,11 @@ def slosh_step_curvature(N: int, substeps: int):
         hess = jax.vmap(lambda md, lz, y: jax.hessian(lambda yy: psi_model(md, lz, yy))(y))(p.models, lam_z, ys)
         w_b = jnp.sum(grads[:, 7:10], axis=0) + lam_b / g  # dpsi / ds_b
         # the drive's Jacobian and its curvature weighted by dpsi / ds_b, in the end node x [nh]
-        j_h = jax.jacfwd(lambda xx: _drive(xx, n, p))(x)  # [3, nh]
-        h_wh = jax.hessian(lambda xx: jnp.dot(w_b, _drive(xx, n, p)))(x)  # [nh, nh]
+        def drive_and_gradient(xx):
+            out = (_drive(xx, n, p), jax.grad(lambda y: jnp.dot(w_b, _drive(y, n, p)))(xx))
+            return out, out
+
+        (j_h, h_wh), _ = jax.jacfwd(drive_and_gradient, has_aux=True)(x)  # [3, nh], [nh, nh]: one pass of tangents
         # K: d y_j / d(e [4 M], s_a / g [3], x [nh]) per model, [M, 11, 4 M + 3 + nh]
         nq = 4 * M + 3 + nh
         e_x = jnp.zeros((nh,), s.dtype).at[3 * n].set(1.0)
@@ -271,7 +276,7 @@ def slosh_rows_at(p: SloshParams, q, qd, qdd, z, last, drive=None, smooth: bool 
     from the joint motion): [7 M] the optimiser's (``ROW_KINDS``, ``smooth``), or [6 M] with
     the exact contact margins (``REPORT_KINDS``, ``smooth=False``)."""
     _, wrench = rnea_with_cups(p.robot, p.cup, q, qd, qdd)
-    drive = specific_force(p.robot, q, qd, qdd, p.r_slosh) if drive is None else drive
+    drive = tray_point_specific_force(p.robot, q, qd, qdd, p.r_slosh) if drive is None else drive
 
     def one(md, zj):
         m = contact_margins(wrench + slosh_wrench(md, zj, drive)[None], p.cup, slip_twist_coupling=p.slip_twist_coupling)
