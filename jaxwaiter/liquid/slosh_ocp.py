@@ -31,10 +31,13 @@ The slosh states start at rest (zeros), the specific force at the start pose's. 
   - at the last node (tau = 1), the rim level of the free oscillation left after the stop,
     h + G sqrt(|xs|^2 + |xs'|^2 / omega^2), below the rim minus ``margin`` (-1 elsewhere);
   - the jerk limits and the goal of the rigid problem.
-The interior point (``solver/ip.py``) linearises f per interval by forward-mode autodiff and
-adds the costate-weighted curvature of f to its Newton steps; ``jaxwaiter.solve(...,
-dynamics=...)`` (``solver/staged.py``) runs it from the rigid optimum's controls and final time
-rolled out through f (slowed down until every row holds strictly).
+The interior point (``solver/ip.py``, in its slack form: the rows are smooth) linearises f per
+interval by forward-mode autodiff and adds the costate-weighted curvature of f to its Newton
+steps, from the step's structure (``slosh_step_curvature``: only the drive and every model's
+RK4 are nonlinear); ``jaxwaiter.solve(..., dynamics=...)`` (``solver/staged.py``) runs it from
+the rigid optimum's controls and final time rolled out through f, slowed down until every row
+holds strictly, or, where no slowed version does (a rigid optimum that spills), from the
+default initial guess.
 
 Shapes: n joints, k cups, N intervals, M models; extra states [N+1, 4 M + 4]; slosh states
 z = (xs, xs') [M, N+1, 4].

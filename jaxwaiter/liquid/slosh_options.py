@@ -46,9 +46,9 @@ class SloshOptions:
     theory's; None: the SPH-calibrated gain at the filling where above 1 (``calibrated_gain_scale``)."""
     zeta: float | None = None
     """Damping ratio of every model; None: the theory's (viscous boundary layer)."""
-    max_iterations: int = 600
-    """Interior-point iteration cap of the slosh-aware solve (``SolverOptions.ip_max_iterations``
-    is replaced by it): from the default initial guess the paper scenario needs about 300."""
+    max_iterations: int = 300
+    """Interior-point iteration cap of the slosh-aware solve (``SolverOptions.ip.max_iterations``
+    is replaced by it): from the default initial guess the paper scenario needs 50-65."""
 
     def __post_init__(self):
         sc = tuple(self.omega_scales) if isinstance(self.omega_scales, (tuple, list)) else None
