@@ -204,8 +204,9 @@ def slosh_step_curvature(N: int, substeps: int):
     each model's z1 depending on its own 4 states and the 7 shared numbers only. So
         d2(lambda^T f) = L^T (K^T d2psi K + sum_i (dpsi / ds_b,i) d2h_i) L,
     L the constant map (s, v) -> (e, s_a / g, x), K = d y / d(e, s_a / g, x): per model an
-    11 x 11 Hessian (11 tangents through its RK4) and one 19-tangent Hessian of the weighted
-    drive through the kinematics. Equal to the autodiff Hessian (tests/test_slosh_ocp.py)."""
+    11 x 11 Hessian (11 tangents through its RK4) and one pass of 19 tangents through the drive
+    (the forward pass of ``newton_euler.tray_point_specific_force``) for its Jacobian and its
+    weighted Hessian together. Equal to the autodiff Hessian (tests/test_slosh_ocp.py)."""
 
     def curvature(s, v, lam, p: SloshParams):
         n = v.shape[-1]
