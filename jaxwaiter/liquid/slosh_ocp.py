@@ -445,8 +445,11 @@ def as_solution(scen, fill: float, res: SloshAwareResult, cup_index: int | None 
         extra = z_nodes.reshape(N + 1, -1)
     sol = res.solution
     ok = int(sol.status) if sol is not None else (0 if res.success and res.max_violation <= 1e-6 else 1)
-    post.update(max_violation=jnp.asarray(res.max_violation),
-                max_violation_fine=jnp.maximum(post["max_violation_fine"], res.max_violation))
+    # between the nodes: the solve's own fine grid (every rigid row but the filled cup's, whose
+    # contact with the slosh reaction is held at the nodes); the filled scenario's fine grid
+    # would check the filled cup without its slosh reaction, a condition the problem does not have
+    fine = post["max_violation_fine"] if sol is None else sol.max_violation_fine
+    post.update(max_violation=jnp.asarray(res.max_violation), max_violation_fine=jnp.maximum(fine, res.max_violation))
     if sol is not None:
         post.update(stationarity=sol.stationarity, complementarity=sol.complementarity)
     reason = (f"slosh-aware (slosh states as shooting states of the interior point), fill {fill * 1e3:.1f} mm"
