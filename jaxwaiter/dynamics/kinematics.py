@@ -156,17 +156,11 @@ class PointMotion(NamedTuple):
 
 def tray_point_motion(robot: Robot, q, qd, qdd, r_E) -> PointMotion:
     """Position, velocity and acceleration (world) of the point r_E [3] fixed in tray frame E."""
-    return tray_rotation_and_point_motion(robot, q, qd, qdd, r_E)[1]
-
-
-def tray_rotation_and_point_motion(robot: Robot, q, qd, qdd, r_E):
-    """(R_E [3, 3] the tray's orientation, ``PointMotion`` of the point r_E [3] fixed in E), from
-    one pass of the link motion."""
     lm = link_motion(robot, q, qd, qdd)
     r_loc, p_loc = _tray_in_last_link(robot)
     p = lm.poses.pos[-1] + lm.poses.rot[-1] @ (p_loc + r_loc @ r_E)
     v, a = lm.vel[-1], lm.acc[-1]
-    return lm.poses.rot[-1] @ r_loc, PointMotion(p, point_velocity(v, p), point_acceleration(v, a, p))
+    return PointMotion(p, point_velocity(v, p), point_acceleration(v, a, p))
 
 
 def link_point_jacobian(robot: Robot, q, link: int, r_link) -> Jacobian:
@@ -193,7 +187,6 @@ def tray_jacobian(robot: Robot, q, r_E=None) -> Jacobian:
 
 
 __all__ = [
-    "tray_rotation_and_point_motion",
     "Poses",
     "Pose",
     "LinkMotion",

@@ -14,8 +14,8 @@ end) and the normalised time tau (the node's place in [0, 1]). One interval's st
   - the arm's normalised triple integrator, exact (``dynamics.step_of_integrator``);
   - every model's slosh states by ``substeps`` classical RK4 steps of the mechanical model
     xs'' + 2 zeta omega xs' + omega^2 (s_z / g) xs = -s_xy over the interval's t_e / N seconds,
-    the specific force s = R^T (a_P - g) at the slosh mass's rest point P (``trajectory.
-    specific_force``) going linearly from node k to node k+1 (``slosh_model.rk4_interval``,
+    the specific force s = R^T (a_P - g) at the slosh mass's rest point P (``newton_euler.
+    tray_point_specific_force``) going linearly from node k to node k+1 (``slosh_model.rk4_interval``,
     the integration of ``slosh_model.simulate``);
   - the specific force at node k+1, and tau + 1 / N.
 The slosh states start at rest (zeros), the specific force at the start pose's. Rows, normalised, <= 0 where they hold (the last three kinds once per model):
@@ -62,7 +62,6 @@ from ..solver.dynamics import Nonlinear, step_of_integrator
 from .geometry import PAPER_CUP, ConicalCup
 from .slosh_model import SloshModel, cup_model, rim_height, rk4_interval, slosh_wrench
 from .slosh_options import SloshOptions
-from .trajectory import specific_force
 
 ROW_KINDS = ("lift:slosh", "slip:slosh", "slip:slosh/cw", "tip:slosh", "twist:slosh", "rim:slosh", "rim_after_stop:slosh")
 """The slosh node rows of one model, as the optimiser sees them (``row_names`` adds the model's
@@ -146,19 +145,24 @@ class SloshParams:
     """[] the contact model's coupling c of the scenario."""
 
 
+def _state_scale(omega, length):
+    """[..., 4] what one unit of each scaled slosh state stands for, (L, L, omega L, omega L)
+    (m, m, m/s, m/s), for the models' frequencies ``omega`` [...]."""
+    one = jnp.ones_like(omega)
+    return jnp.stack([one, one, omega, omega], axis=-1) * length
+
+
 def slosh_states(e, p: SloshParams):
     """Physical slosh states z = (xs, xs') [..., M, 4] (m, m/s) of the scaled extra states e
     [..., >= 4 M] (the first 4 M)."""
     M = p.models.omega.shape[0]
     ez = e[..., : 4 * M].reshape(e.shape[:-1] + (M, 4))
-    w = p.models.omega.reshape((1,) * (ez.ndim - 2) + (M, 1))
-    return jnp.concatenate([ez[..., :2] * p.length, ez[..., 2:4] * (w * p.length)], axis=-1)
+    return ez * _state_scale(p.models.omega, p.length).reshape((1,) * (ez.ndim - 2) + (M, 4))
 
 
 def _scaled(z, p: SloshParams):
     """The scaled extra states [4 M] of the physical slosh states z [M, 4] (``slosh_states``'s inverse)."""
-    w = p.models.omega[:, None]
-    return jnp.concatenate([z[:, :2] / p.length, z[:, 2:] / (w * p.length)], axis=-1).reshape(-1)
+    return (z / _state_scale(p.models.omega, p.length)).reshape(-1)
 
 
 def _drive(s, n: int, p: SloshParams):
@@ -216,7 +220,7 @@ def slosh_step_curvature(N: int, substeps: int):
         ez_idx = jnp.arange(nh, nh + 4 * M)
         sa_idx = jnp.arange(nh + 4 * M, nh + 4 * M + 3)
         a, b = integrator_matrices(n, N, dtype=s.dtype)
-        x = a @ s[:nh] + b @ v
+        x = step_of_integrator(s, v, N)[:nh]  # the end node's joint state
         lam_z = lam[nh : nh + 4 * M].reshape(M, 4)
         lam_b = lam[nh + 4 * M : nh + 4 * M + 3]
         ez = s[ez_idx].reshape(M, 4)
@@ -226,11 +230,9 @@ def slosh_step_curvature(N: int, substeps: int):
 
         def psi_model(md, lz, y):
             # one model's share of psi, y = (e_j [4], s_a [3], s_b [3], t_e)
-            w = md.omega
-            z = jnp.concatenate([y[:2] * p.length, y[2:4] * (w * p.length)])
-            z1 = rk4_interval(md, z, y[4:7], y[7:10], y[10] / N, substeps)
-            e1 = jnp.concatenate([z1[:2] / p.length, z1[2:] / (w * p.length)])
-            return jnp.dot(lz, e1)
+            scale = _state_scale(md.omega, p.length)
+            z1 = rk4_interval(md, y[:4] * scale, y[4:7], y[7:10], y[10] / N, substeps)
+            return jnp.dot(lz, z1 / scale)
 
         ys = jax.vmap(lambda e: jnp.concatenate([e, sa, sb, te[None]]))(ez)
         grads = jax.vmap(lambda md, lz, y: jax.grad(lambda yy: psi_model(md, lz, yy))(y))(p.models, lam_z, ys)
@@ -343,7 +345,7 @@ def slosh_problem(scen, fill: float, *, cup_index: int | None = None, cup: Conic
                          f64(fs.slip_twist_coupling))
     M = len(opts.omega_scales)
     zero = jnp.zeros(ls.robot.n_joints, jnp.float64)
-    drive0 = specific_force(ls.robot, jnp.asarray(scen.q0, jnp.float64), zero, zero, r_p) / model.g
+    drive0 = tray_point_specific_force(ls.robot, jnp.asarray(scen.q0, jnp.float64), zero, zero, r_p) / model.g
     start = jnp.concatenate([jnp.zeros(4 * M), drive0, jnp.zeros(1)])
     dyn = Nonlinear(step=slosh_step(int(scen.N), substeps), params=params, n_extra=n_extra(M), start_extra=start,
                     node_rows=slosh_node_rows, row_names=row_names(opts.omega_scales),

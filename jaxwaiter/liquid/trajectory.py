@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..dynamics.kinematics import tray_motion, tray_point_motion, tray_rotation_and_point_motion
+from ..dynamics.kinematics import tray_motion, tray_point_motion
 
 
 class JointSamples(NamedTuple):
@@ -69,5 +69,6 @@ def cup_frame_motion(robot, js: JointSamples, cup_xy) -> dict:
 
 def specific_force(robot, q, qd, qdd, r_E):
     """[3] s = R_E^T (a_P - g) at the tray point r_E [3] (the slosh model's drive)."""
-    rot, pm = tray_rotation_and_point_motion(robot, q, qd, qdd, r_E)
-    return rot.T @ (pm.acc - robot.gravity)
+    fm = tray_motion(robot, q, qd, qdd)
+    pm = tray_point_motion(robot, q, qd, qdd, r_E)
+    return fm.rot.T @ (pm.acc - robot.gravity)
