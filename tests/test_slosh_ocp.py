@@ -235,6 +235,47 @@ def test_structured_step_curvature_equals_autodiff(turntable):
     np.testing.assert_allclose(h, h_ref, rtol=0, atol=1e-11 * float(jnp.max(jnp.abs(h_ref))))
 
 
+def _structured_against_autodiff(dyn, s, v, lam, zd):
+    """Largest relative differences of the structured step Jacobian, step curvature and node-row
+    derivatives of ``dyn`` against autodiff of its step and rows (each hook set to None)."""
+    from jaxwaiter.solver.ip import _value_jac_whess
+
+    plain = replace(dyn, step_jacobian=None, step_curvature=None, node_derivatives=None)
+    rel = lambda a, b: float(jnp.max(jnp.abs(a - b))) / float(jnp.max(jnp.abs(b)))  # noqa: E731
+    jac = jax.jit(lambda: (stage_dynamics.jacobians(dyn, s, v), stage_dynamics.jacobians(plain, s, v)))()
+    out = {"A": rel(jac[0][0], jac[1][0]), "B": rel(jac[0][1], jac[1][1]), "defects": rel(jac[0][2], jac[1][2])}
+    h = jax.jit(lambda: (stage_dynamics.curvature(dyn, s, v, lam), stage_dynamics.curvature(plain, s, v, lam)))()
+    out["curvature"] = rel(*h)
+    node = jax.jit(lambda: (jax.vmap(lambda x, z: dyn.node_derivatives(x, z, dyn.params))(s, zd),
+                            jax.vmap(lambda x, z: _value_jac_whess(lambda y: dyn.node_rows(y, dyn.params), x, z, True))(s, zd)))()
+    out.update(rows=rel(node[0][0], node[1][0]), rows_jacobian=rel(node[0][1], node[1][1]), rows_hessian=rel(node[0][2], node[1][2]))
+    return out
+
+
+@pytest.mark.parametrize("arm", ["turntable", "paper"])
+def test_structured_step_and_row_derivatives_equal_autodiff(turntable, arm):
+    """``slosh_step_jacobian``, ``slosh_step_curvature`` and ``slosh_node_derivatives`` (from the
+    structure of the step and rows) against autodiff of the whole step and rows, at random
+    states (slosh states, carried drive, the arm moving, the last node among them), controls,
+    costates and duals, on the one-joint turntable and the paper's six-joint arm. The rows'
+    Hessian carries the central differences of ``newton_euler.weighted_hessian`` (1e-8)."""
+    scen = turntable if arm == "turntable" else jw.load_scenario("paper").replace(N=4)
+    prob = so.slosh_problem(scen, FILL if arm == "turntable" else 0.05, margin=MARGIN, substeps=SUB)
+    dyn, n, nn = prob.dynamics, scen.robot.n_joints, scen.N
+    assert dyn.step_jacobian is not None and dyn.node_derivatives is not None
+    ns = 3 * n + 1 + so.n_extra(len(SloshOptions().omega_scales))
+    k = jax.random.split(jax.random.PRNGKey(7), 4)
+    s = jax.random.normal(k[0], (nn + 1, ns)) * 0.3
+    s = s.at[:, 3 * n].set(1.2 + 0.1 * jnp.abs(s[:, 3 * n])).at[-1, -1].set(1.0)  # t_e > 0; the last node
+    v = jax.random.normal(k[1], (nn, n)) * 5.0
+    lam = jax.random.normal(k[2], (nn, ns))
+    zd = jnp.abs(jax.random.normal(k[3], (nn + 1, len(dyn.row_names))))
+    err = _structured_against_autodiff(dyn, s, v, lam, zd)
+    for key in ("A", "B", "defects", "curvature", "rows", "rows_jacobian"):
+        assert err[key] <= 1e-12, (key, err)
+    assert err["rows_hessian"] <= 1e-8, err
+
+
 def test_lumped_cup_gives_the_filled_scenarios_torques(solved):
     prob, (s, _), _ = solved
     te = s[0, 3]

@@ -54,11 +54,11 @@ import jax.numpy as jnp
 
 from .._pytree import pytree_dataclass, replace
 from ..dynamics.contact import contact_margins, optimiser_rows
-from ..dynamics.newton_euler import rnea_with_cups, tray_point_specific_force
+from ..dynamics.newton_euler import rnea_with_cups, tray_point_specific_force, weighted_hessian
 from ..model.cup import Cup
 from ..model.payload import lump_cups
 from ..problem import CUP_GROUPS, constraint_layout, integrator_matrices, physical
-from ..solver.dynamics import Nonlinear, step_of_integrator
+from ..solver.dynamics import Nonlinear
 from .geometry import PAPER_CUP, ConicalCup
 from .slosh_model import SloshModel, cup_model, rim_height, rk4_interval, slosh_wrench
 from .slosh_options import SloshOptions
@@ -165,6 +165,12 @@ def _scaled(z, p: SloshParams):
     return (z / _state_scale(p.models.omega, p.length)).reshape(-1)
 
 
+def _joint_motion(x, n: int):
+    """[3n] p = (q, qd, qdd) (rad, rad/s, rad/s^2) of the node state's joint part x [3n+1]."""
+    ph = physical(x, n)
+    return jnp.concatenate([ph.q, ph.qd, ph.qdd])
+
+
 def _drive(s, n: int, p: SloshParams):
     """[3] the specific force (m/s^2) at the slosh mass at node state s (component Newton-Euler
     forward pass, ``newton_euler.tray_point_specific_force``)."""
@@ -177,6 +183,60 @@ def _drive_state(s, n: int, M: int, p: SloshParams):
     return s[3 * n + 1 + 4 * M : 3 * n + 4 + 4 * M] * p.models.g[0]
 
 
+def _model_step(md: SloshModel, y, length, N: int, substeps: int):
+    """One model's scaled slosh states [4] at the interval's end from y = (e_j [4] its scaled
+    states at the start, s_a [3] the drive at the start, s_b [3] the drive at the end (m/s^2),
+    t_e) [11]: ``substeps`` RK4 steps over t_e / N seconds (``slosh_model.rk4_interval``)."""
+    scale = _state_scale(md.omega, length)
+    return rk4_interval(md, y[:4] * scale, y[4:7], y[7:10], y[10] / N, substeps) / scale
+
+
+class _StepParts(NamedTuple):
+    """The pieces of one slosh step at (s, v): the end node's joint state ``x`` [3n+1] (the exact
+    integrator step), the inputs ``y`` [M, 11] of every model's ``_model_step``, the
+    drive at the end ``s_b`` [3] (m/s^2) and the constant map ``l_map`` [4 M + 3 + 3n + 1, ns + nv]
+    from (s, v) to (e [4 M], s_a / g [3], x)."""
+
+    x: Any
+    y: Any
+    s_b: Any
+    l_map: Any
+
+
+def _step_parts(s, v, p: SloshParams, N: int, s_b=None) -> _StepParts:
+    """``_StepParts`` at (s, v); ``s_b``: the drive at the end where already known."""
+    n = v.shape[-1]
+    M = p.models.omega.shape[0]
+    nh, ns, nv = 3 * n + 1, s.shape[0], v.shape[0]
+    a, b = integrator_matrices(n, N, dtype=s.dtype)
+    x = a @ s[:nh] + b @ v
+    s_b = _drive(x, n, p) if s_b is None else s_b
+    ez = s[nh : nh + 4 * M].reshape(M, 4)
+    s_a = _drive_state(s, n, M, p)
+    y = jax.vmap(lambda e: jnp.concatenate([e, s_a, s_b, x[3 * n : 3 * n + 1]]))(ez)
+    nq = 4 * M + 3 + nh
+    eye = jnp.eye(4 * M + 3, dtype=s.dtype)
+    l_map = (jnp.zeros((nq, ns + nv), s.dtype).at[: 4 * M + 3, nh : nh + 4 * M + 3].set(eye)
+             .at[4 * M + 3 :, :nh].set(a).at[4 * M + 3 :, ns:].set(b))
+    return _StepParts(x, y, s_b, l_map)
+
+
+def _input_maps(j_h, M: int, nh: int, g, dtype):
+    """[M, 11, 4 M + 3 + nh] K_j = d y_j / d(e, s_a / g, x) for every model j, from the drive's
+    Jacobian ``j_h`` [3, nh] in the end node x."""
+    nq = 4 * M + 3 + nh
+    e_t = jnp.zeros((nh,), dtype).at[nh - 1].set(1.0)
+
+    def k_model(j):
+        rows_e = jnp.zeros((4, nq), dtype).at[:, 4 * j : 4 * j + 4].set(jnp.eye(4, dtype=dtype))
+        rows_a = jnp.zeros((3, nq), dtype).at[:, 4 * M : 4 * M + 3].set(g * jnp.eye(3, dtype=dtype))
+        rows_b = jnp.zeros((3, nq), dtype).at[:, 4 * M + 3 :].set(j_h)
+        row_t = jnp.zeros((1, nq), dtype).at[0, 4 * M + 3 :].set(e_t)
+        return jnp.concatenate([rows_e, rows_a, rows_b, row_t])
+
+    return jnp.stack([k_model(j) for j in range(M)])
+
+
 @functools.lru_cache(maxsize=None)
 def slosh_step(N: int, substeps: int):
     """The ``Nonlinear`` step f(s, v, params) for N intervals and ``substeps`` RK4 steps per
@@ -184,16 +244,72 @@ def slosh_step(N: int, substeps: int):
 
     def step(s, v, p: SloshParams):
         n = v.shape[-1]
-        M = p.models.omega.shape[0]
-        nxt = step_of_integrator(s, v, N)
-        z = slosh_states(s[3 * n + 1 : 3 * n + 1 + 4 * M], p)
         # the drive at node k is carried from the step before (one kinematic pass per interval)
-        s_a, s_b, dt = _drive_state(s, n, M, p), _drive(nxt, n, p), s[3 * n] / N
-        z1 = jax.vmap(lambda md, zz: rk4_interval(md, zz, s_a, s_b, dt, substeps))(p.models, z)
-        tau = s[3 * n + 4 + 4 * M : 3 * n + 5 + 4 * M] + 1.0 / N
-        return jnp.concatenate([nxt[: 3 * n + 1], _scaled(z1, p), s_b / p.models.g[0], tau])
+        parts = _step_parts(s, v, p, N)
+        e1 = jax.vmap(lambda md, y: _model_step(md, y, p.length, N, substeps))(p.models, parts.y)
+        tau = s[-1:] + 1.0 / N
+        return jnp.concatenate([parts.x, e1.reshape(-1), parts.s_b / p.models.g[0], tau])
 
     return step
+
+
+@functools.lru_cache(maxsize=None)
+def slosh_step_jacobian(N: int, substeps: int):
+    """The ``Nonlinear.step_jacobian`` of ``slosh_step(N, substeps)``: (f, df/d(s, v)) from the
+    step's structure instead of 41 forward tangents through the whole step (the arm's kinematics
+    and every model's RK4) on the paper's arm: the joint part and tau are linear; the drive at the
+    end is h(x) of the end node x = A s + B v (one pass of 3n + 1 tangents through the forward
+    pass of ``newton_euler.tray_point_specific_force``), and each model's states at the end
+    depend on its own 4 states and the 7 shared inputs (11 tangents through its RK4), so
+        d e1_j = J_j K_j L,   d (s_b / g) = (J_h / g) L_x,
+    J_j = d e1_j / d y_j, K_j and L the maps of ``_input_maps`` and ``_StepParts``. Equal to
+    forward-mode autodiff of the step (tests/test_slosh_ocp.py)."""
+
+    def jacobian(s, v, p: SloshParams):
+        n = v.shape[-1]
+        M = p.models.omega.shape[0]
+        nh = 3 * n + 1
+        g = p.models.g[0]
+        a, b = integrator_matrices(n, N, dtype=s.dtype)
+        x = a @ s[:nh] + b @ v
+        j_h, s_b = jax.jacfwd(lambda xx: (lambda d: (d, d))(_drive(xx, n, p)), has_aux=True)(x)  # [3, nh]
+        parts = _step_parts(s, v, p, N, s_b)
+
+        def one(md, y):
+            return jax.jacfwd(lambda yy: (lambda e: (e, e))(_model_step(md, yy, p.length, N, substeps)), has_aux=True)(y)
+
+        j_y, e1 = jax.vmap(one)(p.models, parts.y)  # [M, 4, 11], [M, 4]
+        ks = _input_maps(j_h, M, nh, g, s.dtype)
+        l_x = parts.l_map[4 * M + 3 :]
+        j_e = jnp.einsum("mik,mkq,qa->mia", j_y, ks, parts.l_map).reshape(4 * M, -1)
+        e_tau = jnp.zeros((1, l_x.shape[1]), s.dtype).at[0, s.shape[0] - 1].set(1.0)
+        jac = jnp.concatenate([l_x, j_e, (j_h / g) @ l_x, e_tau])
+        f = jnp.concatenate([x, e1.reshape(-1), s_b / g, s[-1:] + 1.0 / N])
+        return f, jac
+
+    return jacobian
+
+
+def _drive_curvature(x, w, n: int, p: SloshParams):
+    """(J_h [3, 3n+1], the Hessian [3n+1, 3n+1] of w^T h) of the drive h(x) =
+    ``_drive(x)`` at the node state x [3n+1], through the joint motion p = (q, qd, qdd)(x):
+    h is affine in qdd, so the Hessian of w^T h in p needs 2n forward-over-reverse tangents
+    (along q and qd) and its Jacobian 3n forward ones, then the chain rule through p(x)."""
+
+    def drive_p(pp):
+        return tray_point_specific_force(p.robot, pp[:n], pp[n : 2 * n], pp[2 * n :], p.r_slosh)
+
+    pv = _joint_motion(x, n)
+    eye = jnp.eye(3 * n, dtype=x.dtype)
+    _, lin = jax.linearize(drive_p, pv)
+    j_p = jax.vmap(lin, out_axes=1)(eye)  # [3, 3n]
+    grad = jax.grad(lambda pp: jnp.dot(w, drive_p(pp)))
+    cols = jax.vmap(lambda t_: jax.jvp(grad, (pv,), (t_,))[1])(eye[: 2 * n])  # [2n, 3n]
+    h_p = jnp.zeros((3 * n, 3 * n), x.dtype).at[: 2 * n, :].set(cols).at[:, : 2 * n].set(cols.T)
+    pmat = jax.jacfwd(lambda xx: _joint_motion(xx, n))(x)  # [3n, 3n+1]
+    g_p = j_p.T @ w
+    h = pmat.T @ h_p @ pmat + jax.hessian(lambda xx: jnp.dot(g_p, _joint_motion(xx, n)))(x)
+    return j_p @ pmat, h
 
 
 @functools.lru_cache(maxsize=None)
@@ -215,55 +331,27 @@ def slosh_step_curvature(N: int, substeps: int):
     def curvature(s, v, lam, p: SloshParams):
         n = v.shape[-1]
         M = p.models.omega.shape[0]
-        nh, ns, nv = 3 * n + 1, s.shape[0], v.shape[0]
+        nh = 3 * n + 1
         g = p.models.g[0]
-        ez_idx = jnp.arange(nh, nh + 4 * M)
-        sa_idx = jnp.arange(nh + 4 * M, nh + 4 * M + 3)
-        a, b = integrator_matrices(n, N, dtype=s.dtype)
-        x = step_of_integrator(s, v, N)[:nh]  # the end node's joint state
+        parts = _step_parts(s, v, p, N)
         lam_z = lam[nh : nh + 4 * M].reshape(M, 4)
         lam_b = lam[nh + 4 * M : nh + 4 * M + 3]
-        ez = s[ez_idx].reshape(M, 4)
-        sa = s[sa_idx] * g
-        sb = _drive(x, n, p)
-        te = x[3 * n]
 
-        def psi_model(md, lz, y):
-            # one model's share of psi, y = (e_j [4], s_a [3], s_b [3], t_e)
-            scale = _state_scale(md.omega, p.length)
-            z1 = rk4_interval(md, y[:4] * scale, y[4:7], y[7:10], y[10] / N, substeps)
-            return jnp.dot(lz, z1 / scale)
+        def model_curvature(md, lz, y):
+            # one model's share of psi: its gradient and Hessian in y [11]; e1 is affine in the
+            # model's own states e_j (a linear oscillator: RK4 is linear in its start), so the
+            # (e_j, e_j) block is zero and 7 tangents (s_a, s_b, t_e) give the rest
+            grad = jax.grad(lambda yy: jnp.dot(lz, _model_step(md, yy, p.length, N, substeps)))
+            gs, cols = jax.vmap(lambda t_: jax.jvp(grad, (y,), (t_,)))(jnp.eye(11, dtype=y.dtype)[4:])  # [7, 11]
+            return gs[0], jnp.zeros((11, 11), y.dtype).at[4:, :].set(cols).at[:, 4:].set(cols.T)
 
-        ys = jax.vmap(lambda e: jnp.concatenate([e, sa, sb, te[None]]))(ez)
-        grads = jax.vmap(lambda md, lz, y: jax.grad(lambda yy: psi_model(md, lz, yy))(y))(p.models, lam_z, ys)
-        hess = jax.vmap(lambda md, lz, y: jax.hessian(lambda yy: psi_model(md, lz, yy))(y))(p.models, lam_z, ys)
+        grads, hess = jax.vmap(model_curvature)(p.models, lam_z, parts.y)
         w_b = jnp.sum(grads[:, 7:10], axis=0) + lam_b / g  # dpsi / ds_b
-        # the drive's Jacobian and its curvature weighted by dpsi / ds_b, in the end node x [nh]
-        def drive_and_gradient(xx):
-            out = (_drive(xx, n, p), jax.grad(lambda y: jnp.dot(w_b, _drive(y, n, p)))(xx))
-            return out, out
-
-        (j_h, h_wh), _ = jax.jacfwd(drive_and_gradient, has_aux=True)(x)  # [3, nh], [nh, nh]: one pass of tangents
-        # K: d y_j / d(e [4 M], s_a / g [3], x [nh]) per model, [M, 11, 4 M + 3 + nh]
-        nq = 4 * M + 3 + nh
-        e_x = jnp.zeros((nh,), s.dtype).at[3 * n].set(1.0)
-
-        def k_model(j):
-            rows_e = jnp.zeros((4, nq), s.dtype).at[:, 4 * j : 4 * j + 4].set(jnp.eye(4, dtype=s.dtype))
-            rows_a = jnp.zeros((3, nq), s.dtype).at[:, 4 * M : 4 * M + 3].set(g * jnp.eye(3, dtype=s.dtype))
-            rows_b = jnp.zeros((3, nq), s.dtype).at[:, 4 * M + 3 :].set(j_h)
-            row_t = jnp.zeros((1, nq), s.dtype).at[0, 4 * M + 3 :].set(e_x)
-            return jnp.concatenate([rows_e, rows_a, rows_b, row_t])
-
-        ks = jnp.stack([k_model(j) for j in range(M)])
+        j_h, h_wh = _drive_curvature(parts.x, w_b, n, p)
+        ks = _input_maps(j_h, M, nh, g, s.dtype)
         h_q = jnp.einsum("mik,mij,mjl->kl", ks, hess, ks)
         h_q = h_q.at[4 * M + 3 :, 4 * M + 3 :].add(h_wh)
-        # L: (s, v) -> (e, s_a / g, x), [nq, ns + nv]
-        l_map = jnp.zeros((nq, ns + nv), s.dtype)
-        l_map = l_map.at[: 4 * M, ez_idx].set(jnp.eye(4 * M, dtype=s.dtype))
-        l_map = l_map.at[4 * M : 4 * M + 3, sa_idx].set(jnp.eye(3, dtype=s.dtype))
-        l_map = l_map.at[4 * M + 3 :, :nh].set(a).at[4 * M + 3 :, ns:].set(b)
-        h = l_map.T @ h_q @ l_map
+        h = parts.l_map.T @ h_q @ parts.l_map
         return 0.5 * (h + h.T)
 
     return curvature
@@ -276,13 +364,10 @@ def residual_amplitude_rim(model: SloshModel, z_end):
     return model.fill + model.rim_gain * amp
 
 
-def slosh_rows_at(p: SloshParams, q, qd, qdd, z, last, drive=None, smooth: bool = True):
-    """The slosh rows at one node from the joint motion, the slosh states z [M, 4] (physical),
-    whether it is the last node and the specific force ``drive`` [3] at the slosh mass (None:
-    from the joint motion): [7 M] the optimiser's (``ROW_KINDS``, ``smooth``), or [6 M] with
-    the exact contact margins (``REPORT_KINDS``, ``smooth=False``)."""
-    _, wrench = rnea_with_cups(p.robot, p.cup, q, qd, qdd)
-    drive = tray_point_specific_force(p.robot, q, qd, qdd, p.r_slosh) if drive is None else drive
+def _rows_of_wrench(p: SloshParams, wrench, z, last, drive, smooth: bool = True):
+    """The slosh rows at one node from the tray's wrench on the rigid filled cup ``wrench``
+    [1, 6], the slosh states z [M, 4] (physical), whether it is the last node and the specific
+    force ``drive`` [3] at the slosh mass (``slosh_rows_at``)."""
 
     def one(md, zj):
         m = contact_margins(wrench + slosh_wrench(md, zj, drive)[None], p.cup, slip_twist_coupling=p.slip_twist_coupling)
@@ -295,14 +380,71 @@ def slosh_rows_at(p: SloshParams, q, qd, qdd, z, last, drive=None, smooth: bool 
     return jax.vmap(one)(p.models, z).reshape(-1)
 
 
+def slosh_rows_at(p: SloshParams, q, qd, qdd, z, last, drive=None, smooth: bool = True):
+    """The slosh rows at one node from the joint motion, the slosh states z [M, 4] (physical),
+    whether it is the last node and the specific force ``drive`` [3] at the slosh mass (None:
+    from the joint motion): [7 M] the optimiser's (``ROW_KINDS``, ``smooth``), or [6 M] with
+    the exact contact margins (``REPORT_KINDS``, ``smooth=False``)."""
+    _, wrench = rnea_with_cups(p.robot, p.cup, q, qd, qdd)
+    drive = tray_point_specific_force(p.robot, q, qd, qdd, p.r_slosh) if drive is None else drive
+    return _rows_of_wrench(p, wrench, z, last, drive, smooth)
+
+
+def _is_last(s, p: SloshParams):
+    """Whether node state s is the last node's (tau = 1)."""
+    return s[-1] > 1.0 - 0.5 / p.n_intervals
+
+
 def slosh_node_rows(s, p: SloshParams):
     """The ``Nonlinear`` node rows g(s, params) [7 M] (``ROW_KINDS``) of the filled cup (module doc)."""
     M = p.models.omega.shape[0]
     n = (s.shape[0] - 1 - n_extra(M)) // 3
     ph = physical(s, n)
-    last = s[3 * n + 4 + 4 * M] > 1.0 - 0.5 / p.n_intervals
-    return slosh_rows_at(p, ph.q, ph.qd, ph.qdd, slosh_states(s[3 * n + 1 : 3 * n + 1 + 4 * M], p), last,
+    return slosh_rows_at(p, ph.q, ph.qd, ph.qdd, slosh_states(s[3 * n + 1 : 3 * n + 1 + 4 * M], p), _is_last(s, p),
                          _drive_state(s, n, M, p))
+
+
+def slosh_node_derivatives(s, zd, p: SloshParams):
+    """The ``Nonlinear.node_derivatives`` of ``slosh_node_rows``: (g, dg/ds, Hessian of zd^T g)
+    at node state s [ns] for the duals zd [7 M], from the rows' structure instead of
+    forward-over-reverse autodiff through the Newton-Euler pass along all ns tangents. The rows
+    are g = m(u), u = (e, s_a / g [4 M + 3], W [6]), cheap functions of the scaled slosh
+    states, the carried drive (both states) and the tray's wrench W(p) on the rigid filled cup,
+    which depends on the joint motion p = (q, qd, qdd)(x) [3n] alone and is affine in qdd
+    (Newton-Euler). With wbar = dm/dW^T zd and T = du/ds,
+
+        grad^2 (zd^T g) = T^T H_m T + P^T H_W P + grad^2_x (g_p^T p(x)),   g_p = J_W^T wbar,
+
+    H_m the Hessian of zd^T m in u (21 tangents through the cheap rows), H_W that of
+    wbar^T W in p (``newton_euler.weighted_hessian``: differences of the exact gradient along q
+    and qd), P = dp/dx. Equal to autodiff of the rows (tests/test_slosh_ocp.py)."""
+    M = p.models.omega.shape[0]
+    n = (s.shape[0] - 1 - n_extra(M)) // 3
+    nh, nu = 3 * n + 1, 4 * M + 3
+    g = p.models.g[0]
+    last = _is_last(s, p)
+
+    def rows(u):
+        return _rows_of_wrench(p, u[nu:].reshape(1, 6), slosh_states(u[: 4 * M], p), last, u[4 * M : nu] * g)
+
+    def w_of(pp):
+        return rnea_with_cups(p.robot, p.cup, pp[:n], pp[n : 2 * n], pp[2 * n :])[1].reshape(-1)
+
+    x = s[:nh]
+    pv = _joint_motion(x, n)
+    w, w_lin = jax.linearize(w_of, pv)
+    j_w = jax.vmap(w_lin, out_axes=1)(jnp.eye(3 * n, dtype=s.dtype))  # [6, 3n], forward mode only
+    u = jnp.concatenate([s[nh : nh + nu], w])
+    c, j_u = rows(u), jax.jacfwd(rows)(u)
+    h_u = jax.hessian(lambda uu: jnp.dot(zd, rows(uu)))(u)
+    wbar = j_u[:, nu:].T @ zd
+    g_p = j_w.T @ wbar
+    pmat = jax.jacfwd(lambda xx: _joint_motion(xx, n))(x)  # [3n, nh]
+    tmat = (jnp.zeros((nu + 6, s.shape[0]), s.dtype).at[:nu, nh : nh + nu].set(jnp.eye(nu, dtype=s.dtype))
+            .at[nu:, :nh].set(j_w @ pmat))
+    h_x = pmat.T @ weighted_hessian(w_of, pv, wbar, n) @ pmat + jax.hessian(lambda xx: jnp.dot(g_p, _joint_motion(xx, n)))(x)
+    h = (tmat.T @ h_u @ tmat).at[:nh, :nh].add(h_x)
+    return c, j_u @ tmat, 0.5 * (h + h.T)
 
 
 class SloshProblem(NamedTuple):
@@ -348,7 +490,8 @@ def slosh_problem(scen, fill: float, *, cup_index: int | None = None, cup: Conic
     drive0 = tray_point_specific_force(ls.robot, jnp.asarray(scen.q0, jnp.float64), zero, zero, r_p) / model.g
     start = jnp.concatenate([jnp.zeros(4 * M), drive0, jnp.zeros(1)])
     dyn = Nonlinear(step=slosh_step(int(scen.N), substeps), params=params, n_extra=n_extra(M), start_extra=start,
-                    node_rows=slosh_node_rows, row_names=row_names(opts.omega_scales),
+                    node_rows=slosh_node_rows, node_derivatives=slosh_node_derivatives, row_names=row_names(opts.omega_scales),
+                    step_jacobian=slosh_step_jacobian(int(scen.N), substeps),
                     step_curvature=slosh_step_curvature(int(scen.N), substeps))
     return SloshProblem(fs, ls, dyn, model, ci, models, opts)
 

@@ -59,6 +59,10 @@ class Nonlinear:
     inverse dynamics affine in the accelerations), equal to their autodiff; the interior point's
     exact Newton step uses it in place of forward-over-reverse autodiff of ``node_rows``; None:
     autodiff."""
+    step_jacobian: Callable | None = static_field(default=None)
+    """(s [ns], v [nv], params) -> (f(s, v) [ns], its Jacobian [ns, ns + nv] in (s, v)) from
+    structure the step knows (say which of its parts are linear), equal to forward-mode autodiff;
+    ``jacobians`` uses it in place of autodiff of the whole step; None: autodiff."""
     step_curvature: Callable | None = static_field(default=None)
     """(s [ns], v [nv], costate [ns], params) -> [ns + nv, ns + nv] the Hessian of
     costate^T f(s, v) in (s, v) from structure the step knows (say which of its parts are
@@ -116,8 +120,11 @@ def defects(dyn: Nonlinear, s, v):
 
 def jacobians(dyn: Nonlinear, s, v):
     """(A_k [N, ns, ns], B_k [N, ns, nv], defects [N, ns]): the step linearised at every interval
-    (forward-mode autodiff)."""
+    (``Nonlinear.step_jacobian`` where given, else forward-mode autodiff)."""
     ns = s.shape[1]
+    if dyn.step_jacobian is not None:
+        f_val, jac = jax.vmap(lambda x, u: dyn.step_jacobian(x, u, dyn.params))(s[:-1], v)
+        return jac[:, :, :ns], jac[:, :, ns:], f_val - s[1:]
 
     def one(x, u):
         xu = jnp.concatenate([x, u])
