@@ -158,9 +158,11 @@ def extra_node_rows(dyn, s):
     return jax.vmap(lambda x: dyn.node_rows(x, dyn.params))(s)
 
 
-def extra_row_names(dyn, s) -> tuple:
-    """Names of the extra states' node rows (``Nonlinear.row_names``, else 'extra:i')."""
-    m = jax.eval_shape(lambda: extra_node_rows(dyn, s)).shape[1]
+def extra_row_names(dyn, s, m: int | None = None) -> tuple:
+    """Names of the extra states' node rows (``Nonlinear.row_names``, else 'extra:i'); ``m``:
+    their number where known (else traced from the rows at the node states s)."""
+    if m is None:
+        m = jax.eval_shape(lambda: extra_node_rows(dyn, s)).shape[1]
     names = tuple(getattr(dyn, "row_names", ()) or ())
     return names if len(names) == m else tuple(f"extra:{i}" for i in range(m))
 

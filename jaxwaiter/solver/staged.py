@@ -62,6 +62,13 @@ def _start_program(scen: Scenario, dyn, s0, v0, lam0, rho0, opts: SolverOptions)
     return ip_start(scen, s0, v0, lam0, rho0, opts, c0, dyn)
 
 
+def _zero_multipliers(scen: Scenario, dyn, s, v) -> Multipliers:
+    """Zero multipliers of every row of the problem with the stage dynamics (a program, so that
+    a warm solve does not trace the rows again for their shapes)."""
+    shape = jax.eval_shape(lambda: stage_constraints(scen, s, v, dyn))
+    return Multipliers(*(jnp.zeros(a.shape, a.dtype) for a in shape))
+
+
 def _steps_program(scen: Scenario, dyn, carry, stop_at, opts: SolverOptions):
     return ip_iterations(scen, carry, stop_at, opts, dyn)
 
@@ -115,13 +122,13 @@ def solve_staged(scen: Scenario, opts: SolverOptions, init: Solution | None, dyn
         nonlocal compile_time
         roll, ct = cached("rollout-staged", _rollout_program, (), scen, dyn, te0, v0, cacheable=False)
         s0 = roll(scen, dyn, te0, v0)
-        shape = jax.eval_shape(lambda: stage_constraints(scen, s0, v0, dyn))
-        zeros = Multipliers(*(jnp.zeros(a.shape, a.dtype) for a in shape))
+        zero_exe, ct_z = cached("zeros-staged", _zero_multipliers, (), scen, dyn, s0, v0, cacheable=False)
+        zeros = zero_exe(scen, dyn, s0, v0)
         same = held is not None and all(np.shape(a) == np.shape(b) for a, b in zip(held, zeros))
         lam0 = jax.tree_util.tree_map(jnp.asarray, held) if same else zeros
         rho0 = jnp.asarray(opts.al.rho_init)
         exe, ct2 = cached("start-staged", _start_program, (popts,), scen, dyn, s0, v0, lam0, rho0, show=show, cacheable=False)
-        compile_time += ct + ct2
+        compile_time += ct + ct_z + ct2
         return exe(scen, dyn, s0, v0, lam0, rho0)
 
     def no_start(c) -> bool:
@@ -156,7 +163,8 @@ def solve_staged(scen: Scenario, opts: SolverOptions, init: Solution | None, dyn
     post_exe, ct = cached("post-staged", postprocess_staged, (opts.fine_factor,), scen, dyn, st, show=show, cacheable=False)
     compile_time += ct
     post = post_exe(scen, dyn, st)
-    names = tuple(constraint_names(scen)) + stage_dynamics.extra_row_names(dyn, st.s)
+    rigid = tuple(constraint_names(scen))
+    names = rigid + stage_dynamics.extra_row_names(dyn, st.s, st.lam.node.shape[1] - len(rigid))
     kkt = jnp.maximum(post["stationarity"], post["complementarity"])
     status, reason = report(int(st.status), post, names, scen.robot.joint_names, opts, reason, started=started,
                             iterations=int(st.outer))
