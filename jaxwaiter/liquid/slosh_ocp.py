@@ -174,8 +174,7 @@ def _joint_motion(x, n: int):
 def _drive(s, n: int, p: SloshParams):
     """[3] the specific force (m/s^2) at the slosh mass at node state s (component Newton-Euler
     forward pass, ``newton_euler.tray_point_specific_force``)."""
-    ph = physical(s, n)
-    return tray_point_specific_force(p.robot, ph.q, ph.qd, ph.qdd, p.r_slosh)
+    return _drive_of_motion(p, n)(_joint_motion(s, n))
 
 
 def _drive_state(s, n: int, M: int, p: SloshParams):
@@ -272,7 +271,7 @@ def slosh_step_jacobian(N: int, substeps: int):
         g = p.models.g[0]
         a, b = integrator_matrices(n, N, dtype=s.dtype)
         x = a @ s[:nh] + b @ v
-        j_h, s_b = jax.jacfwd(lambda xx: (lambda d: (d, d))(_drive(xx, n, p)), has_aux=True)(x)  # [3, nh]
+        s_b, j_h, _, _ = _drive_jacobian(x, n, p)  # [3], [3, nh]
         parts = _step_parts(s, v, p, N, s_b)
 
         def one(md, y):
@@ -290,26 +289,36 @@ def slosh_step_jacobian(N: int, substeps: int):
     return jacobian
 
 
-def _drive_curvature(x, w, n: int, p: SloshParams):
-    """(J_h [3, 3n+1], the Hessian [3n+1, 3n+1] of w^T h) of the drive h(x) =
-    ``_drive(x)`` at the node state x [3n+1], through the joint motion p = (q, qd, qdd)(x):
-    h is affine in qdd, so the Hessian of w^T h in p needs 2n forward-over-reverse tangents
-    (along q and qd) and its Jacobian 3n forward ones, then the chain rule through p(x)."""
+def _drive_of_motion(p: SloshParams, n: int):
+    """The drive h as a function of the joint motion (q, qd, qdd) [3n]."""
+    return lambda pp: tray_point_specific_force(p.robot, pp[:n], pp[n : 2 * n], pp[2 * n :], p.r_slosh)
 
-    def drive_p(pp):
-        return tray_point_specific_force(p.robot, pp[:n], pp[n : 2 * n], pp[2 * n :], p.r_slosh)
 
+def _drive_jacobian(x, n: int, p: SloshParams):
+    """(h(x) [3], J_h [3, 3n+1], dh/dp [3, 3n], dp/dx [3n, 3n+1]) of the drive h(x) =
+    ``_drive(x)`` at the node state x [3n+1], through the joint motion p = (q, qd, qdd)(x): 3n
+    forward tangents. The step's Jacobian and its curvature call it alike at the same end node,
+    so that one program computes it once."""
     pv = _joint_motion(x, n)
-    eye = jnp.eye(3 * n, dtype=x.dtype)
-    _, lin = jax.linearize(drive_p, pv)
-    j_p = jax.vmap(lin, out_axes=1)(eye)  # [3, 3n]
-    grad = jax.grad(lambda pp: jnp.dot(w, drive_p(pp)))
-    cols = jax.vmap(lambda t_: jax.jvp(grad, (pv,), (t_,))[1])(eye[: 2 * n])  # [2n, 3n]
-    h_p = jnp.zeros((3 * n, 3 * n), x.dtype).at[: 2 * n, :].set(cols).at[:, : 2 * n].set(cols.T)
+    h, lin = jax.linearize(_drive_of_motion(p, n), pv)
+    j_p = jax.vmap(lin, out_axes=1)(jnp.eye(3 * n, dtype=x.dtype))  # [3, 3n]
     pmat = jax.jacfwd(lambda xx: _joint_motion(xx, n))(x)  # [3n, 3n+1]
+    return h, j_p @ pmat, j_p, pmat
+
+
+def _drive_curvature(x, w, n: int, p: SloshParams):
+    """(J_h [3, 3n+1], the Hessian [3n+1, 3n+1] of w^T h) of the drive h(x) at the node state x
+    (``_drive_jacobian``): h is affine in qdd, so the Hessian of w^T h in p needs 2n
+    forward-over-reverse tangents (along q and qd), then the chain rule through p(x)."""
+    _, j_h, j_p, pmat = _drive_jacobian(x, n, p)
+    pv = _joint_motion(x, n)
+    drive_p = _drive_of_motion(p, n)
+    grad = jax.grad(lambda pp: jnp.dot(w, drive_p(pp)))
+    cols = jax.vmap(lambda t_: jax.jvp(grad, (pv,), (t_,))[1])(jnp.eye(3 * n, dtype=x.dtype)[: 2 * n])  # [2n, 3n]
+    h_p = jnp.zeros((3 * n, 3 * n), x.dtype).at[: 2 * n, :].set(cols).at[:, : 2 * n].set(cols.T)
     g_p = j_p.T @ w
     h = pmat.T @ h_p @ pmat + jax.hessian(lambda xx: jnp.dot(g_p, _joint_motion(xx, n)))(x)
-    return j_p @ pmat, h
+    return j_h, h
 
 
 @functools.lru_cache(maxsize=None)
