@@ -13,7 +13,7 @@ from test_solver import SPINNER
 
 import jaxwaiter as jw
 from jaxwaiter._pytree import replace
-from jaxwaiter.dynamics.contact import contact_margins
+from jaxwaiter.dynamics.contact import contact_margins, required_friction
 from jaxwaiter.errors import JaxwaiterError
 from jaxwaiter.liquid import slosh_ocp as so
 from jaxwaiter.liquid.geometry import PAPER_CUP
@@ -274,6 +274,27 @@ def test_structured_step_and_row_derivatives_equal_autodiff(turntable, arm):
     for key in ("A", "B", "defects", "curvature", "rows", "rows_jacobian"):
         assert err[key] <= 1e-12, (key, err)
     assert err["rows_hessian"] <= 1e-8, err
+
+
+def test_written_solution_needs_the_friction_of_the_sloshing_cup(turntable, solved):
+    """The written slosh-aware solution's smallest friction of the filled cup (what ``jaxwaiter
+    solve --fill`` prints) is the one with the slosh reaction of every model (written out here
+    from the closed-form drive and ``simulate``), not the rigid filled cup's."""
+    prob, _, res = solved
+    _, written = so.as_solution(turntable, FILL, res, margin=MARGIN)
+    s = jnp.asarray(res.solution.s)
+    te = s[0, 3]
+    q, qd, qdd = s[:, 0], s[:, 1] / te, s[:, 2] / te**2
+    drive = _specific_force(q, qd, qdd, None)
+    _, wrench_rigid = jax.vmap(lambda a, b, c: torques_and_wrenches(prob.filled, a[None], b[None], c[None]))(q, qd, qdd)
+    need = []
+    for model in _band():
+        z = simulate(model, drive, te / N, substeps=SUB)
+        w = wrench_rigid[:, 0] + jax.vmap(lambda zz, dd, md=model: slosh_wrench(md, zz, dd))(z, drive)
+        need.append(float(jnp.max(required_friction(w[:, None], prob.filled.cups, prob.filled.slip_twist_coupling))))
+    rigid_need = float(jnp.max(required_friction(wrench_rigid, prob.filled.cups, prob.filled.slip_twist_coupling)))
+    assert abs(max(need) - rigid_need) > 1e-3 * rigid_need  # the slosh reaction changes it
+    np.testing.assert_allclose(float(written.min_friction[0]), max(need), rtol=1e-9)
 
 
 def test_lumped_cup_gives_the_filled_scenarios_torques(solved):

@@ -53,7 +53,7 @@ import jax
 import jax.numpy as jnp
 
 from .._pytree import pytree_dataclass, replace
-from ..dynamics.contact import contact_margins, optimiser_rows
+from ..dynamics.contact import contact_margins, optimiser_rows, required_friction
 from ..dynamics.newton_euler import rnea_with_cups, tray_point_specific_force, weighted_hessian
 from ..model.cup import Cup
 from ..model.payload import lump_cups
@@ -456,6 +456,20 @@ def slosh_node_derivatives(s, zd, p: SloshParams):
     return c, j_u @ tmat, 0.5 * (h + h.T)
 
 
+def _slosh_min_friction(p: SloshParams, q, qd, qdd, z):
+    """The smallest friction coefficient at which the filled cup's slip and twist conditions
+    hold at every node [N+1] for every model, the slosh reaction included (``required_friction``
+    of the tray's wrench on the rigid filled cup plus ``slosh_wrench``; z [N+1, M, 4])."""
+
+    def at_node(qk, qdk, qddk, zk):
+        _, wrench = rnea_with_cups(p.robot, p.cup, qk, qdk, qddk)
+        drive = tray_point_specific_force(p.robot, qk, qdk, qddk, p.r_slosh)
+        w = wrench[None] + jax.vmap(lambda md, zj: slosh_wrench(md, zj, drive))(p.models, zk)[:, None]  # [M, 1, 6]
+        return jnp.max(required_friction(w, p.cup, p.slip_twist_coupling))
+
+    return jnp.max(jax.vmap(at_node)(q, qd, qdd, z))
+
+
 class SloshProblem(NamedTuple):
     """The slosh-aware problem of one filling: the filled scenario ``filled`` (every cup, for
     reports), the solver's scenario ``lumped`` (``lumped_scenario``), the stage dynamics
@@ -561,7 +575,8 @@ def as_solution(scen, fill: float, res: SloshAwareResult, cup_index: int | None 
                 margin: float = 0.005, slosh: SloshOptions | None = None):
     """(filled scenario, ``jaxwaiter.Solution`` of it) for the slosh-aware trajectory, for
     ``write_solution`` and ``jaxwaiter slosh``: every cup's rows, the filled cup's contact
-    margins with the slosh reaction (from ``res.z``, the tightest over the models of ``slosh``), status, KKT residual, iterations and
+    margins and its smallest friction coefficient with the slosh reaction (from ``res.z``, the
+    tightest over the models of ``slosh``, at the nodes), status, KKT residual, iterations and
     times of the solve (``res.solution``; without one, status 0 only where ``res.success`` and
     the violation <= 1e-6)."""
     from ..problem import constraint_names
@@ -595,7 +610,8 @@ def as_solution(scen, fill: float, res: SloshAwareResult, cup_index: int | None 
         layout = constraint_layout(fs)
         cols = jnp.asarray([layout.row(g, fs.cup_names[ci]) for g in CUP_GROUPS] + [layout.row("slip", f"{fs.cup_names[ci]}/cw")])
         node = post["node_margins"].at[:, cols].set(jnp.concatenate([contact, contact[:, 1:2]], axis=1))  # both slip rows
-        post.update(node_margins=node)
+        mu = post["min_friction"].at[ci].set(jax.jit(lambda *a: _slosh_min_friction(p, *a))(post["q"], post["qd"], post["qdd"], z_nodes))
+        post.update(node_margins=node, min_friction=mu)
         extra = z_nodes.reshape(N + 1, -1)
     sol = res.solution
     ok = int(sol.status) if sol is not None else (0 if res.success and res.max_violation <= 1e-6 else 1)
