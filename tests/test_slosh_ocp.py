@@ -335,6 +335,7 @@ def test_calibration_table_is_the_recorded_fit_and_options_refuse_bad_input():
     assert SloshOptions().gain_at(0.07) == pytest.approx(1.197)
     assert SloshOptions(gain_scale=1.3).gain_at(0.05) == 1.3
     for kw, field in (({"omega_scales": ()}, "omega_scales"), ({"omega_scales": (0.9, 0.9)}, "omega_scales"),
-                      ({"gain_scale": -1.0}, "gain_scale"), ({"zeta": 1.5}, "zeta"), ({"max_iterations": 0}, "max_iterations")):
+                      ({"gain_scale": -1.0}, "gain_scale"), ({"zeta": 1.5}, "zeta"), ({"max_iterations": 0}, "max_iterations"),
+                      ({"mu_init": 0.0}, "mu_init")):
         with pytest.raises(ValueError, match=f"SloshOptions.{field} = .* is invalid"):
             SloshOptions(**kw)

@@ -555,13 +555,14 @@ def solve_slosh_aware(scen, fill: float, init=None, *, cup_index: int | None = N
     solver (``jaxwaiter.solve`` with the slosh dynamics of every model of ``slosh``), from
     ``init`` (a rigid ``Solution`` at the same N: its controls and final time, slowed down where
     the slosh rows need it; None: the default initial guess); ``options``: the ``SolverOptions``
-    (its iteration cap replaced by ``slosh.max_iterations``; the interior point's slack form
+    (its iteration cap and first barrier parameter replaced by ``slosh.max_iterations`` and
+    ``slosh.mu_init``; the interior point's slack form
     unless ``options.ip.slacks`` says otherwise)."""
     from ..solver.options import SolverOptions
     from ..solver.solve import solve
 
     prob = slosh_problem(scen, fill, cup_index=cup_index, cup=cup, margin=margin, substeps=substeps, slosh=slosh)
-    opts = (options or SolverOptions()).with_ip(max_iterations=prob.options.max_iterations)
+    opts = (options or SolverOptions()).with_ip(max_iterations=prob.options.max_iterations, mu_init=prob.options.mu_init)
     if opts.ip.slacks is None:  # the slack form: the rows are smooth (``ROW_KINDS``)
         opts = opts.with_ip(slacks=True)
     sol = solve(prob.lumped, options=opts, init=init, dynamics=prob.dynamics)

@@ -48,7 +48,10 @@ class SloshOptions:
     """Damping ratio of every model; None: the theory's (viscous boundary layer)."""
     max_iterations: int = 300
     """Interior-point iteration cap of the slosh-aware solve (``SolverOptions.ip.max_iterations``
-    is replaced by it): from the default initial guess the paper scenario needs 50-65."""
+    is replaced by it): from the default initial guess the paper scenario needs 35-60."""
+    mu_init: float = 1e-4
+    """First barrier parameter of the slosh-aware solve (``SolverOptions.ip.mu_init`` is
+    replaced by it; the solve starts from the default initial guess)."""
 
     def __post_init__(self):
         sc = tuple(self.omega_scales) if isinstance(self.omega_scales, (tuple, list)) else None
@@ -63,6 +66,8 @@ class SloshOptions:
             raise field_error("SloshOptions.zeta", self.zeta, "None or a damping ratio in [0, 1)", ValueError)
         if not isinstance(self.max_iterations, int) or self.max_iterations < 1:
             raise field_error("SloshOptions.max_iterations", self.max_iterations, "an integer >= 1", ValueError)
+        if not (isinstance(self.mu_init, (int, float)) and 0.0 < self.mu_init < 1.0):
+            raise field_error("SloshOptions.mu_init", self.mu_init, "a barrier parameter in (0, 1)", ValueError)
 
     def gain_at(self, fill: float) -> float:
         """The rim gain / theory used at ``fill`` (m)."""
