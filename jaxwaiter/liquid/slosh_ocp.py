@@ -32,9 +32,10 @@ The slosh states start at rest (zeros), the specific force at the start pose's. 
     h + G sqrt(|xs|^2 + |xs'|^2 / omega^2), below the rim minus ``margin`` (-1 elsewhere);
   - the jerk limits and the goal of the rigid problem.
 The interior point (``solver/ip.py``, in its slack form: the rows are smooth) linearises f per
-interval by forward-mode autodiff and adds the costate-weighted curvature of f to its Newton
-steps, from the step's structure (``slosh_step_curvature``: only the drive and every model's
-RK4 are nonlinear); ``jaxwaiter.solve(..., dynamics=...)`` (``solver/staged.py``) runs it from
+interval and adds the costate-weighted curvature of f to its Newton steps, both from the step's
+structure (``slosh_step_jacobian``, ``slosh_step_curvature``: only the drive and every model's
+RK4 are nonlinear), and the slosh rows' derivatives from theirs (``slosh_node_derivatives``);
+``jaxwaiter.solve(..., dynamics=...)`` (``solver/staged.py``) runs it from
 the rigid optimum's controls and final time rolled out through f, slowed down until every row
 holds strictly, or, where no slowed version does (a rigid optimum that spills), from the
 default initial guess.
@@ -158,11 +159,6 @@ def slosh_states(e, p: SloshParams):
     M = p.models.omega.shape[0]
     ez = e[..., : 4 * M].reshape(e.shape[:-1] + (M, 4))
     return ez * _state_scale(p.models.omega, p.length).reshape((1,) * (ez.ndim - 2) + (M, 4))
-
-
-def _scaled(z, p: SloshParams):
-    """The scaled extra states [4 M] of the physical slosh states z [M, 4] (``slosh_states``'s inverse)."""
-    return (z / _state_scale(p.models.omega, p.length)).reshape(-1)
 
 
 def _joint_motion(x, n: int):
