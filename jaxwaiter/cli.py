@@ -163,7 +163,6 @@ def _cmd_solve(args) -> int:
           f"{scen.contact_model} contact model", flush=True)
     t0 = time.perf_counter()
     sol = solve(scen, options=opts)
-    wall = time.perf_counter() - t0
     print(progress.summary("compile", "programs"), flush=True)
     if getattr(args, "fill", None) is not None:  # liquid-filled cup: slosh-aware optimum (jaxwaiter.liquid)
         from .liquid.workflow import solve_filled
@@ -188,6 +187,7 @@ def _cmd_solve(args) -> int:
     written = scen
     if compliant:  # flexible joints: the compliance-aware optimum (solver/compliant.py)
         written, scen, sol = _solve_compliant(args, scen, sol, opts)
+    wall = time.perf_counter() - t0  # every solve of the command (rigid, then slosh- or compliance-aware)
     files = write_solution(written, sol, args.out)
     figs = [] if args.no_plots else paper_figures(scen, sol, args.out)
     if compliant and not args.no_plots:
