@@ -198,14 +198,14 @@ class _StepParts(NamedTuple):
     l_map: Any
 
 
-def _step_parts(s, v, p: SloshParams, N: int, s_b=None) -> _StepParts:
-    """``_StepParts`` at (s, v); ``s_b``: the drive at the end where already known."""
+def _step_parts(s, v, p: SloshParams, N: int) -> _StepParts:
+    """``_StepParts`` at (s, v)."""
     n = v.shape[-1]
     M = p.models.omega.shape[0]
     nh, ns, nv = 3 * n + 1, s.shape[0], v.shape[0]
     a, b = integrator_matrices(n, N, dtype=s.dtype)
     x = a @ s[:nh] + b @ v
-    s_b = _drive(x, n, p) if s_b is None else s_b
+    s_b = _drive(x, n, p)
     ez = s[nh : nh + 4 * M].reshape(M, 4)
     s_a = _drive_state(s, n, M, p)
     y = jax.vmap(lambda e: jnp.concatenate([e, s_a, s_b, x[3 * n : 3 * n + 1]]))(ez)
@@ -265,10 +265,9 @@ def slosh_step_jacobian(N: int, substeps: int):
         M = p.models.omega.shape[0]
         nh = 3 * n + 1
         g = p.models.g[0]
-        a, b = integrator_matrices(n, N, dtype=s.dtype)
-        x = a @ s[:nh] + b @ v
-        s_b, j_h, _, _ = _drive_jacobian(x, n, p)  # [3], [3, nh]
-        parts = _step_parts(s, v, p, N, s_b)
+        parts = _step_parts(s, v, p, N)
+        x, s_b = parts.x, parts.s_b
+        _, j_h, _, _ = _drive_jacobian(x, n, p)  # [3, nh] (its value is s_b: one program computes it once)
 
         def one(md, y):
             return jax.jacfwd(lambda yy: (lambda e: (e, e))(_model_step(md, yy, p.length, N, substeps)), has_aux=True)(y)
