@@ -126,7 +126,8 @@ def main() -> None:
     from jaxwaiter.solver.compliant import compliant_problem
     from jaxwaiter._pytree import replace
     from jaxwaiter.dynamics import compliance as C
-    from jaxwaiter.solver.ip import _value_jac_whess, stage_constraints
+    from jaxwaiter.solver.ip import stage_constraints
+    from jaxwaiter.solver.row_derivatives import value_jacobian_hessian
     from jaxwaiter.solver import dynamics
     from jaxwaiter.solver.options import SolverOptions
     from jaxwaiter.solver.staged import _start_program, _steps_program
@@ -149,7 +150,7 @@ def main() -> None:
         rho0 = jax.ShapeDtypeStruct((), jnp.float64)
         stop = np.asarray(200, np.int32)
         rows_fn = {"node_rows_structured": lambda x, z, p: C.node_derivatives(x, z, p),
-                   "node_rows_autodiff": lambda x, z, p: _value_jac_whess(lambda y: C.node_rows(y, p), x, z, True)}
+                   "node_rows_autodiff": lambda x, z, p: value_jacobian_hessian(lambda y: C.node_rows(y, p), x, z, True)}
         for name in (args.pieces or PIECES) if args.pieces is not None else ():
             label["now"] = f"N = {N} {name}"
             t0 = time.perf_counter()

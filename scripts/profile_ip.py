@@ -20,6 +20,7 @@ from jaxwaiter.problem import integrator_matrices, n_dof, node_constraints
 from jaxwaiter.solver import ip, kkt
 from jaxwaiter.solver.init import initial_guess
 from jaxwaiter.solver.riccati import solve_step
+from jaxwaiter.solver.row_derivatives import value_jacobian_hessian
 
 
 def _time(fn, *args, repeats: int = 7) -> dict:
@@ -59,7 +60,7 @@ def main() -> None:
         "node derivatives, Newton-Euler curvature at half the nodes (default)": (
             lambda sc, s_, v_: ip._derivatives(sc, s_, v_, z_node, z_int, True, jw.SolverOptions().ip.hessian_nodes), scen, s, v),
         "node derivatives, plain forward-over-reverse": (
-            lambda sc, s_: jax.vmap(lambda x, z: ip._value_jac_whess(lambda y: node_constraints(sc, y), x, z, True))(s_, z_node), scen, s),
+            lambda sc, s_: jax.vmap(lambda x, z: value_jacobian_hessian(lambda y: node_constraints(sc, y), x, z, True))(s_, z_node), scen, s),
         "node derivatives, Jacobians only": (lambda sc, s_, v_: ip._derivatives(sc, s_, v_, z_node, z_int, False), scen, s, v),
         "quadratic model assembly": (lambda sc, s_, d_: ip._model(sc, s_, d_, z_node, z_int, lam_t, 1e6, 1e-4), scen, s, d),
         "Riccati step": (lambda m, dd: solve_step(m, a, b, dd, jnp.zeros(3 * n), 3 * n, jnp.ones(n), jnp.ones(1)), model, dfc),

@@ -228,14 +228,14 @@ def test_structured_link_row_hessian_equals_autodiff_of_the_node_rows(tmp_path):
     deflections, at the goal node (the residual row live) and before it; any missing or
     wrongly signed term of the chain rule shows up here."""
     from jaxwaiter._xla import jit as jw_jit
-    from jaxwaiter.solver.ip import _value_jac_whess
+    from jaxwaiter.solver.row_derivatives import value_jacobian_hessian
 
     scen = _two_joint_compliant_arm(tmp_path, substeps=4)
     dyn = C.compliant_dynamics(scen)
     assert dyn.node_derivatives is C.node_derivatives
     n, rng = 2, np.random.default_rng(11)
     structured = jw_jit(lambda x, z, p: C.node_derivatives(x, z, p))
-    autodiff = jw_jit(lambda x, z, p: _value_jac_whess(lambda y: C.node_rows(y, p), x, z, True))
+    autodiff = jw_jit(lambda x, z, p: value_jacobian_hessian(lambda y: C.node_rows(y, p), x, z, True))
     for clock in (1.0, 0.5):
         te = rng.uniform(0.8, 1.5)
         s = jnp.asarray(np.concatenate([[0.3, 0.4] + rng.uniform(-0.5, 0.5, n), te * rng.uniform(-1.5, 1.5, n), te**2 * rng.uniform(-6, 6, n),

@@ -11,7 +11,8 @@ from jaxwaiter.solver.kkt import constraints
 from jaxwaiter.solver.init import initial_guess
 from jaxwaiter.solver.types import Multipliers
 from jaxwaiter.solver.kkt import kkt_residual
-from jaxwaiter.solver.ip import _derivatives, _value_jac_whess, interior_start, node_derivatives, stationarity
+from jaxwaiter.solver.ip import _derivatives, interior_start, node_derivatives, stationarity
+from jaxwaiter.solver.row_derivatives import value_jacobian_hessian
 
 
 def test_structured_node_hessian_equals_plain_forward_over_reverse():
@@ -26,7 +27,7 @@ def test_structured_node_hessian_equals_plain_forward_over_reverse():
     m = node_constraints(scen, x).shape[0]
     z = jnp.asarray(rng.uniform(0.0, 2.0, m))
     c1, j1, h1 = jw.jit(lambda sc, xx, zz: node_derivatives(sc, xx, zz))(scen, x, z)
-    c0, j0, h0 = jw.jit(lambda sc, xx, zz: _value_jac_whess(lambda y: node_constraints(sc, y), xx, zz, True))(scen, x, z)
+    c0, j0, h0 = jw.jit(lambda sc, xx, zz: value_jacobian_hessian(lambda y: node_constraints(sc, y), xx, zz, True))(scen, x, z)
     np.testing.assert_allclose(c1, c0, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(j1, j0, rtol=1e-9, atol=1e-9 * float(jnp.max(jnp.abs(j0))))
     np.testing.assert_allclose(h1, h0, rtol=1e-8, atol=1e-9 * float(jnp.max(jnp.abs(h0))))
@@ -132,7 +133,7 @@ def test_interval_derivatives_in_te_and_v_equal_plain_autodiff_over_the_whole_in
     def plain(sc, xu, z):
         rows = lambda y: interval_constraints(sc, y[:ns], y[ns:])  # noqa: E731
         obj = lambda y: jnp.sum(smoothing_residual(sc, y[:ns], y[ns:]) ** 2)  # noqa: E731
-        c_, j_, h_ = _value_jac_whess(rows, xu, z, True)
+        c_, j_, h_ = value_jacobian_hessian(rows, xu, z, True)
         return c_, j_, h_ + jax.hessian(obj)(xu), jax.grad(obj)(xu)
 
     d = jw.jit(lambda sc, s_, v_, z: _derivatives(sc, s_, v_, jnp.zeros((s_.shape[0], c.node.shape[1])), z, True))(scen, s, v, z_int)

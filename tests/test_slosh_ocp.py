@@ -238,7 +238,7 @@ def test_structured_step_curvature_equals_autodiff(turntable):
 def _structured_against_autodiff(dyn, s, v, lam, zd):
     """Largest relative differences of the structured step Jacobian, step curvature and node-row
     derivatives of ``dyn`` against autodiff of its step and rows (each hook set to None)."""
-    from jaxwaiter.solver.ip import _value_jac_whess
+    from jaxwaiter.solver.row_derivatives import value_jacobian_hessian
 
     plain = replace(dyn, step_jacobian=None, step_curvature=None, node_derivatives=None)
     rel = lambda a, b: float(jnp.max(jnp.abs(a - b))) / float(jnp.max(jnp.abs(b)))  # noqa: E731
@@ -247,7 +247,7 @@ def _structured_against_autodiff(dyn, s, v, lam, zd):
     h = jax.jit(lambda: (stage_dynamics.curvature(dyn, s, v, lam), stage_dynamics.curvature(plain, s, v, lam)))()
     out["curvature"] = rel(*h)
     node = jax.jit(lambda: (jax.vmap(lambda x, z: dyn.node_derivatives(x, z, dyn.params))(s, zd),
-                            jax.vmap(lambda x, z: _value_jac_whess(lambda y: dyn.node_rows(y, dyn.params), x, z, True))(s, zd)))()
+                            jax.vmap(lambda x, z: value_jacobian_hessian(lambda y: dyn.node_rows(y, dyn.params), x, z, True))(s, zd)))()
     out.update(rows=rel(node[0][0], node[1][0]), rows_jacobian=rel(node[0][1], node[1][1]), rows_hessian=rel(node[0][2], node[1][2]))
     return out
 

@@ -52,14 +52,17 @@ from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .._pytree import pytree_dataclass, replace
 from ..dynamics.contact import contact_margins, optimiser_rows, required_friction
-from ..dynamics.newton_euler import rnea_with_cups, tray_point_specific_force, weighted_hessian
+from ..dynamics.newton_euler import rnea_with_cups, tray_point_specific_force
 from ..model.cup import Cup
 from ..model.payload import lump_cups
 from ..problem import CUP_GROUPS, constraint_layout, integrator_matrices, physical
+from ..solver import row_derivatives
 from ..solver.dynamics import Nonlinear
+from ..solver.row_derivatives import joint_motion
 from .geometry import PAPER_CUP, ConicalCup
 from .slosh_model import SloshModel, cup_model, rim_height, rk4_interval, slosh_wrench
 from .slosh_options import SloshOptions
@@ -161,16 +164,10 @@ def slosh_states(e, p: SloshParams):
     return ez * _state_scale(p.models.omega, p.length).reshape((1,) * (ez.ndim - 2) + (M, 4))
 
 
-def _joint_motion(x, n: int):
-    """[3n] p = (q, qd, qdd) (rad, rad/s, rad/s^2) of the node state's joint part x [3n+1]."""
-    ph = physical(x, n)
-    return jnp.concatenate([ph.q, ph.qd, ph.qdd])
-
-
 def _drive(s, n: int, p: SloshParams):
     """[3] the specific force (m/s^2) at the slosh mass at node state s (component Newton-Euler
     forward pass, ``newton_euler.tray_point_specific_force``)."""
-    return _drive_of_motion(p, n)(_joint_motion(s, n))
+    return _drive_of_motion(p, n)(joint_motion(s, n))
 
 
 def _drive_state(s, n: int, M: int, p: SloshParams):
@@ -294,10 +291,10 @@ def _drive_jacobian(x, n: int, p: SloshParams):
     ``_drive(x)`` at the node state x [3n+1], through the joint motion p = (q, qd, qdd)(x): 3n
     forward tangents. The step's Jacobian and its curvature call it alike at the same end node,
     so that one program computes it once."""
-    pv = _joint_motion(x, n)
+    pv = joint_motion(x, n)
     h, lin = jax.linearize(_drive_of_motion(p, n), pv)
     j_p = jax.vmap(lin, out_axes=1)(jnp.eye(3 * n, dtype=x.dtype))  # [3, 3n]
-    pmat = jax.jacfwd(lambda xx: _joint_motion(xx, n))(x)  # [3n, 3n+1]
+    pmat = jax.jacfwd(lambda xx: joint_motion(xx, n))(x)  # [3n, 3n+1]
     return h, j_p @ pmat, j_p, pmat
 
 
@@ -306,13 +303,13 @@ def _drive_curvature(x, w, n: int, p: SloshParams):
     (``_drive_jacobian``): h is affine in qdd, so the Hessian of w^T h in p needs 2n
     forward-over-reverse tangents (along q and qd), then the chain rule through p(x)."""
     _, j_h, j_p, pmat = _drive_jacobian(x, n, p)
-    pv = _joint_motion(x, n)
+    pv = joint_motion(x, n)
     drive_p = _drive_of_motion(p, n)
     grad = jax.grad(lambda pp: jnp.dot(w, drive_p(pp)))
     cols = jax.vmap(lambda t_: jax.jvp(grad, (pv,), (t_,))[1])(jnp.eye(3 * n, dtype=x.dtype)[: 2 * n])  # [2n, 3n]
     h_p = jnp.zeros((3 * n, 3 * n), x.dtype).at[: 2 * n, :].set(cols).at[:, : 2 * n].set(cols.T)
     g_p = j_p.T @ w
-    h = pmat.T @ h_p @ pmat + jax.hessian(lambda xx: jnp.dot(g_p, _joint_motion(xx, n)))(x)
+    h = pmat.T @ h_p @ pmat + jax.hessian(lambda xx: jnp.dot(g_p, joint_motion(xx, n)))(x)
     return j_h, h
 
 
@@ -415,13 +412,8 @@ def slosh_node_derivatives(s, zd, p: SloshParams):
     are g = m(u), u = (e, s_a / g [4 M + 3], W [6]), cheap functions of the scaled slosh
     states, the carried drive (both states) and the tray's wrench W(p) on the rigid filled cup,
     which depends on the joint motion p = (q, qd, qdd)(x) [3n] alone and is affine in qdd
-    (Newton-Euler). With wbar = dm/dW^T zd and T = du/ds,
-
-        grad^2 (zd^T g) = T^T H_m T + P^T H_W P + grad^2_x (g_p^T p(x)),   g_p = J_W^T wbar,
-
-    H_m the Hessian of zd^T m in u (21 tangents through the cheap rows), H_W that of
-    wbar^T W in p (``newton_euler.weighted_hessian``: differences of the exact gradient along q
-    and qd), P = dp/dx. Equal to autodiff of the rows (tests/test_slosh_ocp.py)."""
+    (Newton-Euler): ``solver.row_derivatives.derivatives`` with the slosh states and the drive
+    read directly and Y = W. Equal to autodiff of the rows (tests/test_slosh_ocp.py)."""
     M = p.models.omega.shape[0]
     n = (s.shape[0] - 1 - n_extra(M)) // 3
     nh, nu = 3 * n + 1, 4 * M + 3
@@ -434,21 +426,7 @@ def slosh_node_derivatives(s, zd, p: SloshParams):
     def w_of(pp):
         return rnea_with_cups(p.robot, p.cup, pp[:n], pp[n : 2 * n], pp[2 * n :])[1].reshape(-1)
 
-    x = s[:nh]
-    pv = _joint_motion(x, n)
-    w, w_lin = jax.linearize(w_of, pv)
-    j_w = jax.vmap(w_lin, out_axes=1)(jnp.eye(3 * n, dtype=s.dtype))  # [6, 3n], forward mode only
-    u = jnp.concatenate([s[nh : nh + nu], w])
-    c, j_u = rows(u), jax.jacfwd(rows)(u)
-    h_u = jax.hessian(lambda uu: jnp.dot(zd, rows(uu)))(u)
-    wbar = j_u[:, nu:].T @ zd
-    g_p = j_w.T @ wbar
-    pmat = jax.jacfwd(lambda xx: _joint_motion(xx, n))(x)  # [3n, nh]
-    tmat = (jnp.zeros((nu + 6, s.shape[0]), s.dtype).at[:nu, nh : nh + nu].set(jnp.eye(nu, dtype=s.dtype))
-            .at[nu:, :nh].set(j_w @ pmat))
-    h_x = pmat.T @ weighted_hessian(w_of, pv, wbar, n) @ pmat + jax.hessian(lambda xx: jnp.dot(g_p, _joint_motion(xx, n)))(x)
-    h = (tmat.T @ h_u @ tmat).at[:nh, :nh].add(h_x)
-    return c, j_u @ tmat, 0.5 * (h + h.T)
+    return row_derivatives.derivatives(rows, w_of, s, zd, np.arange(nh, nh + nu), n)
 
 
 def _slosh_min_friction(p: SloshParams, q, qd, qdd, z):

@@ -96,11 +96,13 @@ from ..problem import (
 )
 from ..scenario.scenario import Scenario
 from . import dynamics as stage_dynamics
+from . import row_derivatives
 from .integrator import rollout
 from .kkt import constraints, defects, scaled_stationarity, violation
 from .options import SolverOptions
 from .riccati import QuadraticModel
 from .riccati_parallel import riccati_functions
+from .row_derivatives import value_jacobian_hessian
 from .status import Status
 from .types import Constraints, Multipliers, SolverState
 
@@ -138,21 +140,6 @@ class _Derivs(NamedTuple):
     g_obj_int: Any  # [N, ns+n] gradient of the smoothing term
 
 
-def _value_jac_whess(cfun, x, z, exact: bool):
-    """c(x), its Jacobian, and the Hessian of z^T c (zeros unless ``exact``), from one
-    forward-over-reverse pass."""
-    if not exact:
-        return cfun(x), jax.jacfwd(cfun)(x), jnp.zeros((x.shape[0], x.shape[0]), x.dtype)
-
-    def f(y):
-        c, pull = jax.vjp(cfun, y)
-        out = (c, pull(z)[0])
-        return out, out
-
-    (jac, hz), (c, _) = jax.jacfwd(f, has_aux=True)(x)
-    return c, jac, 0.5 * (hz + hz.T)
-
-
 def node_derivatives(scen: Scenario, x, z):
     """(c, J, Hessian of z^T c) of the node constraints at node state x [ns], exploiting that
     the torques and cup wrenches Y = [tau, wrench] are linear in qdd (Newton-Euler: M(q) qdd +
@@ -164,37 +151,23 @@ def node_derivatives(scen: Scenario, x, z):
         grad^2 (z^T c) = T^T H_u T + P^T H_p P + grad^2 (g_p^T p(x)),   T = [I; J_Y P]
 
     (H_u: Hessian of the cheap rows in (x, Y); P = dp/dx; g_p = J_Y^T ybar). Point to point
-    only; equal to ``_value_jac_whess`` on ``node_constraints`` (tests/test_ip.py)."""
-    c, j, h, p, ybar, pmat = _node_first_order(scen, x, z)
-    h = h + pmat.T @ _newton_euler_hessian(scen, p, ybar) @ pmat
-    return c, j, 0.5 * (h + h.T)
+    only; equal to ``row_derivatives.value_jacobian_hessian`` on ``node_constraints`` (tests/test_ip.py)."""
+    d = _node_first_order(scen, x, z)
+    h = d.h + row_derivatives.output_curvature(lambda pp: _newton_euler_outputs(scen, pp), d, scen.robot.n_joints)
+    return d.c, d.j, 0.5 * (h + h.T)
 
 
-def _node_first_order(scen: Scenario, x, z):
-    """``node_derivatives`` without the Newton-Euler curvature P^T H_p P: (c, J, the rest of the
-    Hessian, p, ybar, P)."""
-    robot = scen.robot
-    n, k = robot.n_joints, scen.n_cups
+def _node_first_order(scen: Scenario, x, z) -> row_derivatives.FirstOrder:
+    """``node_derivatives`` without the Newton-Euler curvature P^T H_p P
+    (``row_derivatives.first_order``: the cheap rows read x itself and Y = [tau, wrench])."""
+    n, k = scen.robot.n_joints, scen.n_cups
     ns = x.shape[0]
-
-    def p_of(xx):
-        ph = joint_physical(scen, xx)
-        return jnp.concatenate([ph.q, ph.qd, ph.qdd])
 
     def rows(u):
         ph = joint_physical(scen, u[:ns])
         return node_constraints_from(scen, ph, u[ns : ns + n], u[ns + n :].reshape(k, 6))
 
-    p = p_of(x)
-    y, y_lin = jax.linearize(lambda pp: _newton_euler_outputs(scen, pp), p)
-    c, j_u, h_u = _value_jac_whess(rows, jnp.concatenate([x, y]), z, True)
-    ybar = j_u[:, ns:].T @ z
-    j_y = jax.vmap(y_lin, out_axes=1)(jnp.eye(3 * n, dtype=x.dtype))  # [ny, 3n], forward mode only
-    g_p = j_y.T @ ybar
-    pmat = jax.jacfwd(p_of)(x)
-    tmat = jnp.concatenate([jnp.eye(ns, dtype=x.dtype), j_y @ pmat], axis=0)
-    h = tmat.T @ h_u @ tmat + jax.hessian(lambda xx: jnp.dot(g_p, p_of(xx)))(x)
-    return c, j_u @ tmat, h, p, ybar, pmat
+    return row_derivatives.first_order(rows, lambda pp: _newton_euler_outputs(scen, pp), x, z, np.arange(ns), n)
 
 
 def _newton_euler_outputs(scen: Scenario, p):
@@ -244,7 +217,7 @@ def _derivatives(scen: Scenario, s, v, z_node, z_int, exact: bool, hessian_nodes
     if exact and structured_node_curvature(scen):
         c_n, j_n, h_n = node_derivatives_batch(scen, s_joint, z_node, hessian_nodes)
     else:
-        c_n, j_n, h_n = jax.vmap(lambda x, z: _value_jac_whess(lambda y: node_constraints(scen, y), x, z, exact))(s_joint, z_node)
+        c_n, j_n, h_n = jax.vmap(lambda x, z: value_jacobian_hessian(lambda y: node_constraints(scen, y), x, z, exact))(s_joint, z_node)
     if ns > 3 * n + 1:
         pad = ns - 3 * n - 1
         j_n, h_n = jnp.pad(j_n, ((0, 0), (0, 0), (0, pad))), jnp.pad(h_n, ((0, 0), (0, pad), (0, pad)))
@@ -252,7 +225,7 @@ def _derivatives(scen: Scenario, s, v, z_node, z_int, exact: bool, hessian_nodes
         if exact and extra_curvature and dyn.node_derivatives is not None:
             c_e, j_e, h_e = jax.vmap(lambda x, z: dyn.node_derivatives(x, z, dyn.params))(s, z_extra)
         else:
-            c_e, j_e, h_e = jax.vmap(lambda x, z: _value_jac_whess(lambda y: dyn.node_rows(y, dyn.params), x, z, exact and extra_curvature))(s, z_extra)
+            c_e, j_e, h_e = jax.vmap(lambda x, z: value_jacobian_hessian(lambda y: dyn.node_rows(y, dyn.params), x, z, exact and extra_curvature))(s, z_extra)
         c_n, j_n, h_n = jnp.concatenate([c_n, c_e], axis=1), jnp.concatenate([j_n, j_e], axis=1), h_n + h_e
 
     # the jerk rows and the smoothing term of an interval depend on (t_e, v) only: differentiate
@@ -273,7 +246,7 @@ def _derivatives(scen: Scenario, s, v, z_node, z_int, exact: bool, hessian_nodes
             return jnp.sum(r * r)
 
         y = xu[sub]
-        c, jac_y, hz = _value_jac_whess(cfun, y, z, True)  # cheap: always exact
+        c, jac_y, hz = value_jacobian_hessian(cfun, y, z, True)  # cheap: always exact
         jac = jnp.zeros((c.shape[0], xu.shape[0]), xu.dtype).at[:, sub].set(jac_y)
         g_obj = jnp.zeros_like(xu).at[sub].set(jax.grad(obj)(y))
         h = jnp.zeros((xu.shape[0], xu.shape[0]), xu.dtype).at[np.ix_(sub, sub)].set(hz + jax.hessian(obj)(y))
