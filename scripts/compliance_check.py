@@ -3,14 +3,14 @@ each replayed in C MuJoCo on the compliant arm (links driven through spring-damp
 planned motor motion, free cups on the link-side tray), and the rigid optimum also in the
 rigid replay. Prints a table and writes JSON plus a markdown table.
 
-    python scripts/compliance_check.py [--N 40] [--scenario paper_compliant] [--exact-curvature] [--out benchmarks/compliance_cpu_DATE]
+    python scripts/compliance_check.py [--N 150] [--scenario paper_compliant] [--no-dynamics-curvature] [--out benchmarks/compliance_cpu_DATE]
 
 The compliance-aware solve (``solver.compliant.solve_compliant``, through ``jaxwaiter.solve``)
 starts from the default initial guess of the motor problem, slowed down until every link-side
 row holds strictly (a slowed rigid optimum is no start: it tilts the tray, and slowed down its
-cups slip on the tilted tray); by default with the dynamics' curvature left out of its Newton
-step (``solver.compliant.compliant_options``), with ``--exact-curvature`` with it (the exact
-Newton step, the step's curvature from ``compliance.step_curvature``). The residual vibration is measured twice: the row's modal bound
+cups slip on the tilted tray), with the exact Newton step (the step's curvature from
+``compliance.step_curvature``); ``--no-dynamics-curvature`` leaves the compliant dynamics'
+curvature out (``SolverOptions.ip.dynamics_curvature = False``). The residual vibration is measured twice: the row's modal bound
 (undamped) and MuJoCo's largest linear acceleration of the tray origin after the stop.
 """
 
@@ -30,10 +30,10 @@ import numpy as np
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--N", type=int, default=40)
+    ap.add_argument("--N", type=int, default=150)
     ap.add_argument("--scenario", default="paper_compliant")
     ap.add_argument("--out", default=f"benchmarks/compliance_cpu_{datetime.date.today().isoformat()}")
-    ap.add_argument("--exact-curvature", action="store_true", help="the compliance-aware solve with the exact Newton step (dynamics' curvature included)")
+    ap.add_argument("--no-dynamics-curvature", action="store_true", help="the compliance-aware solve without the compliant dynamics' curvature in its Newton step")
     ap.add_argument("--progress", action="store_true", help="the solver's compile phases and iterations as they run")
     args = ap.parse_args()
 
@@ -46,11 +46,12 @@ def main() -> None:
     from jaxwaiter.dynamics import compliance as C
     from jaxwaiter.dynamics.kinematics import tray_pose
     from jaxwaiter.scenario.scenario import load_scenario
-    from jaxwaiter.solver.compliant import compliant_options, link_rows, motor_trajectory, solve_compliant
+    from jaxwaiter.solver.compliant import link_rows, motor_trajectory, solve_compliant
     from jaxwaiter.verification.compliant import verify_compliant
 
     from jaxwaiter import progress
     from jaxwaiter.solver.options import SolverOptions
+    from jaxwaiter.solver.status import Status
 
     if args.progress:  # the solver's compile phases and one line per iteration, also into a pipe
         os.environ["JAXWAITER_PROGRESS"] = "on"
@@ -73,7 +74,7 @@ def main() -> None:
     rigid = phase("rigid solve", lambda: jw.solve(rigid_scen, options=opts))
     t_rigid_solve = timings["rigid solve"]
     print(f"  rigid: {rigid.message}, t_e {float(rigid.t_e):.5f} s, {int(rigid.inner_iterations)} iterations", flush=True)
-    res = phase("compliance-aware solve", lambda: solve_compliant(scen, opts if args.exact_curvature else compliant_options(opts)))
+    res = phase("compliance-aware solve", lambda: solve_compliant(scen, opts.with_ip(dynamics_curvature=False) if args.no_dynamics_curvature else opts))
     t_flex_solve = timings["compliance-aware solve"]
     sol = res.solution
     print(f"  compliance-aware: {sol.message}, t_e {res.t_e:.5f} s, {int(sol.outer_iterations)} iterations, "
@@ -93,7 +94,7 @@ def main() -> None:
     s_r = jnp.asarray(np.asarray(rigid.s))
     ss = dy.rollout(dyn, jnp.concatenate([s_r[0], dyn.start_extra]), jnp.asarray(np.asarray(rigid.v)))
     rows_rigid = np.asarray(jax.vmap(lambda x: C.node_rows(x, dyn.params))(ss))
-    k = scen.n_cups
+    k, n = scen.n_cups, scen.robot.n_joints
     mu0 = np.asarray(scen.cups.mu0, dtype=float)
 
     def residual(rep):
@@ -110,22 +111,24 @@ def main() -> None:
         "stiffness": np.asarray(comp.stiffness).tolist(), "damping": np.asarray(comp.damping).tolist(),
         "residual_acc_max": float(comp.residual_acc_max),
         "natural_frequencies_hz_q0": C.natural_frequencies(scen, comp).tolist(),
-        "rigid": {"t_e": float(rigid.t_e), "status": str(rigid.status), "solve_s": t_rigid_solve,
+        "rigid": {"t_e": float(rigid.t_e), "status": Status(int(rigid.status)).name.lower(), "solve_s": t_rigid_solve,
                   "slip_mm_rigid_replay": np.asarray(rigid_replay.slip_mm)[0].tolist(),
                   "slip_mm_compliant_replay": rep_rigid["slip_mm"].tolist(),
                   "tilt_deg_compliant_replay": rep_rigid["tilt_deg"].tolist(),
                   "friction_demand_over_mu0_compliant_replay": (rep_rigid["friction_demand"] / mu0).tolist(),
                   "link_slip_row_max": float(np.max(rows_rigid[:, k : 2 * k])),
-                  "residual_acc_bound": float((rows_rigid[-1, -1] + 1.0) * float(comp.residual_acc_max)),
+                  "residual_acc_bound": float(C.residual_acceleration(dyn.params, ss[-1], n)),
+                  "residual_row": float(rows_rigid[-1, -1]),
                   "residual_acc_mujoco": residual(rep_rigid), "max_deflection_rad": rep_rigid["max_deflection"]},
-        "compliant": {"exact_curvature": bool(args.exact_curvature), "t_e": res.t_e, "status": str(sol.status), "message": sol.message, "violation": float(sol.max_violation),
+        "compliant": {"exact_curvature": not args.no_dynamics_curvature, "t_e": res.t_e, "status": Status(int(sol.status)).name.lower(), "message": sol.message, "violation": float(sol.max_violation),
                       "kkt": float(sol.kkt), "solve_s": t_flex_solve, "substeps": int(dyn.params.compliance.substeps),
                       "iterations": int(sol.outer_iterations), "reason": sol.reason,
                       "slip_mm_compliant_replay": rep_flex["slip_mm"].tolist(),
                       "tilt_deg_compliant_replay": rep_flex["tilt_deg"].tolist(),
                       "friction_demand_over_mu0_compliant_replay": (rep_flex["friction_demand"] / mu0).tolist(),
                       "link_slip_row_max": float(np.max(rows[:, k : 2 * k])),
-                      "residual_acc_bound": float((rows[-1, -1] + 1.0) * float(comp.residual_acc_max)),
+                      "residual_acc_bound": float(C.residual_acceleration(dyn.params, jnp.asarray(res.states[-1]), n)),
+                      "residual_row": float(rows[-1, -1]),
                       "residual_acc_mujoco": residual(rep_flex), "max_deflection_rad": rep_flex["max_deflection"]},
     }
     out["price_s"] = out["compliant"]["t_e"] - out["rigid"]["t_e"]

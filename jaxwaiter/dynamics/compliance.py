@@ -26,8 +26,9 @@ motors hold q_e and the deflection oscillates freely about its static value delt
 undamped modes of (M_e, K) at the goal (M_e phi_i omega_i^2 = K phi_i, phi^T M_e phi = 1) each
 mode's amplitude is A_i = sqrt(eta_i^2 + (eta_i' / omega_i)^2) and the tray's linear
 acceleration amplitude is at most sum_i |J phi_i| omega_i^2 A_i (damping only lowers it), J the
-linear Jacobian of the cups' centres of mass (the largest over the cups). The row asks this to
-stay below ``residual_acc_max``.
+linear Jacobian of the cups' centres of mass (the largest over the cups). The row asks this
+sum, each term smoothed where its amplitude vanishes (``RESIDUAL_FLOOR``), to stay below
+``residual_acc_max``.
 
 The exact Newton step takes the node rows' dual-weighted Hessian from their structure
 (``node_derivatives``: the inverse dynamics is affine in the link acceleration, the forward
@@ -313,20 +314,38 @@ def cup_rows(p: FlexParams, s, n: int):
     return _margins_of_wrenches(p, wrench.reshape(-1))
 
 
-def residual_acceleration(p: FlexParams, s, n: int):
-    """[] bound on the cups' linear acceleration amplitude after the stop (m/s^2), from the
-    deflection at node state s (meaningful at the goal node, where the motors stop)."""
+RESIDUAL_FLOOR = 0.1
+"""The residual row's smoothing, as a fraction of ``residual_acc_max``: each mode's term is
+sqrt(a_i^2 + e^2), a_i its acceleration amplitude and e = RESIDUAL_FLOOR residual_acc_max / n,
+so the row is stricter than the bound by at most that fraction. The bare sum of amplitudes has
+a kink wherever a mode's amplitude vanishes: on the paper arm at N = 150 its Newton steps
+stalled (200 iterations, KKT about 1); with 0.02 the solve converges in 154 iterations, with
+0.1 in 101, to the same t_e within 2e-7 (docs/benchmarks.md)."""
+
+
+def _mode_accelerations(p: FlexParams, s, n: int):
+    """[n] each mode's largest linear acceleration of the cups after the stop (m/s^2) squared,
+    from the deflection at node state s."""
     te, delta, ddelta = s[3 * n], s[3 * n + 1 : 4 * n + 1], s[4 * n + 1 : 5 * n + 1]
     eta = p.modal @ (delta - p.delta_goal)
     eta_d = p.modal @ (ddelta / te)
-    amp = jnp.sqrt(eta * eta + (eta_d / p.omega) ** 2 + 1e-18)
-    return jnp.sum(p.gain * p.omega**2 * amp)
+    g = p.gain * p.omega**2
+    return (g * eta) ** 2 + (g * eta_d / p.omega) ** 2
+
+
+def residual_acceleration(p: FlexParams, s, n: int):
+    """[] bound on the cups' linear acceleration amplitude after the stop (m/s^2), from the
+    deflection at node state s (meaningful at the goal node, where the motors stop)."""
+    return jnp.sum(jnp.sqrt(_mode_accelerations(p, s, n) + 1e-18))
 
 
 def _goal_row(p: FlexParams, s, n: int):
-    """[1] the normalised residual-vibration row at the goal node (-1 elsewhere)."""
+    """[1] the normalised residual-vibration row at the goal node (-1 elsewhere): the smoothed
+    bound (``RESIDUAL_FLOOR``) over ``residual_acc_max``."""
     at_goal = s[5 * n + 1] > 1.0 - 0.5 / p.n_intervals
-    return jnp.where(at_goal, residual_acceleration(p, s, n) / p.compliance.residual_acc_max - 1.0, -1.0)[None]
+    limit = p.compliance.residual_acc_max
+    bound = jnp.sum(jnp.sqrt(_mode_accelerations(p, s, n) + (RESIDUAL_FLOOR * limit / n) ** 2))
+    return jnp.where(at_goal, bound / limit - 1.0, -1.0)[None]
 
 
 def node_rows(s, p: FlexParams):

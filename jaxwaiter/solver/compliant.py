@@ -48,15 +48,6 @@ def auto_substeps(omega_max: float, t_e: float, N: int) -> int:
     return int(min(64, max(4, math.ceil(START_SLOWDOWN * t_e * omega_max / (STABLE_STEP * N)))))
 
 
-def compliant_options(options: SolverOptions | None = None) -> SolverOptions:
-    """``options`` (default ``SolverOptions()``) with the curvature of the compliant dynamics left
-    out of the Newton step (``InteriorPointOptions.dynamics_curvature = False``): a smaller
-    iteration program than the exact one (whose step curvature comes from
-    ``compliance.step_curvature``; compile times and memory in docs/benchmarks.md); its Newton
-    steps converge more slowly or not at all."""
-    return (options or SolverOptions()).with_ip(dynamics_curvature=False)
-
-
 class CompliantResult(NamedTuple):
     """A compliance-aware solve: the front end's ``Solution`` and the dynamics it ran on."""
 
@@ -94,8 +85,7 @@ def compliant_problem(scenario, compliance=None, t_e: float | None = None):
 
 def solve_compliant(scenario, options: SolverOptions | None = None, *, compliance=None, init=None) -> CompliantResult:
     """Solve the waiter problem of ``scenario`` with flexible joints (its ``compliance``
-    unless given) by ``jaxwaiter.solve`` on the compliant stage dynamics (``compliant_options``
-    for an iteration program that compiles on a six-joint arm). ``init``: a ``Solution`` of the
+    unless given) by ``jaxwaiter.solve`` on the compliant stage dynamics. ``init``: a ``Solution`` of the
     motor scenario (same N) to start from; default: its default guess."""
     opts = options or SolverOptions()
     n = scenario.robot.n_joints
