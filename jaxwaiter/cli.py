@@ -191,9 +191,9 @@ def _cmd_solve(args) -> int:
     files = write_solution(written, sol, args.out)
     figs = [] if args.no_plots else paper_figures(scen, sol, args.out)
     if compliant and not args.no_plots:
-        from .plots import deflection_figure
+        from .plots import deflection_figure, tray_vibration_figure
 
-        figs.append(deflection_figure(sol, args.out))
+        figs += [deflection_figure(sol, args.out), tray_vibration_figure(scen, sol, args.out)]
     act = ", ".join(f"{k} {v:.0%}" for k, v in sol.active_fractions().items() if v > 0)
     closest = ", ".join(f"{k} {v:+.1e}" for k, v in sorted(sol.worst_margins().items(), key=lambda kv: -kv[1])[:4])
     print(

@@ -12,9 +12,12 @@ from __future__ import annotations
 
 import os
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 
 from .dynamics.contact import TWIST_FACTOR
+from .dynamics.kinematics import tray_pose
 
 _LIMIT_STYLE = {"color": "0.1", "ls": "--", "lw": 0.9}
 """Style of a limit line that is no cup's (black dashed: no joint colour is black)."""
@@ -200,6 +203,33 @@ def deflection_figure(solution, out_dir: str) -> str:
     _legend_right(ax)
     os.makedirs(out_dir, exist_ok=True)
     path = os.path.join(out_dir, "fig9_deflection.png")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def tray_vibration_figure(scenario, solution, out_dir: str) -> str:
+    """Write fig10_tray_vibration.png: the tray's vibration on flexible joints, its position on
+    the link side less the motor side's (q_link = q_motor - delta, ``solution.extra_states``;
+    world frame, x / y / z and the distance), less the start's static sag, over time; returns
+    the path. ``scenario``: the motor scenario of the solution (its robot carries the tray)."""
+    plt = _plt()
+    t = np.asarray(solution.time, dtype=float)
+    q_m = np.asarray(solution.q, dtype=float)
+    q_l = q_m - np.asarray(solution.extra_states, dtype=float)[:, : q_m.shape[1]]
+    pos = jax.jit(jax.vmap(lambda q: tray_pose(scenario.robot, q).pos))
+    d = 1e3 * (np.asarray(pos(jnp.asarray(q_l))) - np.asarray(pos(jnp.asarray(q_m))))
+    d = d - d[0]
+    fig, ax = plt.subplots(figsize=(8, 4.2), layout="constrained")
+    for i, axis in enumerate("xyz"):
+        ax.plot(t, d[:, i], marker=".", label=axis)
+    ax.plot(t, np.linalg.norm(d, axis=1), color="k", lw=1.2, label="distance")
+    ax.set(xlabel="time t (s)", ylabel="tray displacement (mm)",
+           title="Tray vibration: link-side less motor-side tray position (world frame, less the start's sag)")
+    ax.grid(alpha=0.3)
+    _legend_right(ax)
+    os.makedirs(out_dir, exist_ok=True)
+    path = os.path.join(out_dir, "fig10_tray_vibration.png")
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
