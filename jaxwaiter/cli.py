@@ -184,9 +184,9 @@ def _cmd_solve(args) -> int:
         print(f"slosh-aware t_e {res.t_e:.6f} s, rim max {res.rim_max * 1e3:.1f} mm, violation {res.max_violation:.1e}, "
               f"kkt {res.kkt:.1e}, {res.message}")
     compliant = scen.compliance is not None
-    written = scen
+    written, mu_link = scen, None
     if compliant:  # flexible joints: the compliance-aware optimum (solver/compliant.py)
-        written, scen, sol = _solve_compliant(args, scen, sol, opts)
+        written, scen, sol, mu_link = _solve_compliant(args, scen, sol, opts)
     wall = time.perf_counter() - t0  # every solve of the command (rigid, then slosh- or compliance-aware)
     files = write_solution(written, sol, args.out)
     figs = [] if args.no_plots else paper_figures(scen, sol, args.out)
@@ -206,14 +206,15 @@ def _cmd_solve(args) -> int:
         f"time        {float(sol.solve_time):.2f} s solve, {float(sol.compile_time):.1f} s compile, {wall:.1f} s in all\n"
         f"active      {act or 'none'} of the nodes\n"
         f"closest     {closest} (largest normalised margin per group, <= 0 holds)\n"
-        f"{_min_friction_line(scen, sol)}\n"
+        f"{_min_friction_line(written, sol.min_friction if mu_link is None else mu_link)}\n"
         f"wrote       {files['json']}, {files['csv']}" + (f", {len(figs)} figures" if figs else "")
     )
     return 0 if int(sol.status) in (0, 4) else 1
 
 
 def _solve_compliant(args, scen, rigid, opts):
-    """(scenario to write, motor scenario, Solution) of the compliance-aware solve of a scenario
+    """(scenario to write, motor scenario, Solution, each cup's smallest friction on the
+    link-side tray) of the compliance-aware solve of a scenario
     with a [compliance] table, after writing the rigid optimum ``rigid`` to OUT/rigid. The
     written scenario is ``scen`` with its cups and its [compliance] table (substeps resolved),
     so that ``jaxwaiter verify`` replays the motor plan on the flexible arm."""
@@ -231,12 +232,13 @@ def _solve_compliant(args, scen, rigid, opts):
             f"compliance-aware solve did not converge ({sol.message}); its last iterate")
     print(f"{what}: t_e {res.t_e:.6f} s ({res.dynamics.params.compliance.substeps} RK4 substeps): the motor "
           "motion below, with the cups as a rigid payload in its torques; joint deflections in extra_states", flush=True)
-    return replace(scen, compliance=res.dynamics.params.compliance), res.motor, sol
+    return replace(scen, compliance=res.dynamics.params.compliance), res.motor, sol, res.min_friction
 
 
-def _min_friction_line(scen, sol) -> str:
-    """The solve summary's line on the smallest friction each cup needs by the contact model."""
-    mu = np.asarray(sol.min_friction, dtype=float) if sol.min_friction is not None else np.full(scen.n_cups, np.nan)
+def _min_friction_line(scen, min_friction) -> str:
+    """The solve summary's line on the smallest friction each cup needs by the contact model
+    (``min_friction`` [k], None: unknown)."""
+    mu = np.asarray(min_friction, dtype=float) if min_friction is not None else np.full(scen.n_cups, np.nan)
     cups = ", ".join(f"{nm} {m:.4f} (mu0 {float(m0):g})" for nm, m, m0 in zip(scen.cup_names, mu, np.asarray(scen.cups.mu0)))
     return f"friction    holds by the {scen.contact_model} contact model from mu = {cups or 'no cups'}"
 

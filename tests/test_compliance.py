@@ -167,7 +167,7 @@ def test_cli_solve_runs_the_compliance_aware_problem(spinner_solve, tmp_path, ca
 
     from jaxwaiter.cli import main
 
-    _, res, path = spinner_solve
+    scen, res, path = spinner_solve
     out = tmp_path / "out"
     assert main(["solve", str(path), "--out", str(out), "--quiet", "--no-plots"]) == 0
     text = capsys.readouterr().out
@@ -177,6 +177,10 @@ def test_cli_solve_runs_the_compliance_aware_problem(spinner_solve, tmp_path, ca
     assert abs(flex["t_e"] - res.t_e) <= 1e-9 * res.t_e
     assert flex["t_e"] >= rigid["t_e"] * (1.0 - 1e-6)
     assert np.allclose(flex["extra_states"], np.asarray(res.solution.extra_states))
+    # the friction each cup needs on the link-side tray (its slip row holds: at most mu0), printed
+    mu0 = float(np.asarray(scen.cups.mu0)[0])
+    assert res.min_friction.shape == (1,) and 0.0 < res.min_friction[0] <= mu0 * (1 + 1e-6)
+    assert f"from mu = {scen.cup_names[0]} {res.min_friction[0]:.4f}" in text
 
 
 def test_cli_verify_replays_the_compliance_aware_plan_on_the_flexible_arm(spinner_solve, tmp_path, capsys):

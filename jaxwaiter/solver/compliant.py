@@ -23,6 +23,8 @@ import numpy as np
 
 from .._pytree import replace
 from ..dynamics import compliance as _compliance
+from ..dynamics.contact import required_friction
+from ..dynamics.newton_euler import rnea_with_cups
 from ..errors import field_error
 from ..model.payload import lump_cups
 from .options import SolverOptions
@@ -57,6 +59,9 @@ class CompliantResult(NamedTuple):
     """The ``dynamics.Nonlinear`` of the flexible joints (its substeps resolved)."""
     motor: Any
     """The motor scenario the solution belongs to (``motor_scenario``)."""
+    min_friction: Any = None
+    """[k] the smallest friction coefficient at which each cup holds on the link-side tray at
+    every node (the motor scenario's solution has no cups)."""
 
     @property
     def t_e(self) -> float:
@@ -94,7 +99,22 @@ def solve_compliant(scenario, options: SolverOptions | None = None, *, complianc
     if init is not None:
         te = max(te, float(np.asarray(init.s)[0, 3 * n]))
     motor, dyn = compliant_problem(scenario, compliance, te)
-    return CompliantResult(solve(motor, options=opts, init=init, dynamics=dyn), dyn, motor)
+    sol = solve(motor, options=opts, init=init, dynamics=dyn)
+    states = jax.numpy.asarray(np.concatenate([np.asarray(sol.s), np.asarray(sol.extra_states)], axis=1))
+    return CompliantResult(sol, dyn, motor, np.asarray(_link_min_friction(dyn.params, states)))
+
+
+@jax.jit
+def _link_min_friction(p, states):
+    """[k] the smallest friction coefficient at which each cup holds on the link-side tray at
+    every node (``contact.required_friction`` of the link-side wrenches; states [N+1, 5n+2])."""
+    n = (states.shape[1] - 2) // 5
+
+    def at_node(s):
+        q_l, qd_l, qdd_l = _compliance.link_state(p, s, n)
+        return rnea_with_cups(p.robot, p.cups, q_l, qd_l, qdd_l)[1]
+
+    return jax.numpy.max(required_friction(jax.vmap(at_node)(states), p.cups, p.coupling), axis=0)
 
 
 def link_rows(result: CompliantResult):
