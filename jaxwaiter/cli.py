@@ -554,14 +554,15 @@ def _cmd_animate(args) -> int:
     from .io import read_solution
 
     opts = AnimationOptions(fps=args.fps, duration=args.duration, width=args.width, height=args.height,
-                            backend=args.backend, replay=args.replay).validate()
+                            backend=args.backend, replay=args.replay, rigid_arm=args.rigid_arm).validate()
     video_format(args.out)  # a bad name or .mp4 without ffmpeg fails before the solution is read
     scen, sol = read_solution(args.solution)
     res = animate(scen, sol, args.out, opts)
     if res.fallback_reason:
         print(f"jaxwaiter: note: {res.fallback_reason}; drew with matplotlib instead", file=sys.stderr)
     print(f"wrote {res.path}: {res.frames} frames, {res.seconds:.2f} s at {args.fps:g} fps, {args.width}x{args.height}, "
-          f"{res.backend} renderer" + (", cups from the MuJoCo replay" if args.replay else ""))
+          f"{res.backend} renderer" + (", cups from the MuJoCo replay" if args.replay else "")
+          + (" on the flexible arm" if args.replay and scen.compliance is not None and not args.rigid_arm else ""))
     return 0
 
 
@@ -576,6 +577,8 @@ def _add_animate_parser(sub) -> None:
     a.add_argument("--backend", choices=("auto", "mujoco", "matplotlib"), default="auto",
                    help="renderer: MuJoCo's offscreen renderer (EGL, then OSMesa), matplotlib 3-D, or auto (MuJoCo where it opens)")
     a.add_argument("--replay", action="store_true", help="cups as simulated in the MuJoCo verification replay (free cups)")
+    a.add_argument("--rigid-arm", action="store_true",
+                   help="with --replay of a scenario with a [compliance] table: the rigid arm (default: the flexible arm, drawn at its link angles)")
     a.set_defaults(func=_cmd_animate)
 
 

@@ -278,3 +278,27 @@ def test_structured_step_curvature_equals_autodiff_of_the_step(tmp_path):
         scale = float(jnp.max(jnp.abs(b[k])))
         assert scale > 0.0
         np.testing.assert_allclose(a[k], b[k], rtol=1e-10, atol=1e-10 * scale)
+
+
+def test_animation_replays_the_plan_on_the_flexible_arm(spinner_solve):
+    """The animation's replay of a scenario with a [compliance] table (``animation.motion`` with
+    ``flexible``): the tray where C MuJoCo's flexible replay (``verify_compliant``) puts the
+    links, not where the motor angles would (the rigid replay's), and the cups of that replay on
+    it (the compliance-aware plan holds them: within 1 mm of their place at the end)."""
+    from jaxwaiter.animation.motion import motion
+    from jaxwaiter.dynamics.kinematics import tray_pose
+
+    scen, res, _ = spinner_solve
+    settle, tail = 0.2, 0.5
+    times = np.linspace(-settle, res.t_e + tail, 24)
+    flex = motion(scen, res.solution, times, replay=True, settle=settle, tail=tail, flexible=True)
+    rigid = motion(scen, res.solution, times, replay=True, settle=settle, tail=tail)
+    rep = V.verify_compliant(scen, res.solution, scen.compliance, settle=settle, tail=tail)
+    dt = rep["time"][1] - rep["time"][0]
+    idx = np.clip(np.round((times - rep["time"][0]) / dt).astype(int), 0, len(rep["time"]) - 1)  # the nearest replay step
+    want = np.asarray(jax.vmap(lambda q: tray_pose(scen.robot, q).pos)(jnp.asarray(rep["q_link"][idx])))
+    np.testing.assert_allclose(flex.tray_pos, want, atol=1e-9)
+    assert np.max(np.linalg.norm(flex.tray_pos - rigid.tray_pos, axis=1)) > 1e-4  # the deflection shows
+    rest = np.concatenate([np.asarray(scen.cups.position).reshape(-1, 2), np.asarray(scen.cups.com_height).reshape(-1, 1)], axis=1)
+    on_tray = flex.tray_pos[-1] + rest @ flex.tray_rot[-1].T
+    assert np.max(np.linalg.norm(flex.cup_com[-1] - on_tray, axis=-1)) < 1e-3

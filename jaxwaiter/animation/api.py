@@ -31,14 +31,16 @@ def animate(scenario, solution, out: str, options: AnimationOptions | None = Non
     The arm is drawn as links between its joint centres (jaxwaiter's forward kinematics of the
     solution's exact piecewise-cubic q(t)), the tray as its extent, the cups as cylinders of
     radius r0 and height 2 h_c: carried rigidly, or with ``options.replay`` as simulated in the
-    MuJoCo verification replay. See ``AnimationOptions`` for frame rate, size and renderer."""
+    MuJoCo verification replay (on a scenario with a ``[compliance]`` table the replay on the
+    flexible arm, the arm at its link angles, unless ``options.rigid_arm``). See ``AnimationOptions`` for frame rate, size and renderer."""
     opts = (options or AnimationOptions()).validate()
     video_format(out)
     t_e = float(solution.t_e)
     times, seconds = frame_times(t_e, opts)
-    m = motion(scenario, solution, times, replay=opts.replay, settle=opts.settle, tail=opts.tail)
+    flexible = opts.replay and scenario.compliance is not None and not opts.rigid_arm
+    m = motion(scenario, solution, times, replay=opts.replay, settle=opts.settle, tail=opts.tail, flexible=flexible)
     reason = ""
-    title = f"{scenario.name}: t_e = {t_e:.3f} s" + (", MuJoCo replay" if opts.replay else "")
+    title = f"{scenario.name}: t_e = {t_e:.3f} s" + (", MuJoCo replay" + (" (flexible arm)" if flexible else "") if opts.replay else "")
     if opts.backend in ("auto", "mujoco"):
         from . import mujoco_render
 

@@ -5,7 +5,9 @@ Shapes (F frames, n joints, k cups, P = n + 3 chain points): ``chain`` [F, P, 3]
 ``tray_rot`` [F, 3, 3], ``tray_pos`` [F, 3] (world <- tray frame E); ``cup_com`` [F, k, 3]
 and ``cup_rot`` [F, k, 3, 3] (world pose of each cup's centre of mass, axes those of frame E
 at rest). Without a replay the cups move with the tray; with one they are MuJoCo's free cups
-(verification scene and replay, jaxwaiter.verification). ``obstacles``: the scenario's static
+(verification scene and replay, jaxwaiter.verification), and on a flexible arm (a scenario's
+``[compliance]`` table) the arm is drawn at its simulated link angles
+(``verification.compliant``). ``obstacles``: the scenario's static
 obstacles (``[[obstacles]]``) as drawn primitives, world frame.
 """
 
@@ -114,35 +116,66 @@ _CHUNK = 64
 """Frames per compiled batch of poses (one compilation per robot structure)."""
 
 
-@functools.cache
-def _chain_program():
-    """jit(vmap) of (robot, trajectory, times [_CHUNK]) -> (chain, tray rot, tray pos)."""
-    import jax
+def _chain_at(robot, q):
+    """(chain [P, 3], tray rot [3, 3], tray pos [3]) of the arm at joint angles q [n]."""
     import jax.numpy as jnp
 
     from ..dynamics.kinematics import ee_pose, link_poses, tray_pose
+
+    poses = link_poses(robot, q)
+    centres = poses.pos + jnp.einsum("nij,nj->ni", poses.rot, jnp.asarray(robot.joint_anchor))
+    foot = jnp.concatenate([centres[0, :2], jnp.zeros(1, dtype=centres.dtype)])
+    tray = tray_pose(robot, q)
+    pts = jnp.concatenate([foot[None], centres, ee_pose(robot, q).pos[None], tray.pos[None]])
+    return pts, tray.rot, tray.pos
+
+
+@functools.cache
+def _chain_program(of_trajectory: bool):
+    """jit(vmap) of (robot, trajectory, times [_CHUNK]) (or (robot, q [_CHUNK, n])) -> (chain,
+    tray rot, tray pos)."""
+    import jax
+
     from ..verification.replay import sample
 
-    def one(robot, traj, t):
-        q = sample(traj, t)[0]
-        poses = link_poses(robot, q)
-        centres = poses.pos + jnp.einsum("nij,nj->ni", poses.rot, jnp.asarray(robot.joint_anchor))
-        foot = jnp.concatenate([centres[0, :2], jnp.zeros(1, dtype=centres.dtype)])
-        tray = tray_pose(robot, q)
-        pts = jnp.concatenate([foot[None], centres, ee_pose(robot, q).pos[None], tray.pos[None]])
-        return pts, tray.rot, tray.pos
+    if of_trajectory:
+        return jax.jit(jax.vmap(lambda robot, traj, t: _chain_at(robot, sample(traj, t)[0]), in_axes=(None, None, 0)))
+    return jax.jit(jax.vmap(_chain_at, in_axes=(None, 0)))
 
-    return jax.jit(jax.vmap(one, in_axes=(None, None, 0)))
+
+def _chunked(fn, rows: np.ndarray):
+    """fn over ``rows`` [F, ...] in chunks of _CHUNK (the last padded): one program for any F."""
+    import jax.numpy as jnp
+
+    F = len(rows)
+    pad = np.concatenate([rows, np.repeat(rows[-1:], (-F) % _CHUNK, axis=0)])
+    parts = [fn(jnp.asarray(pad[c : c + _CHUNK])) for c in range(0, len(pad), _CHUNK)]
+    return tuple(np.concatenate([np.asarray(p[i]) for p in parts])[:F] for i in range(3))
 
 
 def _chain_poses(robot, traj, times: np.ndarray):
     """(chain [F, P, 3], tray rot [F, 3, 3], tray pos [F, 3]) at the trajectory times [F]."""
-    import jax.numpy as jnp
+    return _chunked(lambda t: _chain_program(True)(robot, traj, t), np.asarray(times, dtype=float))
 
-    F = len(times)
-    pad = np.concatenate([times, np.full((-F) % _CHUNK, times[-1])])
-    parts = [_chain_program()(robot, traj, jnp.asarray(pad[c : c + _CHUNK])) for c in range(0, len(pad), _CHUNK)]
-    return tuple(np.concatenate([np.asarray(p[i]) for p in parts])[:F] for i in range(3))
+
+def _cup_poses(scene, qpos: np.ndarray):
+    """(com [F, k, 3], rot [F, k, 3, 3]) of the scene's free cups in the MuJoCo states qpos [F, nq]."""
+    from ..verification.metrics import quat_to_matrix
+
+    com = np.stack([qpos[:, a : a + 3] for a in scene.cup_qpos], axis=1)
+    return com, quat_to_matrix(np.stack([qpos[:, a + 3 : a + 7] for a in scene.cup_qpos], axis=1))
+
+
+def flexible_replay_poses(scenario, solution, times: np.ndarray, settle: float, tail: float):
+    """(chain, tray rot, tray pos, cup com, cup rot) at the trajectory times [F] of the replay on
+    the flexible arm (``verification.compliant``: the links driven through the joint springs by
+    the planned motor motion, free cups on the link-side tray, C MuJoCo)."""
+    from ..verification.compliant import _replay_flexible
+
+    r = _replay_flexible(scenario, solution, scenario.compliance, None, settle, tail)
+    steps = np.clip(np.round((np.asarray(times, dtype=float) + settle) / r["dt"]).astype(int), 0, r["T"])
+    chain, rot, pos = _chunked(lambda q: _chain_program(False)(scenario.robot, q), np.asarray(r["q_l"])[steps])
+    return (chain, rot, pos) + _cup_poses(r["scene"], r["qpos"][0, steps])
 
 
 def _tray_corners(scenario) -> np.ndarray:
@@ -160,7 +193,6 @@ def replay_cup_poses(scenario, solution, times: np.ndarray, settle: float, tail:
     (the verification scene and replay of the nominal case, C MuJoCo)."""
     from ..verification import cpu
     from ..verification import replay as rp
-    from ..verification.metrics import quat_to_matrix
     from ..verification.scene import build_scene
     from ..verification.sweep import sweep_cases
 
@@ -172,27 +204,29 @@ def replay_cup_poses(scenario, solution, times: np.ndarray, settle: float, tail:
     ctrl = rp.xfrc_controls(scene, rp.case_controls(scene, scenario, traj, cases, 0, T, settle)[None])
     qpos, _ = cpu.rollout(scene.model, rp.case_model_fields(scene, scenario, cases), rp.initial_qpos(scene, scenario, cases), ctrl, nthread=1)
     steps = np.clip(np.round((times + settle) / dt).astype(int), 0, T)
-    q = qpos[0, steps]
-    com = np.stack([q[:, a : a + 3] for a in scene.cup_qpos], axis=1)
-    rot = quat_to_matrix(np.stack([q[:, a + 3 : a + 7] for a in scene.cup_qpos], axis=1))
-    return com, rot
+    return _cup_poses(scene, qpos[0, steps])
 
 
-def motion(scenario, solution, times: np.ndarray, replay: bool = False, settle: float = 0.2, tail: float = 0.5) -> Motion:
-    """The ``Motion`` of a solution at the trajectory times [F] (s)."""
+def motion(scenario, solution, times: np.ndarray, replay: bool = False, settle: float = 0.2, tail: float = 0.5,
+           flexible: bool = False) -> Motion:
+    """The ``Motion`` of a solution at the trajectory times [F] (s); ``flexible`` (with
+    ``replay``, a scenario with a ``[compliance]`` table): the replay on the flexible arm."""
     from ..verification.replay import trajectory_from_solution
 
-    traj = trajectory_from_solution(solution)
-    chain, rot, pos = _chain_poses(scenario.robot, traj, np.asarray(times, dtype=float))
     k = scenario.n_cups
     r0 = np.asarray(scenario.cups.footprint_radius, dtype=float).reshape(k)
     h_c = np.asarray(scenario.cups.com_height, dtype=float).reshape(k)
-    if replay and k:
-        com, cup_rot = replay_cup_poses(scenario, solution, np.asarray(times, dtype=float), settle, tail)
+    times = np.asarray(times, dtype=float)
+    if replay and flexible:
+        chain, rot, pos, com, cup_rot = flexible_replay_poses(scenario, solution, times, settle, tail)
     else:
-        rest = np.concatenate([np.asarray(scenario.cups.position, dtype=float).reshape(k, 2), h_c[:, None]], axis=1)
-        com = pos[:, None, :] + np.einsum("fij,kj->fki", rot, rest)
-        cup_rot = np.repeat(rot[:, None], k, axis=1)
+        chain, rot, pos = _chain_poses(scenario.robot, trajectory_from_solution(solution), times)
+        if replay and k:
+            com, cup_rot = replay_cup_poses(scenario, solution, times, settle, tail)
+        else:
+            rest = np.concatenate([np.asarray(scenario.cups.position, dtype=float).reshape(k, 2), h_c[:, None]], axis=1)
+            com = pos[:, None, :] + np.einsum("fij,kj->fki", rot, rest)
+            cup_rot = np.repeat(rot[:, None], k, axis=1)
     return Motion(
         time=np.asarray(times, dtype=float), chain=chain, tray_rot=rot, tray_pos=pos, tray_corners=_tray_corners(scenario),
         cup_com=com, cup_rot=cup_rot, cup_radius=r0, cup_com_height=h_c, obstacles=obstacle_geoms(scenario.obstacles),

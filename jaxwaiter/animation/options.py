@@ -35,6 +35,10 @@ class AnimationOptions:
     """With ``replay``: rest at the start pose before the motion (s)."""
     tail: float = 0.5
     """With ``replay``: rest at the goal pose after the motion (s)."""
+    rigid_arm: bool = False
+    """With ``replay`` of a scenario with a ``[compliance]`` table: replay on the rigid arm
+    (default: the flexible arm, the links driven through the joint springs by the planned motor
+    motion, the arm drawn at its link angles)."""
 
     def validate(self) -> "AnimationOptions":
         """Return self, or raise a ``ScenarioError`` naming the first bad field."""
