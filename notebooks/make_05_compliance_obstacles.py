@@ -18,7 +18,8 @@ cells = [
 the clearance of every link, the tray and the cup along the motion, and a frame of the
 animation with the wall. (2) Flexible joints (a spring and a damper between motor and link,
 `[compliance]`): a one-joint arm with a soft joint, the deflection along the compliance-aware
-optimum and its price in t_e over the rigid one. (3) Identification of the joint stiffness K
+optimum and its price in t_e over the rigid one; then the paper's six-joint arm, both plans
+replayed in C MuJoCo on the flexible arm. (3) Identification of the joint stiffness K
 and damping D from motor and link angles recorded on C MuJoCo's flexible arm. With
 `JAXWAITER_QUICK=1` the problems are smaller (fewer nodes, shorter recordings)."""),
     ("code", """import os, tempfile
@@ -131,6 +132,32 @@ print(f"compliance-aware optimum: t_e = {flex.t_e:.4f} s ({status(flex.solution)
       f"{100 * (flex.t_e / rigid.t_e - 1):.1f} % slower")"""),
     ("code", """from jaxwaiter.plots import deflection_figure
 display(Image(filename=deflection_figure(flex.solution, WORK)))"""),
+    ("md", """### In C MuJoCo on the flexible arm
+
+Both plans replayed on the flexible arm (the links driven through the joint springs and
+dampers by the planned motor motion, free cups on the link-side tray): the paper's six-joint
+arm (`paper_compliant`, N = 150; about 4 minutes of compilation and 1.5 minutes of iterations
+on a 2-core CPU), or with `JAXWAITER_QUICK=1` the one-joint arm above. The rigid optimum does
+not know the springs: its tray vibrates and the cups slip; the compliance-aware one holds
+them, at a small price in t_e. Below: the tray's displacement by the joints' compliance along
+the compliance-aware plan."""),
+    ("code", """from jaxwaiter.verification.compliant import verify_compliant
+from jaxwaiter.plots import tray_vibration_figure
+if QUICK:   # the one-joint arm above
+    arm_f, rigid_f, flex_f = spin, rigid, flex
+else:       # the paper's six-joint arm with its assumed stiffness and damping
+    arm_f = jw.load_scenario("paper_compliant")
+    rigid_f = jw.solve(replace(arm_f, compliance=None))
+    flex_f = solve_compliant(arm_f)
+mu0 = np.asarray(arm_f.cups.mu0)
+print(f"{'plan':<18}{'t_e (s)':>9}  {'status':<10}{'slip (mm)':>22}{'friction demand / mu0':>26}")
+for name, plan in (("rigid optimum", rigid_f), ("compliance-aware", flex_f.solution)):
+    rep = verify_compliant(arm_f, plan, arm_f.compliance)
+    slip = ", ".join(f"{x:.2f}" for x in rep["slip_mm"])
+    demand = ", ".join(f"{x:.2f}" for x in rep["friction_demand"] / mu0)
+    print(f"{name:<18}{float(plan.t_e):>9.4f}  {status(plan):<10}{slip:>22}{demand:>26}")
+print(f"price of compliance awareness: {100 * (flex_f.t_e / float(rigid_f.t_e) - 1):+.1f} % in t_e")
+display(Image(filename=tray_vibration_figure(flex_f.motor, flex_f.solution, WORK)))"""),
     ("md", """## 3. Identifying K and D from motor and link angles
 
 The spring and damper of section 2 are what a scenario assumes; on a real arm they are
