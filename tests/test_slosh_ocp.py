@@ -216,12 +216,12 @@ def test_kkt_of_a_plain_lagrangian_at_the_slosh_aware_optimum(solved):
 
 
 def test_structured_step_curvature_equals_autodiff(turntable):
-    """``slosh_step_curvature`` with the drive's curvature (the Hessian of lambda^T f from the
-    step's structure) against forward-over-reverse autodiff of the whole step, at random states
-    (slosh states, carried drive, the arm moving), controls and costates; without it (the
-    problem's default) it differs from autodiff by the drive's term alone."""
+    """``slosh_step_curvature`` (the Hessian of lambda^T f from the step's structure) against
+    forward-over-reverse autodiff of the whole step, at random states (slosh states, carried
+    drive, the arm moving), controls and costates."""
     prob = so.slosh_problem(turntable, FILL, margin=MARGIN, substeps=SUB)
-    dyn = replace(prob.dynamics, step_curvature=so.slosh_step_curvature(N, SUB, drive_curvature=True))
+    dyn = prob.dynamics
+    assert dyn.step_curvature is not None
     plain = replace(dyn, step_curvature=None)
     ns = 4 + so.n_extra(len(SloshOptions().omega_scales))
     k = jax.random.split(jax.random.PRNGKey(3), 3)
@@ -233,14 +233,6 @@ def test_structured_step_curvature_equals_autodiff(turntable):
     h = jax.jit(lambda: stage_dynamics.curvature(dyn, s, v, lam))()
     assert float(jnp.max(jnp.abs(h_ref))) > 1e-3
     np.testing.assert_allclose(h, h_ref, rtol=0, atol=1e-11 * float(jnp.max(jnp.abs(h_ref))))
-    # the default: the same but for the drive's own curvature, which enters through the end
-    # node's joint part x only (rows and columns of (s, v) that map to x)
-    h_gn = jax.jit(lambda: stage_dynamics.curvature(prob.dynamics, s, v, lam))()
-    assert prob.dynamics.step_curvature is so.slosh_step_curvature(N, SUB)
-    diff = np.asarray(h_gn - h_ref)
-    assert float(np.max(np.abs(diff))) > 1e-8 * float(jnp.max(jnp.abs(h_ref)))
-    extra = np.arange(4, ns)  # the slosh states and the drive carried: not inputs of x
-    np.testing.assert_allclose(diff[:, extra], 0.0, atol=1e-11 * float(jnp.max(jnp.abs(h_ref))))
 
 
 def _structured_against_autodiff(dyn, s, v, lam, zd):
@@ -262,15 +254,14 @@ def _structured_against_autodiff(dyn, s, v, lam, zd):
 
 @pytest.mark.parametrize("arm", ["turntable", "paper"])
 def test_structured_step_and_row_derivatives_equal_autodiff(turntable, arm):
-    """``slosh_step_jacobian``, ``slosh_step_curvature`` (with the drive's curvature) and
-    ``slosh_node_derivatives`` (from the structure of the step and rows) against autodiff of the whole step and rows, at random
+    """``slosh_step_jacobian``, ``slosh_step_curvature`` and ``slosh_node_derivatives`` (from the
+    structure of the step and rows) against autodiff of the whole step and rows, at random
     states (slosh states, carried drive, the arm moving, the last node among them), controls,
     costates and duals, on the one-joint turntable and the paper's six-joint arm. The rows'
     Hessian carries the central differences of ``newton_euler.weighted_hessian`` (1e-8)."""
     scen = turntable if arm == "turntable" else jw.load_scenario("paper").replace(N=4)
     prob = so.slosh_problem(scen, FILL if arm == "turntable" else 0.05, margin=MARGIN, substeps=SUB)
-    n, nn = scen.robot.n_joints, scen.N
-    dyn = replace(prob.dynamics, step_curvature=so.slosh_step_curvature(nn, SUB, drive_curvature=True))  # the exact one
+    dyn, n, nn = prob.dynamics, scen.robot.n_joints, scen.N
     assert dyn.step_jacobian is not None and dyn.node_derivatives is not None
     ns = 3 * n + 1 + so.n_extra(len(SloshOptions().omega_scales))
     k = jax.random.split(jax.random.PRNGKey(7), 4)

@@ -34,7 +34,7 @@ The slosh states start at rest (zeros), the specific force at the start pose's. 
 The interior point (``solver/ip.py``, in its slack form: the rows are smooth) linearises f per
 interval and adds the costate-weighted curvature of f to its Newton steps, both from the step's
 structure (``slosh_step_jacobian``, ``slosh_step_curvature``: only the drive and every model's
-RK4 are nonlinear; the drive's own curvature left out), and the slosh rows' derivatives from theirs (``slosh_node_derivatives``);
+RK4 are nonlinear), and the slosh rows' derivatives from theirs (``slosh_node_derivatives``);
 ``jaxwaiter.solve(..., dynamics=...)`` (``solver/staged.py``) runs it from
 the rigid optimum's controls and final time rolled out through f, slowed down until every row
 holds strictly, or, where no slowed version does (a rigid optimum that spills), from the
@@ -314,7 +314,7 @@ def _drive_curvature(x, w, n: int, p: SloshParams):
 
 
 @functools.lru_cache(maxsize=None)
-def slosh_step_curvature(N: int, substeps: int, drive_curvature: bool = False):
+def slosh_step_curvature(N: int, substeps: int):
     """The ``Nonlinear.step_curvature`` of ``slosh_step(N, substeps)``: the Hessian
     [ns + nv, ns + nv] of lambda^T f(s, v) for the costate lambda [ns], from the step's structure
     instead of forward-over-reverse autodiff of the whole step (41 tangents through every
@@ -325,12 +325,9 @@ def slosh_step_curvature(N: int, substeps: int, drive_curvature: bool = False):
     each model's z1 depending on its own 4 states and the 7 shared numbers only. So
         d2(lambda^T f) = L^T (K^T d2psi K + sum_i (dpsi / ds_b,i) d2h_i) L,
     L the constant map (s, v) -> (e, s_a / g, x), K = d y / d(e, s_a / g, x): per model an
-    11 x 11 Hessian (11 tangents through its RK4) and the drive's Jacobian (3n tangents through
-    the forward pass of ``newton_euler.tray_point_specific_force``). The drive's own curvature
-    d2h_i (2n forward-over-reverse tangents more) only with ``drive_curvature``: left out, the
-    Newton step is inexact in that term alone; on the paper scenario at N = 150 the solves at
-    fillings of 40, 50 and 55 mm took the same iterations to the same optima with and without
-    it (docs/benchmarks.md). With it, equal to the autodiff Hessian (tests/test_slosh_ocp.py)."""
+    11 x 11 Hessian (11 tangents through its RK4) and one pass of 19 tangents through the drive
+    (the forward pass of ``newton_euler.tray_point_specific_force``) for its Jacobian and its
+    weighted Hessian together. Equal to the autodiff Hessian (tests/test_slosh_ocp.py)."""
 
     def curvature(s, v, lam, p: SloshParams):
         n = v.shape[-1]
@@ -351,14 +348,10 @@ def slosh_step_curvature(N: int, substeps: int, drive_curvature: bool = False):
 
         grads, hess = jax.vmap(model_curvature)(p.models, lam_z, parts.y)
         w_b = jnp.sum(grads[:, 7:10], axis=0) + lam_b / g  # dpsi / ds_b
-        if drive_curvature:
-            j_h, h_wh = _drive_curvature(parts.x, w_b, n, p)
-        else:
-            j_h = _drive_jacobian(parts.x, n, p)[1]
+        j_h, h_wh = _drive_curvature(parts.x, w_b, n, p)
         ks = _input_maps(j_h, M, nh, g, s.dtype)
         h_q = jnp.einsum("mik,mij,mjl->kl", ks, hess, ks)
-        if drive_curvature:
-            h_q = h_q.at[4 * M + 3 :, 4 * M + 3 :].add(h_wh)
+        h_q = h_q.at[4 * M + 3 :, 4 * M + 3 :].add(h_wh)
         h = parts.l_map.T @ h_q @ parts.l_map
         return 0.5 * (h + h.T)
 
