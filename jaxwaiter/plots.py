@@ -188,6 +188,17 @@ def _cup_limit() -> dict:
     return {"ls": "--", "lw": 0.9}
 
 
+def _save_over_time(plt, fig, ax, out_dir: str, name: str) -> str:
+    """Grid, legend on the right, write ``out_dir``/``name``; returns the path."""
+    ax.grid(alpha=0.3)
+    _legend_right(ax)
+    os.makedirs(out_dir, exist_ok=True)
+    path = os.path.join(out_dir, name)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def deflection_figure(solution, out_dir: str) -> str:
     """Write fig9_deflection.png: each joint's deflection q_motor - q_link (flexible joints,
     ``solution.extra_states``) less its static value at the start, over time; returns the path."""
@@ -199,13 +210,7 @@ def deflection_figure(solution, out_dir: str) -> str:
     for j, nm in enumerate(solution.joint_names):
         ax.plot(t, 1e3 * (delta[:, j] - delta[0, j]), marker=".", label=nm)
     ax.set(xlabel="time t (s)", ylabel="deflection change (mrad)", title="Joint deflection q_motor - q_link (less the start's static sag)")
-    ax.grid(alpha=0.3)
-    _legend_right(ax)
-    os.makedirs(out_dir, exist_ok=True)
-    path = os.path.join(out_dir, "fig9_deflection.png")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save_over_time(plt, fig, ax, out_dir, "fig9_deflection.png")
 
 
 def tray_vibration_figure(scenario, solution, out_dir: str) -> str:
@@ -226,13 +231,7 @@ def tray_vibration_figure(scenario, solution, out_dir: str) -> str:
     ax.plot(t, np.linalg.norm(d, axis=1), color="k", lw=1.2, label="distance")
     ax.set(xlabel="time t (s)", ylabel="tray displacement (mm)",
            title="Tray vibration: link-side less motor-side tray position (world frame, less the start's sag)")
-    ax.grid(alpha=0.3)
-    _legend_right(ax)
-    os.makedirs(out_dir, exist_ok=True)
-    path = os.path.join(out_dir, "fig10_tray_vibration.png")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save_over_time(plt, fig, ax, out_dir, "fig10_tray_vibration.png")
 
 
 def paper_figures(scenario, solution, out_dir: str) -> list[str]:
