@@ -208,5 +208,6 @@ def _solution_from_dict(d: dict, path: str):
         constraint_names=tuple(d["constraint_names"]),
         joint_names=tuple(d["joint_names"]),
         cup_names=tuple(d["cup_names"]),
+        extra_states=None if d.get("extra_states") is None else arr(d["extra_states"]),
     )
     return scen, sol

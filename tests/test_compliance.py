@@ -177,6 +177,8 @@ def test_cli_solve_runs_the_compliance_aware_problem(spinner_solve, tmp_path, ca
     assert abs(flex["t_e"] - res.t_e) <= 1e-9 * res.t_e
     assert flex["t_e"] >= rigid["t_e"] * (1.0 - 1e-6)
     assert np.allclose(flex["extra_states"], np.asarray(res.solution.extra_states))
+    from jaxwaiter.io import read_solution
+    assert np.allclose(np.asarray(read_solution(str(out))[1].extra_states), np.asarray(res.solution.extra_states))  # read back
     # the friction each cup needs on the link-side tray (its slip row holds: at most mu0), printed
     mu0 = float(np.asarray(scen.cups.mu0)[0])
     assert res.min_friction.shape == (1,) and 0.0 < res.min_friction[0] <= mu0 * (1 + 1e-6)
