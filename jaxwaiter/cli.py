@@ -562,7 +562,7 @@ def _cmd_animate(args) -> int:
         print(f"jaxwaiter: note: {res.fallback_reason}; drew with matplotlib instead", file=sys.stderr)
     print(f"wrote {res.path}: {res.frames} frames, {res.seconds:.2f} s at {args.fps:g} fps, {args.width}x{args.height}, "
           f"{res.backend} renderer" + (", cups from the MuJoCo replay" if args.replay else "")
-          + (" on the flexible arm" if args.replay and scen.compliance is not None and not args.rigid_arm else ""))
+          + (" on the flexible arm" if res.flexible_arm else ""))
     return 0
 
 

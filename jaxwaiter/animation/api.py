@@ -23,6 +23,8 @@ class Animation:
     """The renderer that drew it ('mujoco' or 'matplotlib')."""
     fallback_reason: str = ""
     """With backend 'auto': why MuJoCo's renderer was not used (empty if it was)."""
+    flexible_arm: bool = False
+    """Whether it shows the replay on the flexible arm (a ``[compliance]`` table, ``replay``)."""
 
 
 def animate(scenario, solution, out: str, options: AnimationOptions | None = None) -> Animation:
@@ -52,8 +54,8 @@ def animate(scenario, solution, out: str, options: AnimationOptions | None = Non
                 raise
             reason = str(exc)
         else:
-            return Animation(out, write_video(frames, out, opts.fps), seconds, "mujoco")
+            return Animation(out, write_video(frames, out, opts.fps), seconds, "mujoco", flexible_arm=flexible)
     from . import matplotlib_render
 
     n = write_video(matplotlib_render.frames(m, opts.width, opts.height, title), out, opts.fps)
-    return Animation(out, n, seconds, "matplotlib", reason)
+    return Animation(out, n, seconds, "matplotlib", reason, flexible_arm=flexible)

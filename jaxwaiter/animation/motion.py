@@ -228,6 +228,6 @@ def motion(scenario, solution, times: np.ndarray, replay: bool = False, settle: 
             com = pos[:, None, :] + np.einsum("fij,kj->fki", rot, rest)
             cup_rot = np.repeat(rot[:, None], k, axis=1)
     return Motion(
-        time=np.asarray(times, dtype=float), chain=chain, tray_rot=rot, tray_pos=pos, tray_corners=_tray_corners(scenario),
+        time=times, chain=chain, tray_rot=rot, tray_pos=pos, tray_corners=_tray_corners(scenario),
         cup_com=com, cup_rot=cup_rot, cup_radius=r0, cup_com_height=h_c, obstacles=obstacle_geoms(scenario.obstacles),
     )
