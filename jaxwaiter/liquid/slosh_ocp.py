@@ -59,7 +59,7 @@ from ..dynamics.contact import contact_margins, optimiser_rows, required_frictio
 from ..dynamics.newton_euler import rnea_with_cups, tray_point_specific_force
 from ..model.cup import Cup
 from ..model.payload import lump_cups
-from ..problem import CUP_GROUPS, constraint_layout, integrator_matrices
+from ..problem import CUP_GROUPS, constraint_layout, integrator_matrices, physical
 from ..solver import row_derivatives
 from ..solver.dynamics import Nonlinear
 from ..solver.row_derivatives import joint_motion
